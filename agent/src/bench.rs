@@ -1,0 +1,283 @@
+//! Throughput of the learner (updates/s) and of the actor (exploration actions/s) at the capture
+//! task's sizes: obs 60, act 14, hidden 256×256, f32, CPU unless the `cuda` feature finds a GPU.
+//!
+//! Thread count: candle reads `RAYON_NUM_THREADS` (matmul) and `CANDLE_NUM_THREADS` (its
+//! element-wise pool) once, at first use; set them before the first tensor op (the CLI's
+//! `--threads` does). Reports give the count candle uses.
+
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::batch::Batch;
+use crate::config::{CAPTURE_DIMS, Dims, OacConfig};
+use crate::device::default_device;
+use crate::error::{AgentError, Result};
+use crate::learner::Learner;
+use crate::noise::{standard_normal, uniform_actions};
+
+/// Hidden width used by the benchmarks (both layers).
+pub const BENCH_HIDDEN: usize = 256;
+
+/// Parameters of [`learner`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearnerBenchConfig {
+    /// Transitions per update (the torch reference uses 256).
+    pub batch: usize,
+    /// Untimed updates first.
+    pub warmup_updates: usize,
+    /// Updates per timed round.
+    pub updates_per_round: usize,
+    /// Timed rounds; the report gives median, min and max.
+    pub rounds: usize,
+    /// Seed of the parameters and of the fixed batch.
+    pub seed: u64,
+}
+
+impl Default for LearnerBenchConfig {
+    fn default() -> Self {
+        Self {
+            batch: 256,
+            warmup_updates: 20,
+            updates_per_round: 100,
+            rounds: 5,
+            seed: 0,
+        }
+    }
+}
+
+/// Result of [`learner`].
+#[derive(Debug, Clone, Serialize)]
+pub struct LearnerBenchReport {
+    /// `"candle"`.
+    pub implementation: &'static str,
+    /// The device, e.g. `"cpu"`.
+    pub device: String,
+    /// Threads candle uses (`candle_core::utils::get_num_threads`).
+    pub threads: usize,
+    /// Transitions per update.
+    pub batch: usize,
+    /// Observation size (60).
+    pub obs_dim: usize,
+    /// Action size (14).
+    pub act_dim: usize,
+    /// Hidden width (256, both layers).
+    pub hidden: usize,
+    /// Timed rounds.
+    pub rounds: usize,
+    /// Updates per round.
+    pub updates_per_round: usize,
+    /// Median over rounds of updates per second.
+    pub updates_per_s: f64,
+    /// Slowest round.
+    pub min_updates_per_s: f64,
+    /// Fastest round.
+    pub max_updates_per_s: f64,
+    /// Every round, in order.
+    pub round_updates_per_s: Vec<f64>,
+    /// Critic loss of the last update (a sanity value: finite).
+    pub last_critic_loss: f64,
+}
+
+/// Parameters of [`act`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActBenchConfig {
+    /// Observations per call (vectorised environments); default 1, 8, 32.
+    pub batch_sizes: Vec<usize>,
+    /// Untimed calls per batch size first.
+    pub warmup_calls: usize,
+    /// Calls per timed round.
+    pub calls_per_round: usize,
+    /// Timed rounds per batch size.
+    pub rounds: usize,
+    /// Seed of the parameters, observations and noise.
+    pub seed: u64,
+}
+
+impl Default for ActBenchConfig {
+    fn default() -> Self {
+        Self {
+            batch_sizes: vec![1, 8, 32],
+            warmup_calls: 20,
+            calls_per_round: 200,
+            rounds: 5,
+            seed: 0,
+        }
+    }
+}
+
+/// One batch size of [`ActBenchReport`].
+#[derive(Debug, Clone, Serialize)]
+pub struct ActBenchRow {
+    /// Observations per call.
+    pub batch: usize,
+    /// Median calls per second.
+    pub calls_per_s: f64,
+    /// Median actions per second (calls/s × batch).
+    pub actions_per_s: f64,
+    /// Slowest round, actions per second.
+    pub min_actions_per_s: f64,
+    /// Fastest round, actions per second.
+    pub max_actions_per_s: f64,
+}
+
+/// Result of [`act`]: optimistic exploration actions (policy forward, both critics forward and
+/// backward to the action, shift, tanh) per second.
+#[derive(Debug, Clone, Serialize)]
+pub struct ActBenchReport {
+    /// The device, e.g. `"cpu"`.
+    pub device: String,
+    /// Threads candle uses.
+    pub threads: usize,
+    /// Observation size (60).
+    pub obs_dim: usize,
+    /// Action size (14).
+    pub act_dim: usize,
+    /// Hidden width (256).
+    pub hidden: usize,
+    /// Timed rounds per batch size.
+    pub rounds: usize,
+    /// One row per batch size.
+    pub rows: Vec<ActBenchRow>,
+}
+
+fn bench_config(seed: u64) -> OacConfig {
+    OacConfig {
+        hidden_sizes: [BENCH_HIDDEN; 2],
+        seed,
+        ..OacConfig::oac_reference()
+    }
+}
+
+/// A fixed random batch like the torch reference's: obs, next_obs ~ N(0, 1), actions
+/// U(−1, 1), rewards N(0, 1), 5 % terminated.
+pub fn random_batch(dims: Dims, rows: usize, seed: u64) -> Result<Batch> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let cpu = candle_core::Device::Cpu;
+    let normal = |rng: &mut ChaCha8Rng, cols: usize| -> Result<Vec<f32>> {
+        Ok(standard_normal(rng, rows, cols, &cpu)?
+            .flatten_all()?
+            .to_vec1::<f32>()?)
+    };
+    let obs = normal(&mut rng, dims.obs_dim)?;
+    let next_obs = normal(&mut rng, dims.obs_dim)?;
+    let reward = normal(&mut rng, 1)?;
+    let action = uniform_actions(&mut rng, rows, dims.act_dim);
+    let terminated = uniform_actions(&mut rng, rows, 1)
+        .into_iter()
+        .map(|u| if u > 0.9 { 1.0 } else { 0.0 })
+        .collect();
+    Ok(Batch {
+        obs,
+        action,
+        reward,
+        next_obs,
+        terminated,
+    })
+}
+
+fn summary(mut rates: Vec<f64>) -> (f64, f64, f64) {
+    rates.sort_by(f64::total_cmp);
+    let median = rates.get(rates.len() / 2).copied().unwrap_or(0.0);
+    let min = rates.first().copied().unwrap_or(0.0);
+    let max = rates.last().copied().unwrap_or(0.0);
+    (median, min, max)
+}
+
+fn device_name(device: &candle_core::Device) -> String {
+    match device {
+        candle_core::Device::Cpu => "cpu".to_owned(),
+        other => format!("{other:?}").to_lowercase(),
+    }
+}
+
+/// Times full learner updates on one fixed batch (sampling from replay is not timed).
+pub fn learner(cfg: &LearnerBenchConfig) -> Result<LearnerBenchReport> {
+    if cfg.rounds == 0 || cfg.updates_per_round == 0 || cfg.batch == 0 {
+        return Err(AgentError::Config(
+            "rounds, updates_per_round and batch must be positive".into(),
+        ));
+    }
+    let device = default_device()?;
+    let dims = CAPTURE_DIMS;
+    let mut learner = Learner::new(&bench_config(cfg.seed), dims, &device)?;
+    let batch = random_batch(dims, cfg.batch, cfg.seed.wrapping_add(1))?.to_tensors(dims, &device)?;
+    let mut last = None;
+    for _ in 0..cfg.warmup_updates {
+        last = Some(learner.update_tensors(&batch)?);
+    }
+    let mut rates = Vec::with_capacity(cfg.rounds);
+    for _ in 0..cfg.rounds {
+        let start = Instant::now();
+        for _ in 0..cfg.updates_per_round {
+            last = Some(learner.update_tensors(&batch)?);
+        }
+        rates.push(cfg.updates_per_round as f64 / start.elapsed().as_secs_f64());
+    }
+    let (median, min, max) = summary(rates.clone());
+    Ok(LearnerBenchReport {
+        implementation: "candle",
+        device: device_name(&device),
+        threads: candle_core::utils::get_num_threads(),
+        batch: cfg.batch,
+        obs_dim: dims.obs_dim,
+        act_dim: dims.act_dim,
+        hidden: BENCH_HIDDEN,
+        rounds: cfg.rounds,
+        updates_per_round: cfg.updates_per_round,
+        updates_per_s: median,
+        min_updates_per_s: min,
+        max_updates_per_s: max,
+        round_updates_per_s: rates,
+        last_critic_loss: last.map(|m| m.critic_loss).unwrap_or(f64::NAN),
+    })
+}
+
+/// Times [`crate::Actor::explore`] (β_UB = 4.66, δ = 23.53) for each batch size.
+pub fn act(cfg: &ActBenchConfig) -> Result<ActBenchReport> {
+    if cfg.rounds == 0 || cfg.calls_per_round == 0 || cfg.batch_sizes.contains(&0) {
+        return Err(AgentError::Config(
+            "rounds, calls_per_round and batch sizes must be positive".into(),
+        ));
+    }
+    let device = default_device()?;
+    let dims = CAPTURE_DIMS;
+    let learner = Learner::new(&bench_config(cfg.seed), dims, &device)?;
+    let mut actor = learner.actor(cfg.seed.wrapping_add(2))?;
+    let mut rows = Vec::with_capacity(cfg.batch_sizes.len());
+    for &batch in &cfg.batch_sizes {
+        let obs = random_batch(dims, batch, cfg.seed.wrapping_add(3))?.obs;
+        for _ in 0..cfg.warmup_calls {
+            actor.explore(&obs)?;
+        }
+        let mut rates = Vec::with_capacity(cfg.rounds);
+        for _ in 0..cfg.rounds {
+            let start = Instant::now();
+            for _ in 0..cfg.calls_per_round {
+                actor.explore(&obs)?;
+            }
+            rates.push(cfg.calls_per_round as f64 / start.elapsed().as_secs_f64());
+        }
+        let (median, min, max) = summary(rates);
+        rows.push(ActBenchRow {
+            batch,
+            calls_per_s: median,
+            actions_per_s: median * batch as f64,
+            min_actions_per_s: min * batch as f64,
+            max_actions_per_s: max * batch as f64,
+        });
+    }
+    Ok(ActBenchReport {
+        device: device_name(&device),
+        threads: candle_core::utils::get_num_threads(),
+        obs_dim: dims.obs_dim,
+        act_dim: dims.act_dim,
+        hidden: BENCH_HIDDEN,
+        rounds: cfg.rounds,
+        rows,
+    })
+}

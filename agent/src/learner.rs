@@ -1,0 +1,209 @@
+//! [`Learner`]: the trainable state (five networks, log α, three Adam optimisers, the noise RNG)
+//! and its weight files. The update step itself is in `update.rs`.
+
+use std::path::Path;
+
+use candle_core::{DType, Device, Var};
+use candle_nn::{AdamW, Init, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::actor::Actor;
+use crate::config::{Dims, OacConfig};
+use crate::critic::Critic;
+use crate::error::{AgentError, Result};
+use crate::policy::Policy;
+use crate::weights::{self, LOG_ALPHA, POLICY, Q1, Q1_TARGET, Q2, Q2_TARGET};
+
+/// The OAC learner state. [`Learner::update`] takes a batch and returns metrics.
+///
+/// Update order (as Stable-Baselines3 and the torch reference benchmark): sample a ~ π(·|s),
+/// temperature step, bootstrap target, critic step, policy step against the updated critics,
+/// Polyak. Adam moments are not part of the weight files.
+#[derive(Debug)]
+pub struct Learner {
+    pub(crate) cfg: OacConfig,
+    pub(crate) dims: Dims,
+    pub(crate) device: Device,
+    pub(crate) varmap: VarMap,
+    pub(crate) policy: Policy,
+    pub(crate) q1: Critic,
+    pub(crate) q2: Critic,
+    pub(crate) q1_target: Critic,
+    pub(crate) q2_target: Critic,
+    pub(crate) log_alpha: Var,
+    pub(crate) policy_vars: Vec<Var>,
+    pub(crate) critic_vars: Vec<Var>,
+    pub(crate) target_pairs: Vec<(Var, Var)>,
+    pub(crate) policy_opt: AdamW,
+    pub(crate) critic_opt: AdamW,
+    pub(crate) alpha_opt: AdamW,
+    pub(crate) rng: ChaCha8Rng,
+    pub(crate) target_entropy: f64,
+    pub(crate) updates: u64,
+}
+
+fn adam(vars: Vec<Var>, lr: f64) -> Result<AdamW> {
+    let params = ParamsAdamW {
+        lr,
+        beta1: 0.9,
+        beta2: 0.999,
+        eps: 1e-8,
+        weight_decay: 0.0,
+    };
+    Ok(AdamW::new(vars, params)?)
+}
+
+impl Learner {
+    /// Fresh networks (seeded from `cfg.seed`), target critics equal to the online ones,
+    /// α = `cfg.initial_alpha`.
+    pub fn new(cfg: &OacConfig, dims: Dims, device: &Device) -> Result<Self> {
+        cfg.validate()?;
+        if dims.obs_dim == 0 || dims.act_dim == 0 {
+            return Err(AgentError::Config(format!("dims {dims:?} must be positive")));
+        }
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
+        let hidden = cfg.hidden_sizes;
+        let (obs, act) = (dims.obs_dim, dims.act_dim);
+        let bounds = (cfg.log_std_min, cfg.log_std_max);
+        let policy = Policy::new(obs, act, hidden, bounds, vb.pp(POLICY))?;
+        let q1 = Critic::new(obs, act, hidden, vb.pp(Q1))?;
+        let q2 = Critic::new(obs, act, hidden, vb.pp(Q2))?;
+        let q1_target = Critic::new(obs, act, hidden, vb.pp(Q1_TARGET))?;
+        let q2_target = Critic::new(obs, act, hidden, vb.pp(Q2_TARGET))?;
+        varmap.get(
+            1,
+            LOG_ALPHA,
+            Init::Const(cfg.initial_alpha.ln()),
+            DType::F32,
+            device,
+        )?;
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        weights::init_linear_uniform(&varmap, &mut rng)?;
+        let names = |networks: &[&str]| -> Vec<String> {
+            networks
+                .iter()
+                .flat_map(|n| weights::network_parameter_names(n))
+                .collect()
+        };
+        let policy_vars = weights::vars(&varmap, &names(&[POLICY]))?;
+        let critic_vars = weights::vars(&varmap, &names(&[Q1, Q2]))?;
+        let target_vars = weights::vars(&varmap, &names(&[Q1_TARGET, Q2_TARGET]))?;
+        let target_pairs: Vec<(Var, Var)> =
+            critic_vars.iter().cloned().zip(target_vars).collect();
+        for (online, target) in &target_pairs {
+            target.set(online.as_tensor())?;
+        }
+        let log_alpha = weights::vars(&varmap, &[LOG_ALPHA.to_owned()])?
+            .pop()
+            .ok_or_else(|| AgentError::Weights(format!("no variable {LOG_ALPHA}")))?;
+        Ok(Self {
+            policy_opt: adam(policy_vars.clone(), cfg.policy_lr)?,
+            critic_opt: adam(critic_vars.clone(), cfg.critic_lr)?,
+            alpha_opt: adam(vec![log_alpha.clone()], cfg.alpha_lr)?,
+            target_entropy: cfg.target_entropy_for(act),
+            cfg: cfg.clone(),
+            dims,
+            device: device.clone(),
+            varmap,
+            policy,
+            q1,
+            q2,
+            q1_target,
+            q2_target,
+            log_alpha,
+            policy_vars,
+            critic_vars,
+            target_pairs,
+            rng,
+            updates: 0,
+        })
+    }
+
+    /// The configuration it was built with.
+    pub fn config(&self) -> &OacConfig {
+        &self.cfg
+    }
+
+    /// Observation and action sizes.
+    pub fn dims(&self) -> Dims {
+        self.dims
+    }
+
+    /// The device holding the parameters.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// Updates done so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// The policy π_θ.
+    pub fn policy(&self) -> &Policy {
+        &self.policy
+    }
+
+    /// The online critics (Q1, Q2).
+    pub fn critics(&self) -> (&Critic, &Critic) {
+        (&self.q1, &self.q2)
+    }
+
+    /// The target critics (Q̄1, Q̄2).
+    pub fn target_critics(&self) -> (&Critic, &Critic) {
+        (&self.q1_target, &self.q2_target)
+    }
+
+    /// All parameters by name (see [`weights`] for the names).
+    pub fn varmap(&self) -> &VarMap {
+        &self.varmap
+    }
+
+    /// α = exp(log α).
+    pub fn alpha(&self) -> Result<f64> {
+        let log_alpha = self.log_alpha.as_tensor().to_dtype(DType::F64)?.to_vec1::<f64>()?;
+        Ok(log_alpha.first().copied().unwrap_or(0.0).exp())
+    }
+
+    /// The actor blob: policy, q1, q2 (18 tensors) as one safetensors buffer.
+    pub fn actor_bytes(&self) -> Result<Vec<u8>> {
+        weights::to_safetensors(&weights::collect(&self.varmap, &weights::actor_tensor_names())?)
+    }
+
+    /// The learner blob: all five networks and log α (31 tensors) as one safetensors buffer.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        weights::to_safetensors(&weights::collect(
+            &self.varmap,
+            &weights::learner_tensor_names(),
+        )?)
+    }
+
+    /// Replaces every parameter with those of a learner blob (see [`Learner::to_bytes`]).
+    pub fn load_bytes(&mut self, bytes: &[u8]) -> Result<()> {
+        let tensors = weights::from_safetensors(bytes, &self.device)?;
+        weights::assign(&self.varmap, &tensors, &weights::learner_tensor_names())
+    }
+
+    /// Writes the learner blob to `path` with `VarMap::save`.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        self.varmap
+            .save(path)
+            .map_err(|e| AgentError::Weights(format!("saving {}: {e}", path.display())))
+    }
+
+    /// Reads a learner blob written by [`Learner::save`].
+    pub fn load(&mut self, path: &Path) -> Result<()> {
+        let bytes = std::fs::read(path).map_err(|source| AgentError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        self.load_bytes(&bytes)
+    }
+
+    /// An [`Actor`] holding a copy of the current policy and critics, with its own noise seed.
+    pub fn actor(&self, seed: u64) -> Result<Actor> {
+        Actor::from_bytes(self.actor_bytes()?, &self.cfg, self.dims, &self.device, seed)
+    }
+}

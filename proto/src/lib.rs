@@ -1,0 +1,1 @@
+//! gRPC protocol of capture (`proto/capture/*/v1`).

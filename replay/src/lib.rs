@@ -1,0 +1,1 @@
+//! The replay server of capture.
