@@ -281,3 +281,8 @@ pub fn act(cfg: &ActBenchConfig) -> Result<ActBenchReport> {
         rows,
     })
 }
+
+/// The PyTorch reference update (`agent/bench/sac_update_torch.py`, copied from the project's
+/// shared benchmark), embedded so that it can be piped to `python3 -` from anywhere. Run with
+/// `--threads N`; it prints one JSON line with `median_updates_per_s`.
+pub const TORCH_REFERENCE_SCRIPT: &str = include_str!("../bench/sac_update_torch.py");

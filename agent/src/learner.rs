@@ -20,7 +20,6 @@ use crate::weights::{self, LOG_ALPHA, POLICY, Q1, Q1_TARGET, Q2, Q2_TARGET};
 /// Update order (as Stable-Baselines3 and the torch reference benchmark): sample a ~ π(·|s),
 /// temperature step, bootstrap target, critic step, policy step against the updated critics,
 /// Polyak. Adam moments are not part of the weight files.
-#[derive(Debug)]
 pub struct Learner {
     pub(crate) cfg: OacConfig,
     pub(crate) dims: Dims,
@@ -41,6 +40,17 @@ pub struct Learner {
     pub(crate) rng: ChaCha8Rng,
     pub(crate) target_entropy: f64,
     pub(crate) updates: u64,
+}
+
+impl std::fmt::Debug for Learner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Learner")
+            .field("cfg", &self.cfg)
+            .field("dims", &self.dims)
+            .field("device", &self.device)
+            .field("updates", &self.updates)
+            .finish_non_exhaustive()
+    }
 }
 
 fn adam(vars: Vec<Var>, lr: f64) -> Result<AdamW> {

@@ -220,6 +220,12 @@ impl Physics {
         qvel[d + 3..d + 6].copy_from_slice(angular.as_slice());
     }
 
+    /// A force (N, world frame) on the target's centre of mass until changed.
+    pub fn apply_target_force(&mut self, force: Vector3<f64>) {
+        let body = self.index.target_body;
+        self.data.xfrc_applied_mut()[body] = [force.x, force.y, force.z, 0.0, 0.0, 0.0];
+    }
+
     /// Runs MuJoCo's forward dynamics without advancing time (positions, contacts, qacc).
     pub fn forward(&mut self) {
         self.data.forward();

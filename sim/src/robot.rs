@@ -94,7 +94,7 @@ pub const PALM_HALF_THICKNESS: f64 = 0.03;
 /// brought to the planned grasp point P.
 pub const GRASP_CENTER_OFFSET: f64 = 0.45;
 /// Finger angles of the open hand, rad: spread outward, distal phalanx straight.
-pub const OPEN_FINGER: [f64; 2] = [0.6, 0.0];
+pub const OPEN_FINGER: [f64; 2] = [0.9, 0.0];
 /// Viscous damping of arm and finger joints, N·m·s/rad, and the rotor armature, kg·m².
 pub const ARM_DAMPING: f64 = 2.0;
 pub const FINGER_DAMPING: f64 = 0.5;

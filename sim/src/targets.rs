@@ -13,8 +13,8 @@
 //! - `rod`: a 1.6 m long, 0.2 m thick cylinder along x; approached across its middle with the
 //!   fingers at 45° to the axis, so all four wrap it (Table 3: "align with the target axis,
 //!   encircle the target").
-//! - `irregular`: a box with a sphere and a cylinder on it; grasped at the bare +x end of
-//!   the box.
+//! - `irregular`: a 1 m cube (14 kg) with a spherical tank, a nozzle and a fin on it (20 kg
+//!   in all); grasped at the bare +x end of the cube.
 
 use crate::pose::{Pose, rotation_from_x_z};
 use crate::{Result, SimError};
@@ -57,7 +57,7 @@ impl TargetKind {
         let z = Vector3::z();
         match self {
             TargetKind::Satellite => GraspRegion {
-                point: Vector3::new(0.70, 0.0, 0.0),
+                point: Vector3::new(0.90, 0.0, 0.0),
                 approach: -x,
                 ee_x: y,
                 radius: 0.10,
@@ -78,7 +78,7 @@ impl TargetKind {
                 symmetry_turns: 2,
             },
             TargetKind::Irregular => GraspRegion {
-                point: Vector3::new(0.10, 0.0, 0.0),
+                point: Vector3::new(0.40, 0.0, 0.0),
                 approach: -x,
                 ee_x: y,
                 radius: 0.08,
@@ -132,10 +132,10 @@ const ROD_GEOMS: &str = r#"      <geom name="rod" type="cylinder" fromto="-0.8 0
 "#;
 
 /// A combined target: a box, a spherical tank on its −x end and a cylindrical nozzle on top.
-const IRREGULAR_GEOMS: &str = r#"      <geom name="irregular_box" type="box" size="0.4 0.3 0.3" mass="12" rgba="0.7 0.4 0.3 1"/>
-      <geom name="irregular_tank" type="sphere" pos="-0.55 0 0" size="0.28" mass="4" rgba="0.6 0.6 0.6 1"/>
-      <geom name="irregular_nozzle" type="cylinder" fromto="-0.2 0 0.3 -0.2 0 0.65" size="0.12" mass="2" rgba="0.3 0.3 0.3 1"/>
-      <geom name="irregular_fin" type="box" pos="-0.1 0.45 -0.1" size="0.15 0.15 0.02" mass="0.5" rgba="0.3 0.3 0.6 1"/>
+const IRREGULAR_GEOMS: &str = r#"      <geom name="irregular_box" type="box" size="0.5 0.5 0.5" mass="14" rgba="0.7 0.4 0.3 1"/>
+      <geom name="irregular_tank" type="sphere" pos="-0.75 0 0" size="0.35" mass="4" rgba="0.6 0.6 0.6 1"/>
+      <geom name="irregular_nozzle" type="cylinder" fromto="-0.2 0 0.5 -0.2 0 0.9" size="0.12" mass="1.5" rgba="0.3 0.3 0.3 1"/>
+      <geom name="irregular_fin" type="box" pos="-0.15 0.62 -0.2" size="0.15 0.12 0.02" mass="0.5" rgba="0.3 0.3 0.6 1"/>
 "#;
 
 impl fmt::Display for TargetKind {

@@ -2,10 +2,19 @@
 
 use clap::{Args, Subcommand};
 
+// The agent's benchmarks live beside this file, in `bench_learner.rs`.
+#[path = "bench_learner.rs"]
+mod bench_learner;
+
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
     /// Raw MuJoCo steps per second for the scene with each target, on one core.
     Physics(PhysicsArgs),
+    /// Full OAC learner updates per second (batch 256, obs 60, act 14, 256x256), beside the
+    /// PyTorch reference when torch is importable.
+    Learner(bench_learner::LearnerArgs),
+    /// Optimistic exploration actions per second for batches of 1, 8 and 32 observations.
+    Act(bench_learner::ActArgs),
 }
 
 #[derive(Debug, Args)]
@@ -24,6 +33,8 @@ pub struct PhysicsArgs {
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Physics(args) => physics(args),
+        BenchCommand::Learner(args) => bench_learner::learner(args),
+        BenchCommand::Act(args) => bench_learner::act(args),
     }
 }
 

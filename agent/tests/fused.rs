@@ -1,0 +1,65 @@
+//! The fused CPU learner computes the same update as the candle-autograd learner.
+
+use candle_core::Device;
+use capture_agent::bench::random_batch;
+use capture_agent::weights::{self, learner_tensor_names};
+use capture_agent::{CAPTURE_DIMS, FusedLearner, Learner, OacConfig, UpdateMetrics};
+
+type TestResult = Result<(), Box<dyn std::error::Error>>;
+
+fn close(a: f64, b: f64, rel: f64) -> bool {
+    (a - b).abs() <= rel * (1.0 + a.abs().max(b.abs()))
+}
+
+fn metrics_close(a: &UpdateMetrics, b: &UpdateMetrics) -> bool {
+    let pairs = [
+        (a.critic_loss, b.critic_loss),
+        (a.policy_loss, b.policy_loss),
+        (a.alpha_loss, b.alpha_loss),
+        (a.alpha, b.alpha),
+        (a.mean_q, b.mean_q),
+        (a.entropy, b.entropy),
+        (a.critic_grad_norm, b.critic_grad_norm),
+        (a.policy_grad_norm, b.policy_grad_norm),
+    ];
+    pairs.iter().all(|(x, y)| close(*x, *y, 1e-4))
+}
+
+#[test]
+fn fused_update_matches_candle_update() -> TestResult {
+    let cfg = OacConfig {
+        hidden_sizes: [64, 48],
+        ..OacConfig::oac_reference()
+    };
+    let mut reference = Learner::new(&cfg, CAPTURE_DIMS, &Device::Cpu)?;
+    let mut fused = FusedLearner::from_learner(&reference)?;
+    assert_eq!(fused.to_bytes()?, reference.to_bytes()?);
+    let batch = random_batch(CAPTURE_DIMS, 48, 3)?;
+    for step in 0..5 {
+        let want = reference.update(&batch)?;
+        let got = fused.update(&batch)?;
+        assert!(metrics_close(&want, &got), "step {step}:\n{want:?}\n{got:?}");
+    }
+    let want = weights::collect(reference.varmap(), &learner_tensor_names())?;
+    let got = fused.tensors()?;
+    for ((name, a), (other, b)) in want.iter().zip(&got) {
+        assert_eq!(name, other);
+        let diff = (a - b)?.abs()?.max_all()?.to_scalar::<f32>()?;
+        assert!(diff < 1e-4, "{name}: max |Δ| {diff}");
+    }
+    Ok(())
+}
+
+#[test]
+fn fused_learner_rejects_bad_batches() -> TestResult {
+    let cfg = OacConfig {
+        hidden_sizes: [16, 16],
+        ..OacConfig::paper()
+    };
+    let mut fused = FusedLearner::new(&cfg, CAPTURE_DIMS)?;
+    let mut batch = random_batch(CAPTURE_DIMS, 4, 1)?;
+    batch.next_obs[7] = f32::INFINITY;
+    assert!(fused.update(&batch).is_err());
+    assert_eq!(fused.updates(), 0);
+    Ok(())
+}

@@ -1,0 +1,180 @@
+//! `capture bench learner` and `capture bench act`: the OAC learner's updates/s (beside the
+//! PyTorch reference when torch is importable) and the actor's exploration actions/s.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+use anyhow::Context;
+use capture_agent::bench::{self, ActBenchConfig, LearnerBenchConfig, LearnerBenchReport};
+use clap::Args;
+use serde::Serialize;
+
+#[derive(Debug, Args)]
+pub struct LearnerArgs {
+    /// Threads for candle (sets RAYON_NUM_THREADS and CANDLE_NUM_THREADS) and for torch.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Timed rounds; the report gives min, median and max.
+    #[arg(long, default_value_t = 5)]
+    pub rounds: usize,
+    /// Updates per round.
+    #[arg(long, default_value_t = 100)]
+    pub updates_per_round: usize,
+    /// Transitions per update.
+    #[arg(long, default_value_t = 256)]
+    pub batch: usize,
+    /// Python interpreter for the PyTorch reference.
+    #[arg(long, default_value = "python3")]
+    pub python: String,
+    /// Skip the PyTorch reference.
+    #[arg(long)]
+    pub no_torch: bool,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ActArgs {
+    /// Threads for candle (sets RAYON_NUM_THREADS and CANDLE_NUM_THREADS).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Timed rounds per batch size.
+    #[arg(long, default_value_t = 5)]
+    pub rounds: usize,
+    /// Calls per round.
+    #[arg(long, default_value_t = 200)]
+    pub calls_per_round: usize,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Candle reads its thread counts once, at first use, from the environment.
+fn set_threads(threads: usize) -> anyhow::Result<()> {
+    anyhow::ensure!(threads > 0, "--threads must be positive");
+    let value = threads.to_string();
+    // SAFETY: called from `main`'s thread before any other thread exists (the tracing
+    // subscriber starts none) and before candle first reads these variables.
+    unsafe {
+        std::env::set_var("RAYON_NUM_THREADS", &value);
+        std::env::set_var("CANDLE_NUM_THREADS", &value);
+    }
+    Ok(())
+}
+
+#[derive(Debug, Serialize)]
+struct LearnerOutput {
+    #[serde(flatten)]
+    candle: LearnerBenchReport,
+    /// PyTorch's median updates/s with the same threads, when torch is importable.
+    torch_updates_per_s: Option<f64>,
+    /// candle ÷ torch.
+    ratio_to_torch: Option<f64>,
+    /// Why there is no torch figure, if there is none.
+    torch_note: Option<String>,
+}
+
+fn torch_updates_per_s(python: &str, threads: usize) -> anyhow::Result<Result<f64, String>> {
+    let probe = Command::new(python)
+        .args(["-c", "import torch"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status();
+    if !matches!(probe, Ok(status) if status.success()) {
+        return Ok(Err(format!("torch is not installed for {python}")));
+    }
+    let mut child = Command::new(python)
+        .args(["-", "--threads", &threads.to_string()])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("starting {python}"))?;
+    child
+        .stdin
+        .take()
+        .context("no stdin for the torch script")?
+        .write_all(bench::TORCH_REFERENCE_SCRIPT.as_bytes())?;
+    let output = child.wait_with_output()?;
+    anyhow::ensure!(output.status.success(), "the torch reference failed: {}", output.status);
+    let line = String::from_utf8(output.stdout)?;
+    let value: serde_json::Value = serde_json::from_str(line.trim())
+        .with_context(|| format!("the torch reference printed {line:?}"))?;
+    let rate = value["median_updates_per_s"]
+        .as_f64()
+        .context("the torch reference gave no median_updates_per_s")?;
+    Ok(Ok(rate))
+}
+
+pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
+    set_threads(args.threads)?;
+    let cfg = LearnerBenchConfig {
+        batch: args.batch,
+        rounds: args.rounds,
+        updates_per_round: args.updates_per_round,
+        ..LearnerBenchConfig::default()
+    };
+    let candle = bench::learner(&cfg)?;
+    let torch = if args.no_torch {
+        Err("skipped (--no-torch)".to_owned())
+    } else {
+        torch_updates_per_s(&args.python, args.threads)?
+    };
+    let output = LearnerOutput {
+        ratio_to_torch: torch.as_ref().ok().map(|t| candle.updates_per_s / t),
+        torch_updates_per_s: torch.as_ref().ok().copied(),
+        torch_note: torch.err(),
+        candle,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&output)?);
+        return Ok(());
+    }
+    let c = &output.candle;
+    println!(
+        "OAC learner updates/s: batch {}, obs {}, act {}, hidden {}x2, {} thread(s), {} rounds x {} updates",
+        c.batch, c.obs_dim, c.act_dim, c.hidden, c.threads, c.rounds, c.updates_per_round
+    );
+    println!("{:<8} {:>10} {:>10} {:>10}", "impl", "min", "median", "max");
+    println!(
+        "{:<8} {:>10.1} {:>10.1} {:>10.1}",
+        "candle", c.min_updates_per_s, c.updates_per_s, c.max_updates_per_s
+    );
+    match (output.torch_updates_per_s, output.ratio_to_torch) {
+        (Some(torch), Some(ratio)) => {
+            println!("{:<8} {:>10} {:>10.1} {:>10}", "torch", "", torch, "");
+            println!("candle / torch = {ratio:.2}");
+        }
+        _ => println!(
+            "torch: {}",
+            output.torch_note.as_deref().unwrap_or("no figure")
+        ),
+    }
+    Ok(())
+}
+
+pub fn act(args: ActArgs) -> anyhow::Result<()> {
+    set_threads(args.threads)?;
+    let cfg = ActBenchConfig {
+        rounds: args.rounds,
+        calls_per_round: args.calls_per_round,
+        ..ActBenchConfig::default()
+    };
+    let report = bench::act(&cfg)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+        return Ok(());
+    }
+    println!(
+        "OAC exploration actions/s (policy + both critics + ∇Q_UB), {} thread(s), {} rounds x {} calls",
+        report.threads, report.rounds, args.calls_per_round
+    );
+    println!("{:>6} {:>12} {:>12} {:>12} {:>12}", "batch", "calls/s", "min act/s", "act/s", "max act/s");
+    for row in &report.rows {
+        println!(
+            "{:>6} {:>12.0} {:>12.0} {:>12.0} {:>12.0}",
+            row.batch, row.calls_per_s, row.min_actions_per_s, row.actions_per_s, row.max_actions_per_s
+        );
+    }
+    Ok(())
+}
