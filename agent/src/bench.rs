@@ -15,16 +15,39 @@ use crate::batch::Batch;
 use crate::config::{CAPTURE_DIMS, Dims, OacConfig};
 use crate::device::default_device;
 use crate::error::{AgentError, Result};
+use crate::fused::FusedLearner;
 use crate::learner::Learner;
 use crate::noise::{standard_normal, uniform_actions};
 
 /// Hidden width used by the benchmarks (both layers).
 pub const BENCH_HIDDEN: usize = 256;
 
+/// Which learner [`learner`] times.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LearnerImplementation {
+    /// [`crate::FusedLearner`]: hand-written CPU update over flat buffers.
+    Fused,
+    /// [`Learner`]: straightforward candle with autograd and `candle_nn::AdamW`.
+    CandleAutograd,
+}
+
+impl LearnerImplementation {
+    /// The name used in reports and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            LearnerImplementation::Fused => "fused",
+            LearnerImplementation::CandleAutograd => "candle-autograd",
+        }
+    }
+}
+
 /// Parameters of [`learner`].
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LearnerBenchConfig {
+    /// The learner to time.
+    pub implementation: LearnerImplementation,
     /// Transitions per update (the torch reference uses 256).
     pub batch: usize,
     /// Untimed updates first.
@@ -40,6 +63,7 @@ pub struct LearnerBenchConfig {
 impl Default for LearnerBenchConfig {
     fn default() -> Self {
         Self {
+            implementation: LearnerImplementation::Fused,
             batch: 256,
             warmup_updates: 20,
             updates_per_round: 100,
@@ -52,7 +76,7 @@ impl Default for LearnerBenchConfig {
 /// Result of [`learner`].
 #[derive(Debug, Clone, Serialize)]
 pub struct LearnerBenchReport {
-    /// `"candle"`.
+    /// `"fused"` or `"candle-autograd"`.
     pub implementation: &'static str,
     /// The device, e.g. `"cpu"`.
     pub device: String,
@@ -195,32 +219,45 @@ fn device_name(device: &candle_core::Device) -> String {
     }
 }
 
-/// Times full learner updates on one fixed batch (sampling from replay is not timed).
+/// Times full learner updates on one fixed batch (sampling from replay is not timed). The fused
+/// learner always runs on the CPU; the candle one on [`default_device`].
 pub fn learner(cfg: &LearnerBenchConfig) -> Result<LearnerBenchReport> {
     if cfg.rounds == 0 || cfg.updates_per_round == 0 || cfg.batch == 0 {
         return Err(AgentError::Config(
             "rounds, updates_per_round and batch must be positive".into(),
         ));
     }
-    let device = default_device()?;
     let dims = CAPTURE_DIMS;
-    let mut learner = Learner::new(&bench_config(cfg.seed), dims, &device)?;
-    let batch = random_batch(dims, cfg.batch, cfg.seed.wrapping_add(1))?.to_tensors(dims, &device)?;
-    let mut last = None;
+    let batch = random_batch(dims, cfg.batch, cfg.seed.wrapping_add(1))?;
+    let (device, mut step): (_, Box<dyn FnMut() -> Result<f64>>) = match cfg.implementation {
+        LearnerImplementation::Fused => {
+            let mut fused = FusedLearner::new(&bench_config(cfg.seed), dims)?;
+            let step = move || Ok(fused.update(&batch)?.critic_loss);
+            (candle_core::Device::Cpu, Box::new(step))
+        }
+        LearnerImplementation::CandleAutograd => {
+            let device = default_device()?;
+            let mut learner = Learner::new(&bench_config(cfg.seed), dims, &device)?;
+            let tensors = batch.to_tensors(dims, &device)?;
+            let step = move || Ok(learner.update_tensors(&tensors)?.critic_loss);
+            (device, Box::new(step))
+        }
+    };
+    let mut last = f64::NAN;
     for _ in 0..cfg.warmup_updates {
-        last = Some(learner.update_tensors(&batch)?);
+        last = step()?;
     }
     let mut rates = Vec::with_capacity(cfg.rounds);
     for _ in 0..cfg.rounds {
         let start = Instant::now();
         for _ in 0..cfg.updates_per_round {
-            last = Some(learner.update_tensors(&batch)?);
+            last = step()?;
         }
         rates.push(cfg.updates_per_round as f64 / start.elapsed().as_secs_f64());
     }
     let (median, min, max) = summary(rates.clone());
     Ok(LearnerBenchReport {
-        implementation: "candle",
+        implementation: cfg.implementation.name(),
         device: device_name(&device),
         threads: candle_core::utils::get_num_threads(),
         batch: cfg.batch,
@@ -233,7 +270,7 @@ pub fn learner(cfg: &LearnerBenchConfig) -> Result<LearnerBenchReport> {
         min_updates_per_s: min,
         max_updates_per_s: max,
         round_updates_per_s: rates,
-        last_critic_loss: last.map(|m| m.critic_loss).unwrap_or(f64::NAN),
+        last_critic_loss: last,
     })
 }
 
