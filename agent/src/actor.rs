@@ -91,7 +91,7 @@ impl Actor {
         if obs.is_empty() {
             return Err(AgentError::Empty("observations"));
         }
-        if obs.len() % obs_dim != 0 {
+        if !obs.len().is_multiple_of(obs_dim) {
             return Err(AgentError::Shape {
                 column: "obs",
                 expected: obs.len().div_ceil(obs_dim) * obs_dim,
@@ -99,7 +99,11 @@ impl Actor {
             });
         }
         check_finite("obs", obs)?;
-        Ok(Tensor::from_slice(obs, (obs.len() / obs_dim, obs_dim), &self.device)?)
+        Ok(Tensor::from_slice(
+            obs,
+            (obs.len() / obs_dim, obs_dim),
+            &self.device,
+        )?)
     }
 
     /// Optimistic exploration actions a = tanh(μ_E + σ_T ε) for B observations (B × obs_dim
@@ -127,7 +131,11 @@ impl Actor {
     /// Deterministic evaluation actions tanh(μ_T) (B × obs_dim in, B × act_dim out).
     pub fn deterministic(&self, obs: &[f32]) -> Result<Vec<f32>> {
         let obs = self.observations(obs)?;
-        Ok(self.policy.deterministic(&obs)?.flatten_all()?.to_vec1::<f32>()?)
+        Ok(self
+            .policy
+            .deterministic(&obs)?
+            .flatten_all()?
+            .to_vec1::<f32>()?)
     }
 
     /// Uniform random actions in [−1, 1) for `rows` environments (warm-up).

@@ -33,12 +33,33 @@ pub enum LearnerImplementation {
 }
 
 impl LearnerImplementation {
+    /// Both implementations.
+    pub const ALL: [LearnerImplementation; 2] = [
+        LearnerImplementation::Fused,
+        LearnerImplementation::CandleAutograd,
+    ];
+
     /// The name used in reports and on the command line.
     pub fn name(self) -> &'static str {
         match self {
             LearnerImplementation::Fused => "fused",
             LearnerImplementation::CandleAutograd => "candle-autograd",
         }
+    }
+}
+
+impl std::str::FromStr for LearnerImplementation {
+    type Err = AgentError;
+
+    fn from_str(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|implementation| implementation.name() == name)
+            .ok_or_else(|| {
+                AgentError::Config(format!(
+                    "unknown learner implementation {name:?} (expected \"fused\" or \"candle-autograd\")"
+                ))
+            })
     }
 }
 

@@ -163,7 +163,10 @@ impl OacConfig {
     pub fn validate(&self) -> Result<()> {
         let fail = |message: String| Err(AgentError::Config(message));
         if self.hidden_sizes.contains(&0) {
-            return fail(format!("hidden_sizes {:?} must be positive", self.hidden_sizes));
+            return fail(format!(
+                "hidden_sizes {:?} must be positive",
+                self.hidden_sizes
+            ));
         }
         for (name, lr) in [
             ("policy_lr", self.policy_lr),
@@ -187,7 +190,10 @@ impl OacConfig {
             ));
         }
         if !(self.initial_alpha.is_finite() && self.initial_alpha > 0.0) {
-            return fail(format!("initial_alpha = {} must be positive", self.initial_alpha));
+            return fail(format!(
+                "initial_alpha = {} must be positive",
+                self.initial_alpha
+            ));
         }
         if !(self.beta_ub.is_finite() && self.beta_ub >= 0.0) {
             return fail(format!("beta_ub = {} must be ≥ 0", self.beta_ub));

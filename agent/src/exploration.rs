@@ -4,14 +4,14 @@
 //! At state s with the policy's pre-tanh Gaussian N(μ_T, Σ_T), Σ_T = diag(σ_T²):
 //! μ_Q = (Q1 + Q2)/2 and σ_Q = |Q1 − Q2|/2 at a = tanh(μ_T); Q_UB = μ_Q + β_UB σ_Q;
 //! g = ∇_{μ_T} Q_UB (through tanh); μ_E = μ_T + √(2δ) Σ_T g / √(gᵀ Σ_T g); Σ_E = Σ_T.
-//! The shift solves max E[Q_UB] (linearised) s.t. KL(N(μ_E, Σ_T) ‖ N(μ_T, Σ_T)) ≤ δ, with
+//! The shift solves max E_{a ~ N(μ, Σ)} Q_UB(s, a) (linearised) s.t. KL(N(μ_E, Σ_T) ‖ N(μ_T, Σ_T)) ≤ δ, with
 //! equality.
 
 use candle_core::{Tensor, Var};
 
 use crate::critic::Critic;
-use crate::policy::Policy;
 use crate::error::Result;
+use crate::policy::Policy;
 
 /// Below this ‖g‖_Σ = √(gᵀ Σ_T g) the shift is zero (μ_E = μ_T) instead of 0/0. The OAC
 /// reference adds `10e-6` to the denominator; here the threshold replaces that, so that above it
@@ -77,7 +77,9 @@ pub fn shifted_mean(mean: &Tensor, std: &Tensor, grad: &Tensor, delta: f64) -> R
 /// output `[B, 1]`.
 pub fn kl_same_covariance(mean_a: &Tensor, mean_b: &Tensor, std: &Tensor) -> Result<Tensor> {
     let diff = (mean_a - mean_b)?;
-    Ok((diff.sqr()? / std.sqr()?)?.sum_keepdim(1)?.affine(0.5, 0.0)?)
+    Ok((diff.sqr()? / std.sqr()?)?
+        .sum_keepdim(1)?
+        .affine(0.5, 0.0)?)
 }
 
 /// One exploration action per row: a = tanh(μ_E + σ_T ε), with `obs [B, obs_dim]` and

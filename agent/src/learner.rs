@@ -70,7 +70,9 @@ impl Learner {
     pub fn new(cfg: &OacConfig, dims: Dims, device: &Device) -> Result<Self> {
         cfg.validate()?;
         if dims.obs_dim == 0 || dims.act_dim == 0 {
-            return Err(AgentError::Config(format!("dims {dims:?} must be positive")));
+            return Err(AgentError::Config(format!(
+                "dims {dims:?} must be positive"
+            )));
         }
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
@@ -100,8 +102,7 @@ impl Learner {
         let policy_vars = weights::vars(&varmap, &names(&[POLICY]))?;
         let critic_vars = weights::vars(&varmap, &names(&[Q1, Q2]))?;
         let target_vars = weights::vars(&varmap, &names(&[Q1_TARGET, Q2_TARGET]))?;
-        let target_pairs: Vec<(Var, Var)> =
-            critic_vars.iter().cloned().zip(target_vars).collect();
+        let target_pairs: Vec<(Var, Var)> = critic_vars.iter().cloned().zip(target_vars).collect();
         for (online, target) in &target_pairs {
             target.set(online.as_tensor())?;
         }
@@ -173,13 +174,20 @@ impl Learner {
 
     /// α = exp(log α).
     pub fn alpha(&self) -> Result<f64> {
-        let log_alpha = self.log_alpha.as_tensor().to_dtype(DType::F64)?.to_vec1::<f64>()?;
+        let log_alpha = self
+            .log_alpha
+            .as_tensor()
+            .to_dtype(DType::F64)?
+            .to_vec1::<f64>()?;
         Ok(log_alpha.first().copied().unwrap_or(0.0).exp())
     }
 
     /// The actor blob: policy, q1, q2 (18 tensors) as one safetensors buffer.
     pub fn actor_bytes(&self) -> Result<Vec<u8>> {
-        weights::to_safetensors(&weights::collect(&self.varmap, &weights::actor_tensor_names())?)
+        weights::to_safetensors(&weights::collect(
+            &self.varmap,
+            &weights::actor_tensor_names(),
+        )?)
     }
 
     /// The learner blob: all five networks and log α (31 tensors) as one safetensors buffer.
@@ -214,6 +222,12 @@ impl Learner {
 
     /// An [`Actor`] holding a copy of the current policy and critics, with its own noise seed.
     pub fn actor(&self, seed: u64) -> Result<Actor> {
-        Actor::from_bytes(self.actor_bytes()?, &self.cfg, self.dims, &self.device, seed)
+        Actor::from_bytes(
+            self.actor_bytes()?,
+            &self.cfg,
+            self.dims,
+            &self.device,
+            seed,
+        )
     }
 }

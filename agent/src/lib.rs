@@ -8,10 +8,12 @@
 //! - [`mlp`], [`policy`], [`critic`]: the networks; parameter names are in [`weights`].
 //! - [`losses`]: critic target, the three losses, Polyak, gradient norms — pure functions.
 //! - [`learner`] and [`update`]: [`Learner`] state and [`Learner::update`] → [`UpdateMetrics`].
+//! - [`fused`]: [`FusedLearner`], the same update hand-written over flat CPU buffers (about 2×
+//!   faster than [`Learner`] on the CPU; see `agent/PERF.md`), tested against [`Learner`].
 //! - [`exploration`]: Q_UB, its gradient and the KL-bounded mean shift μ_E.
 //! - [`actor`]: [`Actor`], what an environment worker holds (policy + both critics).
 //! - [`weights`]: names, seeded init, safetensors blobs (actor and learner).
-//! - [`noise`], [`device`], [`error`]; [`bench`]: learner and actor throughput.
+//! - [`noise`], [`device`], [`error`]; [`bench`](mod@bench): learner and actor throughput.
 //!
 //! Shapes: B rows (transitions or observations), `obs_dim`, `act_dim` (|A|); actions are in
 //! (−1, 1) after tanh. All parameters are f32.

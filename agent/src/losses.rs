@@ -55,7 +55,11 @@ pub fn grad_norm(grads: &candle_core::backprop::GradStore, vars: &[Var]) -> Resu
     let mut total = 0.0f64;
     for var in vars {
         if let Some(grad) = grads.get(var.as_tensor()) {
-            total += grad.sqr()?.sum_all()?.to_dtype(candle_core::DType::F64)?.to_scalar::<f64>()?;
+            total += grad
+                .sqr()?
+                .sum_all()?
+                .to_dtype(candle_core::DType::F64)?
+                .to_scalar::<f64>()?;
         }
     }
     Ok(total.sqrt())

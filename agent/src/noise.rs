@@ -15,11 +15,15 @@ pub fn standard_normal(
     cols: usize,
     device: &Device,
 ) -> Result<Tensor> {
-    let values: Vec<f32> = (0..rows * cols).map(|_| rng.sample(StandardNormal)).collect();
+    let values: Vec<f32> = (0..rows * cols)
+        .map(|_| rng.sample(StandardNormal))
+        .collect();
     Ok(Tensor::from_vec(values, (rows, cols), device)?)
 }
 
 /// Uniform actions in [−1, 1): `rows × cols` values, row-major (the warm-up policy).
 pub fn uniform_actions(rng: &mut ChaCha8Rng, rows: usize, cols: usize) -> Vec<f32> {
-    (0..rows * cols).map(|_| rng.random_range(-1.0..1.0)).collect()
+    (0..rows * cols)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect()
 }

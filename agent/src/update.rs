@@ -68,7 +68,11 @@ impl Learner {
         let next_q_lb = self
             .q1_target
             .forward_frozen(&batch.next_obs, &next.action)?
-            .minimum(&self.q2_target.forward_frozen(&batch.next_obs, &next.action)?)?;
+            .minimum(
+                &self
+                    .q2_target
+                    .forward_frozen(&batch.next_obs, &next.action)?,
+            )?;
         let target = losses::critic_target(
             &batch.reward,
             &batch.terminated,

@@ -86,7 +86,9 @@ pub fn init_linear_uniform(varmap: &VarMap, rng: &mut ChaCha8Rng) -> Result<()> 
         let bound = 1.0 / (input as f64).sqrt();
         let device = weight.as_tensor().device().clone();
         let draw = |rng: &mut ChaCha8Rng, n: usize| -> Vec<f32> {
-            (0..n).map(|_| rng.random_range(-bound..bound) as f32).collect()
+            (0..n)
+                .map(|_| rng.random_range(-bound..bound) as f32)
+                .collect()
         };
         let dtype = weight.as_tensor().dtype();
         let values = Tensor::from_vec(draw(rng, out * input), (out, input), &device)?;
@@ -108,7 +110,10 @@ struct F32View {
 
 impl F32View {
     fn new(tensor: &Tensor) -> Result<Self> {
-        let values = tensor.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
+        let values = tensor
+            .to_dtype(DType::F32)?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
         Ok(Self {
             shape: tensor.dims().to_vec(),
             bytes: values.iter().flat_map(|v| v.to_le_bytes()).collect(),

@@ -32,7 +32,10 @@ fn oac_reference_preset() {
 fn presets_parse_by_name() -> TestResult {
     assert_eq!("paper".parse::<Preset>()?, Preset::Paper);
     assert_eq!("oac-reference".parse::<Preset>()?, Preset::OacReference);
-    assert!(matches!("sac".parse::<Preset>(), Err(AgentError::UnknownPreset(_))));
+    assert!(matches!(
+        "sac".parse::<Preset>(),
+        Err(AgentError::UnknownPreset(_))
+    ));
     Ok(())
 }
 
@@ -53,21 +56,45 @@ fn config_round_trips_and_rejects_unknown_fields() -> TestResult {
     assert!(serde_json::from_value::<OacConfig>(value).is_err());
 
     let mut value: serde_json::Value = serde_json::from_str(&json)?;
-    value.as_object_mut().ok_or("object")?.remove("target_entropy");
-    assert_eq!(serde_json::from_value::<OacConfig>(value)?.target_entropy, None);
+    value
+        .as_object_mut()
+        .ok_or("object")?
+        .remove("target_entropy");
+    assert_eq!(
+        serde_json::from_value::<OacConfig>(value)?.target_entropy,
+        None
+    );
     Ok(())
 }
 
 #[test]
 fn out_of_range_values_are_rejected() {
     let bad = [
-        OacConfig { gamma: 1.5, ..OacConfig::paper() },
-        OacConfig { tau: 0.0, ..OacConfig::paper() },
-        OacConfig { delta: -1.0, ..OacConfig::paper() },
-        OacConfig { log_std_min: 3.0, ..OacConfig::paper() },
-        OacConfig { hidden_sizes: [0, 256], ..OacConfig::paper() },
+        OacConfig {
+            gamma: 1.5,
+            ..OacConfig::paper()
+        },
+        OacConfig {
+            tau: 0.0,
+            ..OacConfig::paper()
+        },
+        OacConfig {
+            delta: -1.0,
+            ..OacConfig::paper()
+        },
+        OacConfig {
+            log_std_min: 3.0,
+            ..OacConfig::paper()
+        },
+        OacConfig {
+            hidden_sizes: [0, 256],
+            ..OacConfig::paper()
+        },
     ];
     for cfg in bad {
-        assert!(matches!(cfg.validate(), Err(AgentError::Config(_))), "{cfg:?}");
+        assert!(
+            matches!(cfg.validate(), Err(AgentError::Config(_))),
+            "{cfg:?}"
+        );
     }
 }

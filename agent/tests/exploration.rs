@@ -20,7 +20,12 @@ const ROWS: usize = 16;
 const OBS: usize = 60;
 const ACT: usize = 14;
 
-fn random_f64(rows: usize, cols: usize, seed: u64, scale: f64) -> Result<Tensor, Box<dyn std::error::Error>> {
+fn random_f64(
+    rows: usize,
+    cols: usize,
+    seed: u64,
+    scale: f64,
+) -> Result<Tensor, Box<dyn std::error::Error>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     Ok((standard_normal(&mut rng, rows, cols, &Device::Cpu)?.to_dtype(DType::F64)? * scale)?)
 }
@@ -147,11 +152,20 @@ fn actor_config(beta_ub: f64, delta: f64) -> OacConfig {
     }
 }
 
-fn sac_actions(actor: &Actor, obs: &[f32], seed: u64) -> Result<Vec<f32>, Box<dyn std::error::Error>> {
+fn sac_actions(
+    actor: &Actor,
+    obs: &[f32],
+    seed: u64,
+) -> Result<Vec<f32>, Box<dyn std::error::Error>> {
     let rows = obs.len() / OBS;
     let obs = Tensor::from_slice(obs, (rows, OBS), &Device::Cpu)?;
     let out = actor.policy().forward(&obs)?;
-    let eps = standard_normal(&mut ChaCha8Rng::seed_from_u64(seed), rows, ACT, &Device::Cpu)?;
+    let eps = standard_normal(
+        &mut ChaCha8Rng::seed_from_u64(seed),
+        rows,
+        ACT,
+        &Device::Cpu,
+    )?;
     let action = (&out.mean + (out.log_std.exp()? * eps)?)?.tanh()?;
     Ok(action.flatten_all()?.to_vec1::<f32>()?)
 }
@@ -170,7 +184,10 @@ fn zero_beta_and_delta_reproduce_sac_exactly() -> TestResult {
 
     let optimistic_learner = Learner::new(&actor_config(4.66, 23.53), CAPTURE_DIMS, &Device::Cpu)?;
     let mut optimistic = optimistic_learner.actor(seed)?;
-    assert_ne!(optimistic.explore(&obs)?, sac_actions(&optimistic, &obs, seed)?);
+    assert_ne!(
+        optimistic.explore(&obs)?,
+        sac_actions(&optimistic, &obs, seed)?
+    );
     Ok(())
 }
 
@@ -182,7 +199,11 @@ fn zero_critics_give_finite_sac_actions() -> TestResult {
     let zeroed: Vec<(String, Tensor)> = tensors
         .into_iter()
         .map(|(name, t)| {
-            let t = if name.starts_with("q") { t.zeros_like() } else { Ok(t) };
+            let t = if name.starts_with("q") {
+                t.zeros_like()
+            } else {
+                Ok(t)
+            };
             t.map(|t| (name, t))
         })
         .collect::<Result<_, _>>()?;
@@ -216,7 +237,9 @@ fn optimistic_action_is_finite_for_a_batch_of_32() -> TestResult {
     let (policy, q1, q2) = f64_networks(17)?;
     let obs = random_f64(32, OBS, 12, 1.0)?;
     let eps = random_f64(32, ACT, 13, 1.0)?;
-    let action = rows_f64(&optimistic_action(&policy, &q1, &q2, &obs, &eps, 4.66, 23.53)?)?;
+    let action = rows_f64(&optimistic_action(
+        &policy, &q1, &q2, &obs, &eps, 4.66, 23.53,
+    )?)?;
     assert_eq!(action.len(), 32 * ACT);
     assert!(action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
     Ok(())
@@ -232,7 +255,11 @@ fn bad_observations_are_errors() -> TestResult {
     nan[3] = f32::NAN;
     assert!(matches!(
         actor.explore(&nan),
-        Err(capture_agent::AgentError::NonFinite { column: "obs", index: 3, .. })
+        Err(capture_agent::AgentError::NonFinite {
+            column: "obs",
+            index: 3,
+            ..
+        })
     ));
     Ok(())
 }

@@ -38,7 +38,10 @@ fn fused_update_matches_candle_update() -> TestResult {
     for step in 0..5 {
         let want = reference.update(&batch)?;
         let got = fused.update(&batch)?;
-        assert!(metrics_close(&want, &got), "step {step}:\n{want:?}\n{got:?}");
+        assert!(
+            metrics_close(&want, &got),
+            "step {step}:\n{want:?}\n{got:?}"
+        );
     }
     let want = weights::collect(reference.varmap(), &learner_tensor_names())?;
     let got = fused.tensors()?;
@@ -47,6 +50,35 @@ fn fused_update_matches_candle_update() -> TestResult {
         let diff = (a - b)?.abs()?.max_all()?.to_scalar::<f32>()?;
         assert!(diff < 1e-4, "{name}: max |Δ| {diff}");
     }
+    Ok(())
+}
+
+#[test]
+fn fused_blob_round_trips_through_the_candle_learner() -> TestResult {
+    let cfg = OacConfig {
+        hidden_sizes: [16, 24],
+        ..OacConfig::paper()
+    };
+    let mut fused = FusedLearner::new(&cfg, CAPTURE_DIMS)?;
+    fused.update(&random_batch(CAPTURE_DIMS, 8, 2)?)?;
+    let dir = tempfile::tempdir()?;
+    let path = dir.path().join("fused.safetensors");
+    fused.save(&path)?;
+    let mut learner = Learner::new(
+        &OacConfig {
+            seed: 9,
+            ..cfg.clone()
+        },
+        CAPTURE_DIMS,
+        &Device::Cpu,
+    )?;
+    learner.load(&path)?;
+    assert_eq!(learner.to_bytes()?, fused.to_bytes()?);
+    assert_eq!(learner.actor_bytes()?, fused.actor_bytes()?);
+    let mut other = FusedLearner::new(&OacConfig { seed: 10, ..cfg }, CAPTURE_DIMS)?;
+    other.load_bytes(&learner.to_bytes()?)?;
+    assert_eq!(other.to_bytes()?, fused.to_bytes()?);
+    assert!(other.load_bytes(&learner.actor_bytes()?).is_err());
     Ok(())
 }
 

@@ -24,7 +24,14 @@ fn terminated_masks_bootstrap_and_truncated_bootstraps() -> TestResult {
     let terminated = column(&[0.0, 1.0, 0.0])?;
     let next_q_lb = column(&[10.0, 10.0, 4.0])?;
     let next_log_prob = column(&[-1.0, -1.0, 2.0])?;
-    let y = values(&critic_target(&reward, &terminated, &next_q_lb, &next_log_prob, 0.5, 0.9)?)?;
+    let y = values(&critic_target(
+        &reward,
+        &terminated,
+        &next_q_lb,
+        &next_log_prob,
+        0.5,
+        0.9,
+    )?)?;
     // y0 = 1 + 0.9 (10 − 0.5·(−1)) = 10.45; y1 = 2; y2 = −0.5 + 0.9 (4 − 0.5·2) = 2.2
     let expected = [10.45f32, 2.0, 2.2];
     for (got, want) in y.iter().zip(expected) {
@@ -117,19 +124,39 @@ fn bad_batches_are_errors_not_panics() -> TestResult {
     short.obs.pop();
     let err = learner.update(&short).err().ok_or("must fail")?;
     assert!(
-        matches!(err, AgentError::Shape { column: "obs", expected: 480, got: 479 }),
+        matches!(
+            err,
+            AgentError::Shape {
+                column: "obs",
+                expected: 480,
+                got: 479
+            }
+        ),
         "{err}"
     );
 
     let mut nan = good.clone();
     nan.reward[2] = f32::NAN;
     let err = learner.update(&nan).err().ok_or("must fail")?;
-    assert!(matches!(err, AgentError::NonFinite { column: "reward", index: 2, .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            AgentError::NonFinite {
+                column: "reward",
+                index: 2,
+                ..
+            }
+        ),
+        "{err}"
+    );
 
     let mut flag = good.clone();
     flag.terminated[1] = 0.5;
     let err = learner.update(&flag).err().ok_or("must fail")?;
-    assert!(matches!(err, AgentError::NotAFlag { index: 1, .. }), "{err}");
+    assert!(
+        matches!(err, AgentError::NotAFlag { index: 1, .. }),
+        "{err}"
+    );
 
     let err = learner.update(&Batch::default()).err().ok_or("must fail")?;
     assert!(matches!(err, AgentError::Empty(_)), "{err}");

@@ -15,7 +15,9 @@ fn t(values: &[f64]) -> Result<Tensor, candle_core::Error> {
 
 /// log π(tanh(μ + σε)) as a plain f64 function of (μ, log σ) for fixed ε.
 fn log_prob(mean: &[f64], log_std: &[f64]) -> Result<f64, Box<dyn std::error::Error>> {
-    let pre_tanh: Vec<f64> = (0..4).map(|j| mean[j] + log_std[j].exp() * EPS[j]).collect();
+    let pre_tanh: Vec<f64> = (0..4)
+        .map(|j| mean[j] + log_std[j].exp() * EPS[j])
+        .collect();
     let value = tanh_gaussian_log_prob(&t(&EPS)?, &t(&pre_tanh)?, &t(log_std)?)?;
     Ok(value.flatten_all()?.to_vec1::<f64>()?[0])
 }
@@ -68,7 +70,11 @@ fn log_prob_gradient_matches_finite_differences() -> TestResult {
         up[j] += h;
         down[j] -= h;
         let numeric = (log_prob(&up, &LOG_STD)? - log_prob(&down, &LOG_STD)?) / (2.0 * h);
-        assert!((numeric - grad_mean[j]).abs() < 1e-6, "∂/∂μ[{j}]: {} vs {numeric}", grad_mean[j]);
+        assert!(
+            (numeric - grad_mean[j]).abs() < 1e-6,
+            "∂/∂μ[{j}]: {} vs {numeric}",
+            grad_mean[j]
+        );
         let (mut up, mut down) = (LOG_STD, LOG_STD);
         up[j] += h;
         down[j] -= h;
@@ -85,7 +91,9 @@ fn log_prob_gradient_matches_finite_differences() -> TestResult {
 #[test]
 fn stable_correction_matches_naive_form_and_stays_finite() -> TestResult {
     let u = [-3.0, -0.5, 0.0, 0.7, 2.0];
-    let stable = log_one_minus_tanh_sq(&t(&u)?)?.flatten_all()?.to_vec1::<f64>()?;
+    let stable = log_one_minus_tanh_sq(&t(&u)?)?
+        .flatten_all()?
+        .to_vec1::<f64>()?;
     for (value, u) in stable.iter().zip(u) {
         let naive = (1.0 - u.tanh().powi(2)).ln();
         assert!((value - naive).abs() < 1e-12, "u {u}: {value} vs {naive}");

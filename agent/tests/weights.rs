@@ -51,13 +51,20 @@ fn learner_file_holds_exactly_the_documented_tensors_and_round_trips() -> TestRe
     assert_eq!(file.tensor("q1.fc1.weight")?.shape(), &[32, 74]);
     assert_eq!(file.tensor("q2.fc3.bias")?.shape(), &[1]);
     assert_eq!(file.tensor("log_alpha")?.shape(), &[1]);
-    assert_eq!(file.tensor("q1.fc1.weight")?.dtype(), safetensors::Dtype::F32);
+    assert_eq!(
+        file.tensor("q1.fc1.weight")?.dtype(),
+        safetensors::Dtype::F32
+    );
 
     let mut copy = Learner::new(&config(2), CAPTURE_DIMS, &Device::Cpu)?;
     let names = learner_tensor_names();
     let before = weights::collect(copy.varmap(), &names)?;
     let original = weights::collect(source.varmap(), &names)?;
-    assert_ne!(values(&before[0].1)?, values(&original[0].1)?, "seeds must differ");
+    assert_ne!(
+        values(&before[0].1)?,
+        values(&original[0].1)?,
+        "seeds must differ"
+    );
     copy.load(&path)?;
     let after = weights::collect(copy.varmap(), &names)?;
     for ((name, a), (_, b)) in after.iter().zip(&original) {
@@ -79,9 +86,10 @@ fn actor_blob_holds_policy_and_both_critics() -> TestResult {
     assert_eq!(names_in(&bytes)?, expected);
     let actor = Actor::from_bytes(bytes, &config(3), CAPTURE_DIMS, &Device::Cpu, 0)?;
     let obs = vec![0.3f32; 2 * 60];
-    let in_learner = learner
-        .policy()
-        .deterministic(&Tensor::from_slice(&obs, (2, 60), &Device::Cpu)?)?;
+    let in_learner =
+        learner
+            .policy()
+            .deterministic(&Tensor::from_slice(&obs, (2, 60), &Device::Cpu)?)?;
     assert_eq!(actor.deterministic(&obs)?, values(&in_learner)?);
     Ok(())
 }
@@ -116,9 +124,15 @@ fn wrong_shape_and_garbage_are_clear_errors() -> TestResult {
         .ok_or("shape mismatch must fail")?;
     assert!(matches!(err, AgentError::Weights(_)), "{err}");
     let mut learner = Learner::new(&wide, CAPTURE_DIMS, &Device::Cpu)?;
-    let err = learner.load_bytes(&small.to_bytes()?).err().ok_or("must fail")?;
+    let err = learner
+        .load_bytes(&small.to_bytes()?)
+        .err()
+        .ok_or("must fail")?;
     assert!(err.to_string().contains("shape"), "{err}");
-    let err = learner.load_bytes(b"not safetensors").err().ok_or("must fail")?;
+    let err = learner
+        .load_bytes(b"not safetensors")
+        .err()
+        .ok_or("must fail")?;
     assert!(matches!(err, AgentError::Weights(_)), "{err}");
     let err = learner
         .load(std::path::Path::new("/nonexistent/learner.safetensors"))

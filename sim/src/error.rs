@@ -27,6 +27,12 @@ pub enum SimError {
     /// A vector had the wrong length.
     #[error("{what} has length {got}, expected {expected}")]
     Shape { what: &'static str, got: usize, expected: usize },
+    /// `step` was called on a finished episode, or before the first `reset`.
+    #[error("the episode is over (or never began); call reset first")]
+    EpisodeOver,
+    /// A configuration value cannot work.
+    #[error("invalid config: {0}")]
+    Config(String),
     /// Reading or writing a file failed.
     #[error("{path}: {source}")]
     Io { path: String, source: std::io::Error },

@@ -14,12 +14,14 @@
 //! Nothing here knows about networking; the actors and evaluators drive it.
 
 pub mod bench;
+pub mod ik;
 pub mod error;
 pub mod physics;
 pub mod pose;
 pub mod robot;
 pub mod scene;
 pub mod targets;
+pub mod task;
 mod version;
 
 pub use error::SimError;

@@ -201,6 +201,13 @@ impl Physics {
         self.data.qacc_warmstart_mut().fill(0.0);
     }
 
+    /// Sets simulated time to zero and forgets MuJoCo's warnings of earlier episodes.
+    pub fn reset_time(&mut self) {
+        self.data.set_time(0.0);
+        self.data.xfrc_applied_mut().iter_mut().for_each(|f| *f = [0.0; 6]);
+        self.warnings_seen = self.data.warning().iter().map(|w| w.number).collect();
+    }
+
     /// Places the target (zero velocity).
     pub fn set_target_pose(&mut self, pose: &Pose) {
         let a = self.index.target_qpos;

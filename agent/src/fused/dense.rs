@@ -93,6 +93,7 @@ impl Mat<'_> {
 }
 
 /// dst[m, n] (row-major, stride n) = (accumulate ? dst : 0) + lhs[m, k] · rhs[k, n].
+#[allow(clippy::too_many_arguments)] // a BLAS-shaped call: sizes, operands, mode, threads
 fn matmul(
     dst: &mut [f32],
     m: usize,
@@ -103,7 +104,10 @@ fn matmul(
     accumulate: bool,
     par: Parallelism,
 ) {
-    assert!(dst.len() >= m * n && lhs.fits(m, k) && rhs.fits(k, n), "matmul operand too small");
+    assert!(
+        dst.len() >= m * n && lhs.fits(m, k) && rhs.fits(k, n),
+        "matmul operand too small"
+    );
     // SAFETY: the assertion above keeps every index gemm touches inside the three slices; dst
     // is borrowed mutably, so it aliases neither operand.
     unsafe {
@@ -155,7 +159,16 @@ fn linear_forward(
         rs: layer.in_dim,
         cs: 1,
     };
-    matmul(y, rows, layer.out_dim, layer.in_dim, input, weight, true, par);
+    matmul(
+        y,
+        rows,
+        layer.out_dim,
+        layer.in_dim,
+        input,
+        weight,
+        true,
+        par,
+    );
     if relu {
         for v in &mut y[..rows * layer.out_dim] {
             *v = v.max(0.0);
@@ -193,8 +206,18 @@ fn layer_param_grads(
         rs: layer.out_dim,
         cs: 1,
     };
-    let (dw, db) = grads[layer.w_off..layer.b_off + layer.out_dim].split_at_mut(layer.b_off - layer.w_off);
-    matmul(dw, layer.in_dim, layer.out_dim, rows, x_t, dy_mat, accumulate, par);
+    let (dw, db) =
+        grads[layer.w_off..layer.b_off + layer.out_dim].split_at_mut(layer.b_off - layer.w_off);
+    matmul(
+        dw,
+        layer.in_dim,
+        layer.out_dim,
+        rows,
+        x_t,
+        dy_mat,
+        accumulate,
+        par,
+    );
     if !accumulate {
         db.fill(0.0);
     }
@@ -225,12 +248,20 @@ fn layer_input_grad(
         rs: 1,
         cs: layer.out_dim,
     };
-    matmul(dx, rows, layer.in_dim, layer.out_dim, dy_mat, weight_t, false, par);
+    matmul(
+        dx,
+        rows,
+        layer.in_dim,
+        layer.out_dim,
+        dy_mat,
+        weight_t,
+        false,
+        par,
+    );
     if let Some(h) = relu_of {
+        // Branch-free so that it vectorises (about half the units are inactive).
         for (g, h) in dx[..rows * layer.in_dim].iter_mut().zip(h) {
-            if *h <= 0.0 {
-                *g = 0.0;
-            }
+            *g = if *h > 0.0 { *g } else { 0.0 };
         }
     }
 }
@@ -247,6 +278,7 @@ pub(crate) struct Wants {
 }
 
 /// Backward from `dy` `[rows, out]` through the pass recorded in `cache`.
+#[allow(clippy::too_many_arguments)] // params and grads are separate borrows on purpose
 pub(crate) fn backward(
     layout: &Layout,
     params: &[f32],
@@ -267,11 +299,35 @@ pub(crate) fn backward(
     }
     layer_input_grad(params, l3, dy, &mut scratch.dh2, rows, Some(&cache.h2), par);
     if wants.params {
-        layer_param_grads(grads, l2, &cache.h1, &scratch.dh2, rows, wants.accumulate, par);
+        layer_param_grads(
+            grads,
+            l2,
+            &cache.h1,
+            &scratch.dh2,
+            rows,
+            wants.accumulate,
+            par,
+        );
     }
-    layer_input_grad(params, l2, &scratch.dh2, &mut scratch.dh1, rows, Some(&cache.h1), par);
+    layer_input_grad(
+        params,
+        l2,
+        &scratch.dh2,
+        &mut scratch.dh1,
+        rows,
+        Some(&cache.h1),
+        par,
+    );
     if wants.params {
-        layer_param_grads(grads, l1, &cache.x, &scratch.dh1, rows, wants.accumulate, par);
+        layer_param_grads(
+            grads,
+            l1,
+            &cache.x,
+            &scratch.dh1,
+            rows,
+            wants.accumulate,
+            par,
+        );
     }
     if wants.input {
         layer_input_grad(params, l1, &scratch.dh1, &mut scratch.dx, rows, None, par);
@@ -311,7 +367,12 @@ impl Adam {
         let (b1, b2) = (ADAM_BETA1 as f32, ADAM_BETA2 as f32);
         let (c1, c2) = ((1.0 - ADAM_BETA1) as f32, (1.0 - ADAM_BETA2) as f32);
         let (lr, eps) = (self.lr as f32, ADAM_EPS as f32);
-        for (((p, g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
+        for (((p, g), m), v) in params
+            .iter_mut()
+            .zip(grads)
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+        {
             *m = *m * b1 + *g * c1;
             *v = *v * b2 + (*g * *g) * c2;
             let adjusted = (*m * scale_m) / ((*v * scale_v).sqrt() + eps);

@@ -5,12 +5,17 @@ use std::io::Write;
 use std::process::{Command, Stdio};
 
 use anyhow::Context;
-use capture_agent::bench::{self, ActBenchConfig, LearnerBenchConfig, LearnerBenchReport};
+use capture_agent::bench::{
+    self, ActBenchConfig, LearnerBenchConfig, LearnerBenchReport, LearnerImplementation,
+};
 use clap::Args;
 use serde::Serialize;
 
 #[derive(Debug, Args)]
 pub struct LearnerArgs {
+    /// `fused` (the hand-written CPU update) or `candle-autograd` (straightforward candle).
+    #[arg(long, default_value = "fused")]
+    pub implementation: LearnerImplementation,
     /// Threads for candle (sets RAYON_NUM_THREADS and CANDLE_NUM_THREADS) and for torch.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -96,7 +101,11 @@ fn torch_updates_per_s(python: &str, threads: usize) -> anyhow::Result<Result<f6
         .context("no stdin for the torch script")?
         .write_all(bench::TORCH_REFERENCE_SCRIPT.as_bytes())?;
     let output = child.wait_with_output()?;
-    anyhow::ensure!(output.status.success(), "the torch reference failed: {}", output.status);
+    anyhow::ensure!(
+        output.status.success(),
+        "the torch reference failed: {}",
+        output.status
+    );
     let line = String::from_utf8(output.stdout)?;
     let value: serde_json::Value = serde_json::from_str(line.trim())
         .with_context(|| format!("the torch reference printed {line:?}"))?;
@@ -109,6 +118,7 @@ fn torch_updates_per_s(python: &str, threads: usize) -> anyhow::Result<Result<f6
 pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     set_threads(args.threads)?;
     let cfg = LearnerBenchConfig {
+        implementation: args.implementation,
         batch: args.batch,
         rounds: args.rounds,
         updates_per_round: args.updates_per_round,
@@ -132,18 +142,28 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     }
     let c = &output.candle;
     println!(
-        "OAC learner updates/s: batch {}, obs {}, act {}, hidden {}x2, {} thread(s), {} rounds x {} updates",
-        c.batch, c.obs_dim, c.act_dim, c.hidden, c.threads, c.rounds, c.updates_per_round
+        "OAC learner updates/s ({}): batch {}, obs {}, act {}, hidden {}x2, {} thread(s), {} rounds x {} updates",
+        c.implementation,
+        c.batch,
+        c.obs_dim,
+        c.act_dim,
+        c.hidden,
+        c.threads,
+        c.rounds,
+        c.updates_per_round
     );
-    println!("{:<8} {:>10} {:>10} {:>10}", "impl", "min", "median", "max");
     println!(
-        "{:<8} {:>10.1} {:>10.1} {:>10.1}",
-        "candle", c.min_updates_per_s, c.updates_per_s, c.max_updates_per_s
+        "{:<16} {:>10} {:>10} {:>10}",
+        "impl", "min", "median", "max"
+    );
+    println!(
+        "{:<16} {:>10.1} {:>10.1} {:>10.1}",
+        c.implementation, c.min_updates_per_s, c.updates_per_s, c.max_updates_per_s
     );
     match (output.torch_updates_per_s, output.ratio_to_torch) {
         (Some(torch), Some(ratio)) => {
-            println!("{:<8} {:>10} {:>10.1} {:>10}", "torch", "", torch, "");
-            println!("candle / torch = {ratio:.2}");
+            println!("{:<16} {:>10} {:>10.1} {:>10}", "torch", "", torch, "");
+            println!("{} / torch = {ratio:.2}", c.implementation);
         }
         _ => println!(
             "torch: {}",
@@ -169,11 +189,18 @@ pub fn act(args: ActArgs) -> anyhow::Result<()> {
         "OAC exploration actions/s (policy + both critics + ∇Q_UB), {} thread(s), {} rounds x {} calls",
         report.threads, report.rounds, args.calls_per_round
     );
-    println!("{:>6} {:>12} {:>12} {:>12} {:>12}", "batch", "calls/s", "min act/s", "act/s", "max act/s");
+    println!(
+        "{:>6} {:>12} {:>12} {:>12} {:>12}",
+        "batch", "calls/s", "min act/s", "act/s", "max act/s"
+    );
     for row in &report.rows {
         println!(
             "{:>6} {:>12.0} {:>12.0} {:>12.0} {:>12.0}",
-            row.batch, row.calls_per_s, row.min_actions_per_s, row.actions_per_s, row.max_actions_per_s
+            row.batch,
+            row.calls_per_s,
+            row.min_actions_per_s,
+            row.actions_per_s,
+            row.max_actions_per_s
         );
     }
     Ok(())

@@ -1,0 +1,301 @@
+//! Checkpoint files of the replay buffer.
+//!
+//! Format version 1, every integer and float little-endian:
+//!
+//! | offset | size | field |
+//! |-------:|-----:|-------|
+//! | 0  | 8 | magic `b"CAPRPLY\0"` |
+//! | 8  | 4 | format version (`1`) |
+//! | 12 | 4 | transition spec version |
+//! | 16 | 4 | `obs_dim` |
+//! | 20 | 4 | `act_dim` |
+//! | 24 | 8 | capacity |
+//! | 32 | 8 | size (filled slots `0..size`) |
+//! | 40 | 8 | write cursor (next slot written) |
+//! | 48 | 8 | total inserted |
+//! | 56 | 8 | total sampled |
+//! | 64 | 8 | rate limiter inserted count |
+//! | 72 | 8 | rate limiter sampled count |
+//! | 80 | … | columns, each `size` rows in slot order, f32: `obs` (`obs_dim` per row), `action` (`act_dim`), `reward` (1), `next_obs` (`obs_dim`), `terminated` (1), `truncated` (1) |
+//! | end − 4 | 4 | CRC-32 (IEEE) of every byte before it |
+//!
+//! Writing goes to `replay.ckpt.tmp`, which is fsynced and renamed over
+//! `replay.ckpt`; the directory is fsynced after the rename, so a crash leaves
+//! either the old or the new checkpoint. The writer reads a
+//! [`BufferSnapshot`] and holds no lock (see [`crate::buffer`]).
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use capture_proto::TRANSITION_SPEC_VERSION;
+
+use crate::buffer::{BufferSnapshot, RingBuffer, SEGMENT_ROWS, Segment};
+use crate::error::ReplayError;
+
+/// First bytes of every checkpoint.
+pub const MAGIC: &[u8; 8] = b"CAPRPLY\0";
+/// Version of the layout above.
+pub const FORMAT_VERSION: u32 = 1;
+/// Bytes before the columns.
+pub const HEADER_BYTES: u64 = 80;
+/// File name inside the checkpoint directory.
+pub const FILE_NAME: &str = "replay.ckpt";
+
+/// Everything a checkpoint holds.
+#[derive(Debug, Clone)]
+pub struct CheckpointData {
+    /// The buffer contents.
+    pub buffer: BufferSnapshot,
+    /// Transitions inserted since creation.
+    pub total_inserted: u64,
+    /// Transitions sampled since creation.
+    pub total_sampled: u64,
+    /// Inserted count of the rate limiter.
+    pub limiter_inserted: u64,
+    /// Sampled count of the rate limiter.
+    pub limiter_sampled: u64,
+}
+
+/// Path of the checkpoint in `dir`.
+pub fn path_in(dir: &Path) -> PathBuf {
+    dir.join(FILE_NAME)
+}
+
+/// Expected file length for the given shape.
+pub fn file_bytes(obs_dim: usize, act_dim: usize, size: usize) -> u64 {
+    HEADER_BYTES + (size as u64) * (2 * obs_dim as u64 + act_dim as u64 + 3) * 4 + 4
+}
+
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ReplayError + '_ {
+    move |source| ReplayError::CheckpointIo {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+struct Crc32Writer<W> {
+    inner: W,
+    hasher: crc32fast::Hasher,
+}
+
+impl<W: Write> Write for Crc32Writer<W> {
+    fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+        let written = self.inner.write(bytes)?;
+        self.hasher.update(&bytes[..written]);
+        Ok(written)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// Writes `data` atomically to `dir/replay.ckpt`; returns the file length.
+/// Blocking: call it from a blocking thread.
+pub fn write(dir: &Path, data: &CheckpointData) -> Result<u64, ReplayError> {
+    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    let final_path = path_in(dir);
+    let temp_path = dir.join(format!("{FILE_NAME}.tmp"));
+    let file = File::create(&temp_path).map_err(io_error(&temp_path))?;
+    let mut writer = Crc32Writer {
+        inner: BufWriter::with_capacity(1 << 20, file),
+        hasher: crc32fast::Hasher::new(),
+    };
+    write_body(&mut writer, data).map_err(io_error(&temp_path))?;
+    let checksum = writer.hasher.clone().finalize();
+    let mut buffered = writer.inner;
+    buffered
+        .write_all(&checksum.to_le_bytes())
+        .map_err(io_error(&temp_path))?;
+    let file = buffered
+        .into_inner()
+        .map_err(|error| io_error(&temp_path)(error.into_error()))?;
+    file.sync_all().map_err(io_error(&temp_path))?;
+    drop(file);
+    std::fs::rename(&temp_path, &final_path).map_err(io_error(&final_path))?;
+    File::open(dir)
+        .and_then(|directory| directory.sync_all())
+        .map_err(io_error(dir))?;
+    let snapshot = &data.buffer;
+    Ok(file_bytes(snapshot.obs_dim, snapshot.act_dim, snapshot.size))
+}
+
+fn write_body(writer: &mut impl Write, data: &CheckpointData) -> std::io::Result<()> {
+    let snapshot = &data.buffer;
+    writer.write_all(MAGIC)?;
+    for value in [
+        FORMAT_VERSION,
+        TRANSITION_SPEC_VERSION,
+        snapshot.obs_dim as u32,
+        snapshot.act_dim as u32,
+    ] {
+        writer.write_all(&value.to_le_bytes())?;
+    }
+    for value in [
+        snapshot.capacity as u64,
+        snapshot.size as u64,
+        snapshot.cursor as u64,
+        data.total_inserted,
+        data.total_sampled,
+        data.limiter_inserted,
+        data.limiter_sampled,
+    ] {
+        writer.write_all(&value.to_le_bytes())?;
+    }
+    let mut scratch = Vec::with_capacity(1 << 20);
+    for column in 0..6 {
+        for (index, segment) in snapshot.segments.iter().enumerate() {
+            let first_slot = index * SEGMENT_ROWS;
+            if first_slot >= snapshot.size {
+                break;
+            }
+            let rows = (snapshot.size - first_slot).min(SEGMENT_ROWS);
+            let (values, width) = segment.columns(snapshot.obs_dim, snapshot.act_dim)[column];
+            scratch.clear();
+            capture_proto::columns::pack_f32_into(&values[..rows * width], &mut scratch);
+            writer.write_all(&scratch)?;
+        }
+    }
+    Ok(())
+}
+
+struct Crc32Reader<R> {
+    inner: R,
+    hasher: crc32fast::Hasher,
+}
+
+impl<R: Read> Read for Crc32Reader<R> {
+    fn read(&mut self, bytes: &mut [u8]) -> std::io::Result<usize> {
+        let read = self.inner.read(bytes)?;
+        self.hasher.update(&bytes[..read]);
+        Ok(read)
+    }
+}
+
+/// Shape a checkpoint must have to be restored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExpectedShape {
+    /// Configured `obs_dim`.
+    pub obs_dim: usize,
+    /// Configured `act_dim`.
+    pub act_dim: usize,
+    /// Configured capacity.
+    pub capacity: usize,
+}
+
+/// Reads and verifies `path`. Blocking.
+pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, ReplayError> {
+    let format_error = |reason: String| ReplayError::CheckpointFormat {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let file = File::open(path).map_err(io_error(path))?;
+    let file_len = file.metadata().map_err(io_error(path))?.len();
+    if file_len < HEADER_BYTES + 4 {
+        return Err(format_error(format!("{file_len} bytes is shorter than a header")));
+    }
+    let mut reader = Crc32Reader {
+        inner: BufReader::with_capacity(1 << 20, file),
+        hasher: crc32fast::Hasher::new(),
+    };
+    let mut header = [0u8; HEADER_BYTES as usize];
+    reader.read_exact(&mut header).map_err(io_error(path))?;
+    if &header[0..8] != MAGIC {
+        return Err(format_error("bad magic".into()));
+    }
+    let word = |offset: usize| u32::from_le_bytes([header[offset], header[offset + 1], header[offset + 2], header[offset + 3]]);
+    let long = |offset: usize| {
+        let mut bytes = [0u8; 8];
+        bytes.copy_from_slice(&header[offset..offset + 8]);
+        u64::from_le_bytes(bytes)
+    };
+    let (format_version, spec_version, obs_dim, act_dim) = (word(8), word(12), word(16), word(20));
+    if format_version != FORMAT_VERSION {
+        return Err(format_error(format!("format version {format_version}, expected {FORMAT_VERSION}")));
+    }
+    if spec_version != TRANSITION_SPEC_VERSION {
+        return Err(format_error(format!(
+            "spec version {spec_version}, expected {TRANSITION_SPEC_VERSION}"
+        )));
+    }
+    if obs_dim as usize != expected.obs_dim || act_dim as usize != expected.act_dim {
+        return Err(format_error(format!(
+            "dims obs {obs_dim} act {act_dim}, configured obs {} act {}",
+            expected.obs_dim, expected.act_dim
+        )));
+    }
+    let (capacity, size, cursor) = (long(24), long(32), long(40));
+    if capacity != expected.capacity as u64 {
+        return Err(format_error(format!(
+            "capacity {capacity}, configured {}",
+            expected.capacity
+        )));
+    }
+    let consistent = size <= capacity && cursor < capacity && (size == capacity || cursor == size);
+    if !consistent {
+        return Err(format_error(format!(
+            "size {size} and cursor {cursor} do not fit capacity {capacity}"
+        )));
+    }
+    let (obs_dim, act_dim, size) = (obs_dim as usize, act_dim as usize, size as usize);
+    let expected_len = file_bytes(obs_dim, act_dim, size);
+    if file_len != expected_len {
+        return Err(format_error(format!("{file_len} bytes, expected {expected_len}")));
+    }
+    let segment_count = size.div_ceil(SEGMENT_ROWS);
+    let mut segments: Vec<Segment> = (0..segment_count)
+        .map(|index| {
+            let rows = RingBuffer::segment_rows(expected.capacity, index);
+            Segment {
+                obs: Vec::with_capacity(rows * obs_dim),
+                action: Vec::with_capacity(rows * act_dim),
+                reward: Vec::with_capacity(rows),
+                next_obs: Vec::with_capacity(rows * obs_dim),
+                terminated: Vec::with_capacity(rows),
+                truncated: Vec::with_capacity(rows),
+            }
+        })
+        .collect();
+    let mut scratch = Vec::new();
+    for column in 0..6 {
+        for (index, segment) in segments.iter_mut().enumerate() {
+            let rows = (size - index * SEGMENT_ROWS).min(SEGMENT_ROWS);
+            let rows_here = RingBuffer::segment_rows(expected.capacity, index);
+            let (values, width) = match column {
+                0 => (&mut segment.obs, obs_dim),
+                1 => (&mut segment.action, act_dim),
+                2 => (&mut segment.reward, 1),
+                3 => (&mut segment.next_obs, obs_dim),
+                4 => (&mut segment.terminated, 1),
+                _ => (&mut segment.truncated, 1),
+            };
+            scratch.resize(rows * width * 4, 0);
+            reader.read_exact(&mut scratch).map_err(io_error(path))?;
+            capture_proto::columns::unpack_f32_into(&scratch, values)
+                .map_err(|error| format_error(error.to_string()))?;
+            values.resize(rows_here * width, 0.0);
+        }
+    }
+    let computed = reader.hasher.clone().finalize();
+    let mut stored = [0u8; 4];
+    reader.inner.read_exact(&mut stored).map_err(io_error(path))?;
+    if u32::from_le_bytes(stored) != computed {
+        return Err(format_error("checksum mismatch".into()));
+    }
+    Ok(CheckpointData {
+        buffer: BufferSnapshot {
+            obs_dim,
+            act_dim,
+            capacity: expected.capacity,
+            size,
+            cursor: cursor as usize,
+            segments: segments.into_iter().map(Arc::new).collect(),
+        },
+        total_inserted: long(48),
+        total_sampled: long(56),
+        limiter_inserted: long(64),
+        limiter_sampled: long(72),
+    })
+}

@@ -1,0 +1,353 @@
+//! A reusable in-memory server of `capture.learner.v1.Parameters`: the
+//! learner publishes safetensors blobs, actors get or watch them. Also the
+//! chunking ([`chunks`]) and reassembly ([`ChunkAssembler`]) both sides use.
+
+use std::sync::Arc;
+
+use bytes::Bytes;
+use capture_proto::MAX_WEIGHTS_CHUNK_BYTES;
+use capture_proto::learner::v1::parameters_server::{Parameters, ParametersServer};
+use capture_proto::learner::v1::{
+    GetWeightsRequest, PublishAck, WatchWeightsRequest, WeightsChunk,
+};
+use sha2::{Digest, Sha256};
+use tokio::sync::{mpsc, watch};
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Request, Response, Status, Streaming};
+use tracing::info;
+
+use crate::auth::{Access, require};
+use crate::error::ReplayError;
+
+/// Chunks buffered per outgoing stream.
+const CHUNK_BUFFER: usize = 8;
+
+/// One published version of the weights.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct WeightsVersion {
+    /// Increases with every publish.
+    pub version: u64,
+    /// Learner gradient step of the weights.
+    pub training_step: u64,
+    /// The safetensors blob.
+    pub blob: Bytes,
+    /// SHA-256 of `blob`.
+    pub sha256: [u8; 32],
+}
+
+impl WeightsVersion {
+    /// A version of `blob`, hashing it.
+    pub fn new(version: u64, training_step: u64, blob: Bytes) -> Self {
+        let sha256 = Sha256::digest(&blob).into();
+        Self {
+            version,
+            training_step,
+            blob,
+            sha256,
+        }
+    }
+}
+
+/// Splits a version into chunks of at most [`MAX_WEIGHTS_CHUNK_BYTES`]
+/// (an empty blob is one empty chunk). The data slices share `blob`.
+pub fn chunks(weights: &WeightsVersion) -> Vec<WeightsChunk> {
+    let total_chunks = weights.blob.len().div_ceil(MAX_WEIGHTS_CHUNK_BYTES).max(1);
+    (0..total_chunks)
+        .map(|index| {
+            let start = index * MAX_WEIGHTS_CHUNK_BYTES;
+            let end = (start + MAX_WEIGHTS_CHUNK_BYTES).min(weights.blob.len());
+            WeightsChunk {
+                version: weights.version,
+                training_step: weights.training_step,
+                chunk_index: index as u32,
+                total_chunks: total_chunks as u32,
+                total_bytes: weights.blob.len() as u64,
+                sha256: Bytes::copy_from_slice(&weights.sha256),
+                data: weights.blob.slice(start..end),
+            }
+        })
+        .collect()
+}
+
+/// Reassembles chunks sent in order into a verified [`WeightsVersion`].
+#[derive(Debug, Default)]
+pub struct ChunkAssembler {
+    first: Option<WeightsChunk>,
+    next_index: u32,
+    data: Vec<u8>,
+}
+
+impl ChunkAssembler {
+    /// Adds the next chunk; returns the version once its last chunk arrived
+    /// and the checksum matched.
+    pub fn push(&mut self, chunk: WeightsChunk) -> Result<Option<WeightsVersion>, ReplayError> {
+        let fail = |reason: String| Err(ReplayError::Weights(reason));
+        if chunk.data.len() > MAX_WEIGHTS_CHUNK_BYTES {
+            return fail(format!("chunk of {} bytes exceeds 1 MiB", chunk.data.len()));
+        }
+        if chunk.chunk_index != self.next_index {
+            return fail(format!(
+                "chunk {} arrived, expected chunk {}",
+                chunk.chunk_index, self.next_index
+            ));
+        }
+        match &self.first {
+            None => {
+                if chunk.total_chunks == 0 || chunk.sha256.len() != 32 {
+                    return fail("first chunk needs total_chunks and a 32-byte sha256".into());
+                }
+                let expected_chunks =
+                    (chunk.total_bytes as usize).div_ceil(MAX_WEIGHTS_CHUNK_BYTES).max(1);
+                if expected_chunks != chunk.total_chunks as usize {
+                    return fail(format!(
+                        "{} bytes need {expected_chunks} chunks, total_chunks is {}",
+                        chunk.total_bytes, chunk.total_chunks
+                    ));
+                }
+                self.data = Vec::with_capacity(chunk.total_bytes as usize);
+            }
+            Some(first) => {
+                let same = first.version == chunk.version
+                    && first.total_chunks == chunk.total_chunks
+                    && first.total_bytes == chunk.total_bytes
+                    && first.sha256 == chunk.sha256;
+                if !same {
+                    return fail(format!("chunk {} belongs to another version", chunk.chunk_index));
+                }
+            }
+        }
+        self.data.extend_from_slice(&chunk.data);
+        self.next_index += 1;
+        let last = self.next_index == chunk.total_chunks;
+        let first = self.first.get_or_insert(WeightsChunk {
+            data: Bytes::new(),
+            ..chunk
+        });
+        if self.data.len() as u64 > first.total_bytes {
+            return fail(format!("more than total_bytes {}", first.total_bytes));
+        }
+        if !last {
+            return Ok(None);
+        }
+        if self.data.len() as u64 != first.total_bytes {
+            return fail(format!(
+                "{} bytes arrived, total_bytes is {}",
+                self.data.len(),
+                first.total_bytes
+            ));
+        }
+        let weights = WeightsVersion::new(
+            first.version,
+            first.training_step,
+            Bytes::from(std::mem::take(&mut self.data)),
+        );
+        if weights.sha256[..] != first.sha256[..] {
+            return fail("sha256 does not match the data".into());
+        }
+        self.first = None;
+        self.next_index = 0;
+        Ok(Some(weights))
+    }
+}
+
+/// The latest weights, shared by the service and the learner.
+#[derive(Debug)]
+pub struct ParameterStore {
+    latest: watch::Sender<Option<Arc<WeightsVersion>>>,
+}
+
+impl Default for ParameterStore {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ParameterStore {
+    /// An empty store.
+    pub fn new() -> Self {
+        Self {
+            latest: watch::Sender::new(None),
+        }
+    }
+
+    /// Makes `weights` the latest; its version must exceed the current one.
+    pub fn publish(&self, weights: WeightsVersion) -> Result<Arc<WeightsVersion>, ReplayError> {
+        let weights = Arc::new(weights);
+        let mut refused = None;
+        self.latest.send_if_modified(|latest| {
+            if let Some(current) = latest
+                && current.version >= weights.version
+            {
+                refused = Some(current.version);
+                return false;
+            }
+            *latest = Some(weights.clone());
+            true
+        });
+        if let Some(current) = refused {
+            return Err(ReplayError::Weights(format!(
+                "version {} is not newer than {current}",
+                weights.version
+            )));
+        }
+        info!(
+            version = weights.version,
+            training_step = weights.training_step,
+            bytes = weights.blob.len(),
+            "published weights"
+        );
+        Ok(weights)
+    }
+
+    /// The latest version, if any.
+    pub fn latest(&self) -> Option<Arc<WeightsVersion>> {
+        self.latest.borrow().clone()
+    }
+
+    /// Follows publishes.
+    pub fn subscribe(&self) -> watch::Receiver<Option<Arc<WeightsVersion>>> {
+        self.latest.subscribe()
+    }
+}
+
+/// The gRPC face of a [`ParameterStore`].
+#[derive(Debug, Clone)]
+pub struct ParameterService {
+    store: Arc<ParameterStore>,
+}
+
+impl ParameterService {
+    /// A service over `store`.
+    pub fn new(store: Arc<ParameterStore>) -> Self {
+        Self { store }
+    }
+
+    /// The tonic server; chunks stay under the default 4 MiB limit.
+    pub fn into_server(self) -> ParametersServer<Self> {
+        ParametersServer::new(self)
+    }
+}
+
+async fn send_version(
+    sender: &mpsc::Sender<Result<WeightsChunk, Status>>,
+    weights: &WeightsVersion,
+) -> bool {
+    for chunk in chunks(weights) {
+        if sender.send(Ok(chunk)).await.is_err() {
+            return false;
+        }
+    }
+    true
+}
+
+fn is_newer(weights: &WeightsVersion, than: Option<u64>) -> bool {
+    than.is_none_or(|than| weights.version > than)
+}
+
+#[tonic::async_trait]
+impl Parameters for ParameterService {
+    type GetWeightsStream = ReceiverStream<Result<WeightsChunk, Status>>;
+    type WatchWeightsStream = ReceiverStream<Result<WeightsChunk, Status>>;
+
+    async fn get_weights(
+        &self,
+        request: Request<GetWeightsRequest>,
+    ) -> Result<Response<Self::GetWeightsStream>, Status> {
+        require(&request, Access::Read)?;
+        let newer_than = request.into_inner().newer_than_version;
+        let Some(weights) = self.store.latest() else {
+            return Err(ReplayError::NoWeights.into());
+        };
+        let (sender, receiver) = mpsc::channel(CHUNK_BUFFER);
+        if is_newer(&weights, newer_than) {
+            tokio::spawn(async move {
+                send_version(&sender, &weights).await;
+            });
+        }
+        Ok(Response::new(ReceiverStream::new(receiver)))
+    }
+
+    async fn watch_weights(
+        &self,
+        request: Request<WatchWeightsRequest>,
+    ) -> Result<Response<Self::WatchWeightsStream>, Status> {
+        require(&request, Access::Read)?;
+        let mut newer_than = request.into_inner().newer_than_version;
+        let mut published = self.store.subscribe();
+        let (sender, receiver) = mpsc::channel(CHUNK_BUFFER);
+        tokio::spawn(async move {
+            loop {
+                let current = published.borrow_and_update().clone();
+                if let Some(weights) = current
+                    && is_newer(&weights, newer_than)
+                {
+                    if !send_version(&sender, &weights).await {
+                        return;
+                    }
+                    newer_than = Some(weights.version);
+                }
+                tokio::select! {
+                    changed = published.changed() => if changed.is_err() { return },
+                    _ = sender.closed() => return,
+                }
+            }
+        });
+        Ok(Response::new(ReceiverStream::new(receiver)))
+    }
+
+    async fn publish_weights(
+        &self,
+        request: Request<Streaming<WeightsChunk>>,
+    ) -> Result<Response<PublishAck>, Status> {
+        require(&request, Access::Write)?;
+        let mut inbound = request.into_inner();
+        let mut assembler = ChunkAssembler::default();
+        while let Some(chunk) = inbound.message().await? {
+            if let Some(weights) = assembler.push(chunk)? {
+                let weights = self.store.publish(weights)?;
+                return Ok(Response::new(PublishAck {
+                    version: weights.version,
+                    total_bytes: weights.blob.len() as u64,
+                }));
+            }
+        }
+        Err(ReplayError::Weights("stream ended before the last chunk".into()).into())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunks_reassemble() -> Result<(), ReplayError> {
+        let blob: Vec<u8> = (0..(MAX_WEIGHTS_CHUNK_BYTES * 2 + 17)).map(|i| i as u8).collect();
+        let weights = WeightsVersion::new(3, 100, Bytes::from(blob));
+        let pieces = chunks(&weights);
+        assert_eq!(pieces.len(), 3);
+        assert!(pieces.iter().all(|chunk| chunk.data.len() <= MAX_WEIGHTS_CHUNK_BYTES));
+        let mut assembler = ChunkAssembler::default();
+        let mut done = None;
+        for chunk in pieces {
+            done = assembler.push(chunk)?;
+        }
+        assert_eq!(done, Some(weights));
+        Ok(())
+    }
+
+    #[test]
+    fn corrupted_chunk_is_refused() {
+        let weights = WeightsVersion::new(1, 0, Bytes::from_static(b"hello"));
+        let mut chunk = chunks(&weights).remove(0);
+        chunk.data = Bytes::from_static(b"hellp");
+        assert!(ChunkAssembler::default().push(chunk).is_err());
+    }
+
+    #[test]
+    fn older_versions_are_refused() -> Result<(), ReplayError> {
+        let store = ParameterStore::new();
+        store.publish(WeightsVersion::new(2, 0, Bytes::new()))?;
+        assert!(store.publish(WeightsVersion::new(2, 0, Bytes::new())).is_err());
+        Ok(())
+    }
+}

@@ -1,0 +1,239 @@
+//! The tonic implementation of `capture.replay.v1.Replay`, and [`serve`],
+//! which runs it with health, reflection, message limits and token auth on an
+//! already-bound listener.
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use capture_proto::replay::v1::replay_server::{Replay, ReplayServer};
+use capture_proto::replay::v1::{
+    CheckpointRequest, CheckpointResponse, InfoRequest, InfoResponse, InsertAck, InsertRequest,
+    SampleRequest, SampleResponse,
+};
+use tokio::net::TcpListener;
+use tokio::sync::mpsc;
+use tokio_stream::StreamExt;
+use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::Server;
+use tonic::{Request, Response, Status, Streaming};
+use tracing::{error, info};
+
+use crate::auth::{Access, AuthInterceptor, require};
+use crate::config::ReplayConfig;
+use crate::error::ReplayError;
+use crate::parameters::{ParameterService, ParameterStore};
+use crate::schedule;
+use crate::table::Table;
+
+/// Acks buffered per insert stream before the server stops reading it.
+const INSERT_ACK_BUFFER: usize = 64;
+/// HTTP/2 flow-control window per stream; the 64 KiB default would cap a
+/// stream at one window per round trip.
+pub const STREAM_WINDOW_BYTES: u32 = 8 << 20;
+/// HTTP/2 flow-control window per connection.
+pub const CONNECTION_WINDOW_BYTES: u32 = 32 << 20;
+
+/// The replay service over a shared [`Table`].
+#[derive(Debug, Clone)]
+pub struct ReplayService {
+    table: Arc<Table>,
+}
+
+impl ReplayService {
+    /// A service over `table`.
+    pub fn new(table: Arc<Table>) -> Self {
+        Self { table }
+    }
+}
+
+async fn insert_one(table: &Table, request: InsertRequest) -> Result<InsertAck, ReplayError> {
+    let sequence = request.sequence;
+    let Some(batch) = request.batch else {
+        return Err(ReplayError::MissingBatch { sequence });
+    };
+    let transitions = table.decode(&batch)?;
+    let inserted = table.insert(&transitions).await?;
+    Ok(InsertAck {
+        sequence,
+        accepted: batch.count,
+        size: inserted.size,
+        total_inserted: inserted.total_inserted,
+    })
+}
+
+async fn run_insert_stream(
+    table: Arc<Table>,
+    mut inbound: Streaming<InsertRequest>,
+    acks: mpsc::Sender<Result<InsertAck, Status>>,
+) {
+    loop {
+        let request = tokio::select! {
+            _ = acks.closed() => return,
+            message = inbound.message() => message,
+        };
+        let request = match request {
+            Ok(Some(request)) => request,
+            Ok(None) => return,
+            Err(status) => {
+                let _ = acks.send(Err(status)).await;
+                return;
+            }
+        };
+        let result = tokio::select! {
+            _ = acks.closed() => return,
+            result = insert_one(&table, request) => result,
+        };
+        let failed = result.is_err();
+        if acks.send(result.map_err(Status::from)).await.is_err() || failed {
+            return;
+        }
+    }
+}
+
+#[tonic::async_trait]
+impl Replay for ReplayService {
+    type InsertStream = ReceiverStream<Result<InsertAck, Status>>;
+
+    async fn insert(
+        &self,
+        request: Request<Streaming<InsertRequest>>,
+    ) -> Result<Response<Self::InsertStream>, Status> {
+        require(&request, Access::Write)?;
+        let (acks, receiver) = mpsc::channel(INSERT_ACK_BUFFER);
+        tokio::spawn(run_insert_stream(
+            self.table.clone(),
+            request.into_inner(),
+            acks,
+        ));
+        Ok(Response::new(ReceiverStream::new(receiver)))
+    }
+
+    async fn sample(
+        &self,
+        request: Request<SampleRequest>,
+    ) -> Result<Response<SampleResponse>, Status> {
+        require(&request, Access::Read)?;
+        let request = request.into_inner();
+        let timeout = Duration::from_millis(u64::from(request.timeout_ms));
+        let sampled = self.table.sample(request.batch_size, timeout).await?;
+        Ok(Response::new(SampleResponse {
+            batch: Some(sampled.transitions.to_proto()),
+            indices: sampled.indices,
+            size: sampled.size,
+            total_inserted: sampled.total_inserted,
+        }))
+    }
+
+    async fn info(&self, request: Request<InfoRequest>) -> Result<Response<InfoResponse>, Status> {
+        require(&request, Access::Read)?;
+        Ok(Response::new(self.table.info()))
+    }
+
+    async fn checkpoint(
+        &self,
+        request: Request<CheckpointRequest>,
+    ) -> Result<Response<CheckpointResponse>, Status> {
+        require(&request, Access::Write)?;
+        let report = self.table.checkpoint().await?;
+        Ok(Response::new(CheckpointResponse {
+            path: report.path.display().to_string(),
+            bytes: report.bytes,
+            size: report.size,
+            duration_micros: report.duration.as_micros() as u64,
+            blocked_micros: report.blocked.as_micros() as u64,
+        }))
+    }
+}
+
+/// Opens (restoring a checkpoint if configured) and serves a table until
+/// `shutdown` resolves; then writes a final checkpoint when configured.
+pub async fn serve(
+    listener: TcpListener,
+    config: ReplayConfig,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), ReplayError> {
+    config.validate()?;
+    let table = tokio::task::spawn_blocking(move || Table::open(config))
+        .await
+        .map_err(|error| ReplayError::Task(error.to_string()))??;
+    serve_table(listener, Arc::new(table), None, shutdown).await
+}
+
+/// Serves an existing table, and a parameter store when given, until
+/// `shutdown` resolves. Health turns SERVING once every service is built;
+/// on shutdown it turns NOT_SERVING, waiting requests are released with
+/// UNAVAILABLE, in-flight requests finish, the checkpoint schedule stops and
+/// a final checkpoint is written when `checkpoint.on_shutdown` is set.
+pub async fn serve_table(
+    listener: TcpListener,
+    table: Arc<Table>,
+    parameters: Option<Arc<ParameterStore>>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), ReplayError> {
+    let config = table.config().clone();
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_not_serving::<ReplayServer<ReplayService>>()
+        .await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(capture_proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|error| ReplayError::Config(format!("reflection: {error}")))?;
+    let auth = AuthInterceptor::new(&config.auth);
+    let replay = ReplayServer::new(ReplayService::new(table.clone()))
+        .max_decoding_message_size(config.max_message_bytes)
+        .max_encoding_message_size(config.max_message_bytes);
+    let parameter_service = parameters.map(|store| {
+        InterceptedService::new(ParameterService::new(store).into_server(), auth.clone())
+    });
+    let schedule = config
+        .checkpoint
+        .interval()
+        .map(|interval| schedule::spawn(table.clone(), interval));
+
+    let address = listener.local_addr().ok();
+    let incoming = TcpListenerStream::new(listener).map(|stream| {
+        let stream = stream?;
+        stream.set_nodelay(true)?;
+        Ok::<_, std::io::Error>(stream)
+    });
+    health.set_serving::<ReplayServer<ReplayService>>().await;
+    info!(
+        address = ?address,
+        size = table.info().size,
+        auth = auth.enabled(),
+        "replay server serving"
+    );
+    let closing_table = table.clone();
+    let closing_health = health.clone();
+    let result = Server::builder()
+        .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
+        .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES))
+        .add_service(health_service)
+        .add_service(reflection)
+        .add_service(InterceptedService::new(replay, auth))
+        .add_optional_service(parameter_service)
+        .serve_with_incoming_shutdown(incoming, async move {
+            shutdown.await;
+            info!("replay server shutting down");
+            closing_health
+                .set_not_serving::<ReplayServer<ReplayService>>()
+                .await;
+            closing_table.close();
+        })
+        .await;
+    if let Some(schedule) = schedule {
+        schedule.stop().await;
+    }
+    if config.checkpoint.on_shutdown {
+        if let Err(failure) = schedule::checkpoint_on_shutdown(&table).await {
+            error!(error = %failure, "shutdown checkpoint failed");
+        }
+    }
+    result?;
+    info!("replay server stopped");
+    Ok(())
+}

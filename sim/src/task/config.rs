@@ -1,0 +1,128 @@
+//! The task's configuration: one typed struct, every value documented, serde with
+//! `deny_unknown_fields` so a misspelt key is an error rather than a silent default.
+
+use serde::{Deserialize, Serialize};
+
+/// Reward coefficients of §3.6: r = k_t r_t + k_p r_p + k_g r_g.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardConfig {
+    /// Weight of the time-step term (paper: 1).
+    pub k_t: f64,
+    /// Weight of the pose term r_p = 1/(1 + d_p + o_p) (paper: 0.5).
+    pub k_p: f64,
+    /// Weight of the grasp term r_g = Σ_i(θ_i2 − θ_i1) + c_t (paper: 0.5).
+    pub k_g: f64,
+    /// The time-step term r_t, paid every control step. The paper leaves its value open
+    /// ("keeps the total reward in range"). −0.05 keeps k_p r_p + k_t r_t positive across the
+    /// capture range, so ending an episode early by a failure never pays.
+    pub r_t: f64,
+    /// c_t, paid on each control step of the enclose stage at which all four fingers touch the
+    /// target and the first of them touched no earlier than `contact_window_s` ago.
+    pub c_t: f64,
+    /// The "certain time window" of §3.6 within which all four fingers must make contact, s.
+    pub contact_window_s: f64,
+    /// Whether the finger term Σ(θ_i2 − θ_i1) is paid during the approach too. The paper's
+    /// two stages close the fingers only once the hand is in place, so by default the grasp
+    /// term r_g counts in the enclose stage only.
+    pub grasp_term_in_approach: bool,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self { k_t: 1.0, k_p: 0.5, k_g: 0.5, r_t: -0.05, c_t: 5.0, contact_window_s: 1.0, grasp_term_in_approach: false }
+    }
+}
+
+/// When the approach stage hands over to the enclose stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StageConfig {
+    /// d_p below which the hand counts as at the capture point, m.
+    pub switch_distance_m: f64,
+    /// o_p below which the hand counts as at the planned attitude, rad.
+    pub switch_angle_rad: f64,
+    /// Grasp-centre speed below which the approach counts as finished ("slowly"), m/s.
+    pub switch_speed_m_per_s: f64,
+}
+
+impl Default for StageConfig {
+    fn default() -> Self {
+        Self { switch_distance_m: 0.08, switch_angle_rad: 0.15, switch_speed_m_per_s: 0.1 }
+    }
+}
+
+/// What counts as a capture (measured, not assumed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SuccessConfig {
+    /// The hold must last this long with all four fingers touching, s.
+    pub hold_s: f64,
+    /// Largest linear speed of the target relative to the palm during the hold, m/s.
+    pub max_relative_speed_m_per_s: f64,
+    /// Largest angular speed of the target relative to the palm during the hold, rad/s.
+    pub max_relative_angular_speed_rad_per_s: f64,
+}
+
+impl Default for SuccessConfig {
+    fn default() -> Self {
+        Self { hold_s: 0.5, max_relative_speed_m_per_s: 0.03, max_relative_angular_speed_rad_per_s: 0.05 }
+    }
+}
+
+/// The region the target must stay in: outside it the target is lost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CaptureRange {
+    /// Lower corner of the box, m (world frame; the arm stands at the origin).
+    pub min: [f64; 3],
+    /// Upper corner of the box, m.
+    pub max: [f64; 3],
+    /// A target further than this from where it started has been pushed away, m.
+    pub max_displacement_m: f64,
+}
+
+impl Default for CaptureRange {
+    fn default() -> Self {
+        Self { min: [-3.0, -2.0, 0.3], max: [-1.0, 1.5, 2.2], max_displacement_m: 0.5 }
+    }
+}
+
+/// Everything about the task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskConfig {
+    /// Control period: one `step` holds the torques for this long, s (25 physics steps of 2 ms).
+    pub control_period_s: f64,
+    /// Time limit of an episode, s. Reaching it truncates; it never terminates.
+    pub time_limit_s: f64,
+    pub reward: RewardConfig,
+    pub stage: StageConfig,
+    pub success: SuccessConfig,
+    pub capture_range: CaptureRange,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self {
+            control_period_s: 0.05,
+            time_limit_s: 40.0,
+            reward: RewardConfig::default(),
+            stage: StageConfig::default(),
+            success: SuccessConfig::default(),
+            capture_range: CaptureRange::default(),
+        }
+    }
+}
+
+impl TaskConfig {
+    /// Physics steps per control step.
+    pub fn substeps(&self) -> usize {
+        (self.control_period_s / crate::scene::TIMESTEP).round().max(1.0) as usize
+    }
+
+    /// Control steps per episode before truncation.
+    pub fn max_steps(&self) -> usize {
+        (self.time_limit_s / self.control_period_s).round() as usize
+    }
+}

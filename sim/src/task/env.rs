@@ -1,0 +1,370 @@
+//! The capture environment: `reset(seed, scenario)` and `step(action)`.
+//!
+//! **Control period.** One `step` applies 14 normalised torques a ∈ [−1, 1]¹⁴ (scaled by each
+//! joint's limit, `robot::torque_limits`) for `control_period_s` (default 0.05 s = 25 physics
+//! steps of 2 ms, i.e. 20 Hz).
+//!
+//! **Stages (§4.1).** The episode starts in *approach*. It switches, once and for good, to
+//! *enclose* at the first control step where d_p < `switch_distance_m`, o_p <
+//! `switch_angle_rad` and the grasp centre moves slower than `switch_speed_m_per_s`. The stage
+//! is in the observation (index 58).
+//!
+//! **Termination** (the bootstrap is masked): success; the arm, base or palm touching the
+//! target during the approach; the target leaving the capture range or moving further than
+//! `max_displacement_m` from its start; a physics step that fails (MuJoCo warning, NaN).
+//! **Truncation** (the bootstrap stays): the time limit. They are never both true.
+//!
+//! **Success** (measured): in the enclose stage, all four fingers touch the target and the
+//! target's motion relative to the grasp centre stays below `max_relative_speed_m_per_s` and
+//! `max_relative_angular_speed_rad_per_s` for `hold_s` without a break; and the pose error when
+//! enclosing began was within the switch tolerances (recorded in `StepInfo`).
+
+use super::config::TaskConfig;
+use super::observation::{self, ACT_DIM, OBS_DIM, ObservationParts};
+use super::reward::{self, RewardInputs, RewardTerms};
+use super::scenario::{Scenario, ScenarioSpec, simulation};
+use crate::physics::{NJ, Physics, TargetContacts};
+use crate::pose::Pose;
+use crate::targets::TargetKind;
+use crate::{Result, SimError};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// The two stages of §4.1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stage {
+    Approach,
+    Enclose,
+}
+
+/// Why an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndReason {
+    /// Captured (termination).
+    Success,
+    /// An arm link or the base touched the target before enclosing (termination).
+    ArmContact,
+    /// The palm touched the target before enclosing (termination).
+    PalmContact,
+    /// The target left the capture range (termination).
+    TargetLost,
+    /// The physics diverged (termination).
+    Diverged,
+    /// The time limit (truncation).
+    TimeLimit,
+}
+
+impl EndReason {
+    pub fn is_termination(self) -> bool {
+        self != EndReason::TimeLimit
+    }
+}
+
+/// Everything measured in one step; `reward` can be recomputed from `terms`.
+#[derive(Debug, Clone, Serialize)]
+pub struct StepInfo {
+    pub step: usize,
+    /// Simulated time, s.
+    pub time: f64,
+    pub stage: Stage,
+    pub terms: RewardTerms,
+    /// Distance from the grasp centre to P, m.
+    pub d_p: f64,
+    /// Angle between the end-effector attitude and R, rad.
+    pub o_p: f64,
+    pub contacts: TargetContacts,
+    /// All four fingers touched within the contact window (c_t is paid).
+    pub four_finger_contact: bool,
+    /// Ω_b = (x, y, z, φ, θ, ψ) of the grasp centre, m and rad.
+    pub ee_pose: [f64; 6],
+    /// Ω_o of the target.
+    pub target_pose: [f64; 6],
+    /// g = (P, R) as (x, y, z, φ, θ, ψ).
+    pub planned_pose: [f64; 6],
+    pub joint_positions: [f64; NJ],
+    pub joint_velocities: [f64; NJ],
+    /// (d_p, o_p) when the enclose stage began.
+    pub enclose_start_error: Option<[f64; 2]>,
+    /// How long the current hold has lasted, s.
+    pub hold_time: f64,
+    pub end: Option<EndReason>,
+}
+
+/// What `step` returns.
+#[derive(Debug, Clone)]
+pub struct StepResult {
+    /// The observation after the step (the true final one when the episode ended).
+    pub observation: Vec<f32>,
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub info: StepInfo,
+}
+
+/// One capture environment.
+#[derive(Debug)]
+pub struct CaptureEnv {
+    config: TaskConfig,
+    simulations: BTreeMap<TargetKind, Physics>,
+    episode: Option<Episode>,
+}
+
+#[derive(Debug, Clone)]
+struct Episode {
+    scenario: Scenario,
+    /// Which of the target's equivalent grasps this episode aims at.
+    symmetry: usize,
+    stage: Stage,
+    steps: usize,
+    /// When each finger's present contact began, s.
+    touching_since: [Option<f64>; 4],
+    hold_time: f64,
+    enclose_start_error: Option<[f64; 2]>,
+    last_in_hand: Pose,
+    last_observation: Vec<f32>,
+    done: bool,
+}
+
+impl CaptureEnv {
+    pub fn new(config: TaskConfig) -> Result<Self> {
+        if !(config.control_period_s > 0.0 && config.time_limit_s >= config.control_period_s) {
+            return Err(SimError::Config(format!(
+                "control_period_s ({}) must be positive and no longer than time_limit_s ({})",
+                config.control_period_s, config.time_limit_s
+            )));
+        }
+        Ok(Self { config, simulations: BTreeMap::new(), episode: None })
+    }
+
+    pub fn config(&self) -> &TaskConfig {
+        &self.config
+    }
+
+    /// The drawn scenario of the current episode.
+    pub fn scenario(&self) -> Option<&Scenario> {
+        self.episode.as_ref().map(|e| &e.scenario)
+    }
+
+    /// The simulation of the current episode.
+    pub fn physics(&self) -> Option<&Physics> {
+        let kind = self.episode.as_ref()?.scenario.target;
+        self.simulations.get(&kind)
+    }
+
+    /// Starts an episode of `spec` drawn with `seed`; returns the first observation.
+    pub fn reset(&mut self, seed: u64, spec: &ScenarioSpec) -> Result<Vec<f32>> {
+        let scenario = spec.draw(seed, &mut self.simulations)?;
+        self.reset_to(scenario)
+    }
+
+    /// Starts an episode of an already drawn scenario.
+    pub fn reset_to(&mut self, scenario: Scenario) -> Result<Vec<f32>> {
+        let physics = simulation(&mut self.simulations, scenario.target)?;
+        physics.reset_robot(&crate::ik::with_open_hand(&scenario.start_arm));
+        physics.set_target_pose(&scenario.target_pose);
+        physics.reset_time();
+        physics.forward();
+        let region = scenario.target.grasp_region();
+        let hand = physics.grasp_center_pose().rotation;
+        let candidates = region.equivalent_capture_poses(&scenario.target_pose);
+        let symmetry = (0..candidates.len())
+            .min_by(|&a, &b| candidates[a].rotation.angle_to(&hand).total_cmp(&candidates[b].rotation.angle_to(&hand)))
+            .unwrap_or(0);
+        let in_hand = physics.grasp_center_pose().inverse().compose(&physics.target_pose());
+        let mut episode = Episode {
+            scenario,
+            symmetry,
+            stage: Stage::Approach,
+            steps: 0,
+            touching_since: [None; 4],
+            hold_time: 0.0,
+            enclose_start_error: None,
+            last_in_hand: in_hand,
+            last_observation: vec![0.0; OBS_DIM],
+            done: false,
+        };
+        let physics = &*physics;
+        let planned = planned_pose(physics, episode.symmetry);
+        let contacts = physics.target_contacts();
+        episode.last_observation = observe(physics, &planned, false, contacts.finger);
+        let observation = episode.last_observation.clone();
+        self.episode = Some(episode);
+        Ok(observation)
+    }
+
+    /// Applies `action` (14 normalised torques in [−1, 1]) for one control period.
+    pub fn step(&mut self, action: &[f32]) -> Result<StepResult> {
+        if action.len() != ACT_DIM {
+            return Err(SimError::Shape { what: "action", got: action.len(), expected: ACT_DIM });
+        }
+        let episode = self.episode.as_mut().ok_or(SimError::EpisodeOver)?;
+        if episode.done {
+            return Err(SimError::EpisodeOver);
+        }
+        let physics = self.simulations.get_mut(&episode.scenario.target).ok_or(SimError::EpisodeOver)?;
+        if action.iter().any(|a| !a.is_finite()) {
+            return Err(SimError::NonFinite { what: "action", time: physics.time() });
+        }
+        let limits = crate::robot::torque_limits();
+        let tau: Vec<f64> = action.iter().zip(&limits).map(|(a, limit)| f64::from(a.clamp(-1.0, 1.0)) * limit).collect();
+        physics.set_torques(&tau)?;
+
+        let config = &self.config;
+        let approaching = episode.stage == Stage::Approach;
+        let mut arm_hit = false;
+        let mut palm_hit = false;
+        let mut diverged = false;
+        for _ in 0..config.substeps() {
+            if physics.step().is_err() {
+                diverged = true;
+                break;
+            }
+            if approaching {
+                let contacts = physics.target_contacts();
+                arm_hit |= contacts.arm;
+                palm_hit |= contacts.palm;
+            }
+        }
+        episode.steps += 1;
+        let time = physics.time();
+
+        let planned = planned_pose(physics, episode.symmetry);
+        let ee = physics.grasp_center_pose();
+        let target = physics.target_pose();
+        let d_p = (ee.position - planned.position).norm();
+        let o_p = ee.rotation.angle_to(&planned.rotation);
+        let contacts = physics.target_contacts();
+
+        // Relative motion of the target in the hand over this control period.
+        let in_hand = ee.inverse().compose(&target);
+        let dt = config.control_period_s;
+        let relative_speed = (in_hand.position - episode.last_in_hand.position).norm() / dt;
+        let relative_angular = in_hand.rotation.angle_to(&episode.last_in_hand.rotation) / dt;
+        episode.last_in_hand = in_hand;
+
+        // Stage switch.
+        if episode.stage == Stage::Approach && !diverged {
+            let (jacp, _) = physics.grasp_center_jacobian();
+            let qdot = nalgebra::DVector::from_column_slice(&physics.joint_velocities());
+            let ee_speed = (jacp * qdot).norm();
+            let s = &config.stage;
+            if d_p < s.switch_distance_m && o_p < s.switch_angle_rad && ee_speed < s.switch_speed_m_per_s {
+                episode.stage = Stage::Enclose;
+                episode.enclose_start_error = Some([d_p, o_p]);
+            }
+        }
+
+        // Contact window for c_t.
+        for (since, &touching) in episode.touching_since.iter_mut().zip(&contacts.finger) {
+            *since = match (touching, *since) {
+                (true, None) => Some(time),
+                (true, started) => started,
+                (false, _) => None,
+            };
+        }
+        let four_finger_contact = match episode.touching_since {
+            [Some(a), Some(b), Some(c), Some(d)] => {
+                let first = a.min(b).min(c).min(d);
+                let last = a.max(b).max(c).max(d);
+                last - first <= config.reward.contact_window_s
+            }
+            _ => false,
+        };
+
+        // Hold for success.
+        let enclosing = episode.stage == Stage::Enclose;
+        let steady = relative_speed < config.success.max_relative_speed_m_per_s
+            && relative_angular < config.success.max_relative_angular_speed_rad_per_s;
+        if enclosing && contacts.all_fingers() && steady {
+            episode.hold_time += dt;
+        } else {
+            episode.hold_time = 0.0;
+        }
+        let pose_ok = episode
+            .enclose_start_error
+            .is_some_and(|[d, o]| d <= config.stage.switch_distance_m && o <= config.stage.switch_angle_rad);
+
+        let start = episode.scenario.target_pose.position;
+        let range = &config.capture_range;
+        let outside = (0..3).any(|k| target.position[k] < range.min[k] || target.position[k] > range.max[k]);
+        let displaced = (target.position - start).norm() > range.max_displacement_m;
+
+        let end = if diverged {
+            Some(EndReason::Diverged)
+        } else if approaching && arm_hit {
+            Some(EndReason::ArmContact)
+        } else if approaching && palm_hit {
+            Some(EndReason::PalmContact)
+        } else if outside || displaced {
+            Some(EndReason::TargetLost)
+        } else if pose_ok && episode.hold_time + 1e-9 >= config.success.hold_s {
+            Some(EndReason::Success)
+        } else if episode.steps >= config.max_steps() {
+            Some(EndReason::TimeLimit)
+        } else {
+            None
+        };
+
+        let q = physics.joint_positions();
+        let finger_q = std::array::from_fn(|i| [q[6 + 2 * i], q[6 + 2 * i + 1]]);
+        let terms = reward::compute(&config.reward, &RewardInputs { d_p, o_p, finger_q, four_finger_contact, enclosing });
+        let observation = if diverged {
+            episode.last_observation.clone()
+        } else {
+            observe(physics, &planned, enclosing, contacts.finger)
+        };
+        episode.last_observation.clone_from(&observation);
+        let terminated = end.is_some_and(EndReason::is_termination);
+        let truncated = end == Some(EndReason::TimeLimit);
+        episode.done = end.is_some();
+        let info = StepInfo {
+            step: episode.steps,
+            time,
+            stage: episode.stage,
+            terms,
+            d_p,
+            o_p,
+            contacts,
+            four_finger_contact,
+            ee_pose: ee.to_xyz_euler(),
+            target_pose: target.to_xyz_euler(),
+            planned_pose: planned.to_xyz_euler(),
+            joint_positions: q,
+            joint_velocities: physics.joint_velocities(),
+            enclose_start_error: episode.enclose_start_error,
+            hold_time: episode.hold_time,
+            end,
+        };
+        Ok(StepResult { observation, reward: terms.total, terminated, truncated, info })
+    }
+
+    /// The planned capture pose g of the current episode.
+    pub fn planned_pose(&self) -> Option<Pose> {
+        let episode = self.episode.as_ref()?;
+        Some(planned_pose(self.physics()?, episode.symmetry))
+    }
+
+    /// The stage of the current episode.
+    pub fn stage(&self) -> Option<Stage> {
+        self.episode.as_ref().map(|e| e.stage)
+    }
+}
+
+/// g = (P, R) for the target where it is now (the analytic grasp region of the target).
+fn planned_pose(physics: &Physics, symmetry: usize) -> Pose {
+    let region = physics.options().target.grasp_region();
+    let candidates = region.equivalent_capture_poses(&physics.target_pose());
+    candidates[symmetry.min(candidates.len() - 1)]
+}
+
+fn observe(physics: &Physics, planned: &Pose, enclosing: bool, finger_contact: [bool; 4]) -> Vec<f32> {
+    let mut out = vec![0.0; OBS_DIM];
+    let q = physics.joint_positions();
+    let qdot = physics.joint_velocities();
+    let ee = physics.grasp_center_pose();
+    let target = physics.target_pose();
+    observation::write(&ObservationParts { q: &q, qdot: &qdot, ee: &ee, target: &target, planned, enclosing, finger_contact }, &mut out);
+    out
+}

@@ -1,0 +1,24 @@
+//! The capture task (paper §2.1, §3.5, §3.6, §4.1): an environment with the shape users know
+//! from Gymnasium and dm_control.
+//!
+//! - [`config`]: every coefficient and threshold, in one typed struct;
+//! - [`scenario`]: named scenarios of the paper and the seeded sampler;
+//! - [`observation`]: the state vector and the index of every entry;
+//! - [`reward`]: r = k_t r_t + k_p r_p + k_g r_g as a pure function;
+//! - [`env`]: `reset(seed, scenario)` and `step(action)`, two stages, termination vs truncation;
+//! - [`vec_env`]: N environments stepped together on worker threads;
+//! - [`scripted`]: a classical controller that solves the task without learning.
+
+pub mod config;
+pub mod env;
+pub mod observation;
+pub mod reward;
+pub mod scenario;
+pub mod scripted;
+pub mod vec_env;
+
+pub use config::TaskConfig;
+pub use env::{CaptureEnv, EndReason, Stage, StepInfo, StepResult};
+pub use observation::{ACT_DIM, OBS_DIM};
+pub use scenario::{Scenario, ScenarioSpec};
+pub use vec_env::VecEnv;

@@ -1,0 +1,247 @@
+//! Scenarios: where the target is, how it is turned, and where the hand starts.
+//!
+//! Named scenarios from the paper (`capture env scenarios` lists them):
+//! - `fig11`: the satellite at [−2, −1, 1] with attitude (3.053, 1.240, −1.199); the grasp
+//!   centre starts at [−0.852, 0.503, 0.293] (Fig. 11), with the hand pointing horizontally at the
+//!   target, reached by inverse kinematics from the ready configuration.
+//! - `a1`, `a2`, `a3` (Fig. 15): the satellite at the same place with attitudes A1, A2, A3.
+//!   A3 = (0.5, 0, 0). The text lost the signs of A1 and A2, which both read (0.79, 0.79, 0.57);
+//!   this project takes A1 = (0.79, 0.79, 0.57) and A2 = (−0.79, −0.79, 0.57), the one sign variant
+//!   besides A1 whose capture pose the arm reaches.
+//! - `plate`, `rod`, `irregular` (Figs. 16–18): each target at [−2, −1, 1] in a fixed attitude.
+//! - `random`: a seeded draw of target type, position in the sampling box and a uniformly
+//!   random attitude, kept only when the capture pose is reachable and nothing touches.
+//! - `random-<target>`: the same for one target type.
+//!
+//! Users add scenarios in the config file as [`ScenarioSpec`] entries.
+
+use crate::ik::{self, IkOptions};
+use crate::physics::{N_ARM, Physics};
+use crate::pose::{Pose, rotation_from_euler_xyz};
+use crate::targets::TargetKind;
+use crate::{Result, SimError};
+use nalgebra::{UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Where the grasp centre starts in the paper's Fig. 11, m.
+pub const FIG11_EE_START: [f64; 3] = [-0.852, 0.503, 0.293];
+/// Where the paper's targets sit, m.
+pub const PAPER_TARGET_POSITION: [f64; 3] = [-2.0, -1.0, 1.0];
+
+/// How a target's attitude is drawn.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum AttitudeSpec {
+    /// Exactly these Euler angles (φ, θ, ψ), rad, R = Rx·Ry·Rz.
+    Fixed([f64; 3]),
+    /// Uniformly random rotations (Shoemake's method).
+    Uniform,
+    /// Each Euler angle uniform in [min, max], rad.
+    Ranges { min: [f64; 3], max: [f64; 3] },
+}
+
+/// A scenario as written in the config file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSpec {
+    pub name: String,
+    /// Target types to draw from (one for a fixed scenario).
+    pub targets: Vec<TargetKind>,
+    /// Target position: fixed when min == max, else uniform in the box, m.
+    pub position_min: [f64; 3],
+    pub position_max: [f64; 3],
+    pub attitude: AttitudeSpec,
+    /// Where the grasp centre starts, m; `None` starts from the ready configuration.
+    #[serde(default)]
+    pub ee_start: Option<[f64; 3]>,
+}
+
+/// A drawn scenario: everything `reset` needs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Scenario {
+    pub name: String,
+    pub target: TargetKind,
+    pub target_pose: Pose,
+    /// Arm joint angles at the start, rad (the hand starts open).
+    pub start_arm: [f64; N_ARM],
+}
+
+fn fixed(name: &str, target: TargetKind, attitude: [f64; 3]) -> ScenarioSpec {
+    ScenarioSpec {
+        name: name.to_string(),
+        targets: vec![target],
+        position_min: PAPER_TARGET_POSITION,
+        position_max: PAPER_TARGET_POSITION,
+        attitude: AttitudeSpec::Fixed(attitude),
+        ee_start: Some(FIG11_EE_START),
+    }
+}
+
+fn random(name: &str, targets: Vec<TargetKind>) -> ScenarioSpec {
+    ScenarioSpec {
+        name: name.to_string(),
+        targets,
+        position_min: [-2.3, -1.3, 0.7],
+        position_max: [-1.7, -0.5, 1.3],
+        attitude: AttitudeSpec::Uniform,
+        ee_start: Some(FIG11_EE_START),
+    }
+}
+
+/// The built-in scenarios.
+pub fn builtin() -> Vec<ScenarioSpec> {
+    let mut specs = vec![
+        fixed("fig11", TargetKind::Satellite, [3.053, 1.240, -1.199]),
+        fixed("a1", TargetKind::Satellite, [0.79, 0.79, 0.57]),
+        fixed("a2", TargetKind::Satellite, [-0.79, -0.79, 0.57]),
+        fixed("a3", TargetKind::Satellite, [0.5, 0.0, 0.0]),
+        fixed("plate", TargetKind::Plate, [2.8, 1.2, -1.0]),
+        fixed("rod", TargetKind::Rod, [2.9, 1.3, -1.3]),
+        fixed("irregular", TargetKind::Irregular, [3.053, 1.240, -1.199]),
+        random("random", TargetKind::ALL.to_vec()),
+    ];
+    for kind in TargetKind::ALL {
+        specs.push(random(&format!("random-{kind}"), vec![kind]));
+    }
+    specs
+}
+
+/// Finds a scenario by name among the built-in ones and `extra` (from the config file; an
+/// extra scenario with a built-in name replaces it).
+pub fn find(name: &str, extra: &[ScenarioSpec]) -> Result<ScenarioSpec> {
+    extra
+        .iter()
+        .find(|spec| spec.name == name)
+        .cloned()
+        .or_else(|| builtin().into_iter().find(|spec| spec.name == name))
+        .ok_or_else(|| {
+            let known: Vec<String> = builtin().into_iter().chain(extra.iter().cloned()).map(|s| s.name).collect();
+            SimError::InvalidPose(format!("unknown scenario `{name}`; known: {}", known.join(", ")))
+        })
+}
+
+/// A uniformly random rotation (Shoemake 1992).
+pub fn uniform_rotation(rng: &mut impl Rng) -> UnitQuaternion<f64> {
+    let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
+    let tau = std::f64::consts::TAU;
+    let q = nalgebra::Quaternion::new(
+        (u1.sqrt()) * (tau * u3).cos(),
+        (1.0 - u1).sqrt() * (tau * u2).sin(),
+        (1.0 - u1).sqrt() * (tau * u2).cos(),
+        (u1.sqrt()) * (tau * u3).sin(),
+    );
+    UnitQuaternion::from_quaternion(q)
+}
+
+impl ScenarioSpec {
+    /// Checks the spec for values that cannot work.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |why: String| Err(SimError::InvalidPose(format!("scenario `{}`: {why}", self.name)));
+        if self.targets.is_empty() {
+            return bad("lists no target types".into());
+        }
+        let all = self.position_min.iter().chain(&self.position_max);
+        if all.clone().any(|v| !v.is_finite()) {
+            return bad("position bounds must be finite".into());
+        }
+        if self.position_min.iter().zip(&self.position_max).any(|(lo, hi)| lo > hi) {
+            return bad("position_min exceeds position_max".into());
+        }
+        match &self.attitude {
+            AttitudeSpec::Fixed(a) if a.iter().any(|v| !v.is_finite()) => bad("attitude must be finite".into()),
+            AttitudeSpec::Ranges { min, max } if min.iter().zip(max).any(|(lo, hi)| !(lo <= hi)) => bad("attitude ranges are empty or not finite".into()),
+            _ => Ok(()),
+        }
+    }
+
+    /// Draws a concrete scenario for `seed`. `simulations` holds one simulation per target type
+    /// (the environment's, created on demand); they are used for inverse kinematics and to
+    /// reject draws whose capture pose is out of reach or whose target touches the robot.
+    pub fn draw(&self, seed: u64, simulations: &mut BTreeMap<TargetKind, Physics>) -> Result<Scenario> {
+        self.validate()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        const MAX_TRIES: usize = 200;
+        for _ in 0..MAX_TRIES {
+            let target = self.targets[rng.random_range(0..self.targets.len())];
+            let position = Vector3::from_fn(|k, _| {
+                let (lo, hi) = (self.position_min[k], self.position_max[k]);
+                if lo == hi { lo } else { rng.random_range(lo..hi) }
+            });
+            let rotation = match &self.attitude {
+                AttitudeSpec::Fixed([a, b, c]) => rotation_from_euler_xyz(*a, *b, *c),
+                AttitudeSpec::Uniform => uniform_rotation(&mut rng),
+                AttitudeSpec::Ranges { min, max } => {
+                    let mut angle = |k: usize| if min[k] == max[k] { min[k] } else { rng.random_range(min[k]..max[k]) };
+                    rotation_from_euler_xyz(angle(0), angle(1), angle(2))
+                }
+            };
+            let target_pose = Pose::new(position, rotation);
+            let physics = simulation(simulations, target)?;
+            if let Some(start_arm) = feasible_start(physics, &target_pose, self.ee_start)? {
+                return Ok(Scenario { name: self.name.clone(), target, target_pose, start_arm });
+            }
+            if matches!(self.attitude, AttitudeSpec::Fixed(_)) && self.position_min == self.position_max && self.targets.len() == 1 {
+                break;
+            }
+        }
+        Err(SimError::InvalidPose(format!("scenario `{}` drew no reachable, collision-free pose for seed {seed}", self.name)))
+    }
+}
+
+/// The start configuration for a target at `target_pose`, or `None` when the capture pose is
+/// out of reach or the target overlaps the robot at the start.
+fn feasible_start(physics: &mut Physics, target_pose: &Pose, ee_start: Option<[f64; 3]>) -> Result<Option<[f64; N_ARM]>> {
+    let region = physics.options().target.grasp_region();
+    // The capture pose must be reachable with the planned attitude …
+    physics.set_target_pose(&Pose::new(Vector3::new(50.0, 50.0, 50.0), target_pose.rotation));
+    physics.reset_robot(&crate::physics::ready_configuration());
+    let goal = region.capture_pose(target_pose);
+    let reach = ik::solve_with_restarts(physics, &goal, false, &IkOptions::default())?;
+    if !reach.converged {
+        tracing::debug!(position_error = reach.position_error, orientation_error = reach.orientation_error, "capture pose out of reach");
+        return Ok(None);
+    }
+    // … and the start must put the grasp centre where the scenario says.
+    physics.reset_robot(&crate::physics::ready_configuration());
+    let start_arm = match ee_start {
+        Some(point) => {
+            // The hand starts at the given point pointing horizontally at the target (the draw
+            // is rejected below if the open fingers would touch it).
+            let start = Vector3::from(point);
+            let mut away = start - target_pose.position;
+            away.z = 0.0;
+            let away = if away.norm() > 1e-6 { away.normalize() } else { Vector3::x() };
+            let goal = Pose::new(start, crate::pose::rotation_from_x_z(Vector3::z(), -away));
+            let start = ik::solve_with_restarts(physics, &goal, false, &IkOptions::default())?;
+            if !start.converged {
+                tracing::debug!(position_error = start.position_error, orientation_error = start.orientation_error, "start pose out of reach");
+                return Ok(None);
+            }
+            start.arm
+        }
+        None => {
+            let q = crate::physics::ready_configuration();
+            std::array::from_fn(|k| q[k])
+        }
+    };
+    physics.reset_robot(&ik::with_open_hand(&start_arm));
+    physics.set_target_pose(target_pose);
+    physics.forward();
+    if physics.target_contacts().points > 0 {
+        tracing::debug!(contacts = ?physics.target_contacts(), arm = ?start_arm, "target touches the robot at the start");
+        return Ok(None);
+    }
+    Ok(Some(start_arm))
+}
+
+/// The simulation of `kind` in `simulations`, compiled on first use.
+pub(crate) fn simulation(simulations: &mut BTreeMap<TargetKind, Physics>, kind: TargetKind) -> Result<&mut Physics> {
+    if let std::collections::btree_map::Entry::Vacant(slot) = simulations.entry(kind) {
+        let options = crate::scene::SceneOptions::new(kind, crate::scene::SceneOptions::default_target_pose(kind));
+        slot.insert(Physics::new(&options)?);
+    }
+    simulations.get_mut(&kind).ok_or_else(|| SimError::Config(format!("no simulation of {kind}")))
+}
