@@ -23,17 +23,26 @@ fn main() {
     let dir = PathBuf::from(dir);
     let library = dir.join(LIBRARY);
     println!("cargo::rerun-if-changed={}", library.display());
-    println!("cargo::rerun-if-changed={}", dir.join("libmujoco.so").display());
+    println!(
+        "cargo::rerun-if-changed={}",
+        dir.join("libmujoco.so").display()
+    );
     if !dir.join("libmujoco.so").exists() {
         fail(format!("{} holds no libmujoco.so", dir.display()));
     }
     let bytes = match std::fs::read(&library) {
         Ok(bytes) => bytes,
-        Err(error) => fail(format!("cannot read {} ({error}); it must be MuJoCo 3.17.0", library.display())),
+        Err(error) => fail(format!(
+            "cannot read {} ({error}); it must be MuJoCo 3.17.0",
+            library.display()
+        )),
     };
     let digest = Sha256::digest(&bytes);
     let hex: String = digest.iter().map(|byte| format!("{byte:02x}")).collect();
     if hex != LIBRARY_SHA256 {
-        fail(format!("{} is corrupt or not the PyPI mujoco==3.17.0 build (sha256 {hex}, expected {LIBRARY_SHA256})", library.display()));
+        fail(format!(
+            "{} is corrupt or not the PyPI mujoco==3.17.0 build (sha256 {hex}, expected {LIBRARY_SHA256})",
+            library.display()
+        ));
     }
 }

@@ -15,40 +15,38 @@ use crate::batch::Batch;
 use crate::config::{CAPTURE_DIMS, Dims, OacConfig};
 use crate::device::default_device;
 use crate::error::{AgentError, Result};
-use crate::fused::FusedLearner;
+use crate::fused::{FusedActor, FusedLearner};
 use crate::learner::Learner;
 use crate::noise::{standard_normal, uniform_actions};
 
 /// Hidden width used by the benchmarks (both layers).
 pub const BENCH_HIDDEN: usize = 256;
 
-/// Which learner [`learner`] times.
+/// Which code [`learner`] and [`act`] time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
-pub enum LearnerImplementation {
-    /// [`crate::FusedLearner`]: hand-written CPU update over flat buffers.
+pub enum Implementation {
+    /// [`crate::FusedLearner`] / [`crate::FusedActor`]: hand-written CPU code over flat buffers.
     Fused,
-    /// [`Learner`]: straightforward candle with autograd and `candle_nn::AdamW`.
+    /// [`Learner`] / [`crate::Actor`]: straightforward candle with autograd (and
+    /// `candle_nn::AdamW`).
     CandleAutograd,
 }
 
-impl LearnerImplementation {
+impl Implementation {
     /// Both implementations.
-    pub const ALL: [LearnerImplementation; 2] = [
-        LearnerImplementation::Fused,
-        LearnerImplementation::CandleAutograd,
-    ];
+    pub const ALL: [Implementation; 2] = [Implementation::Fused, Implementation::CandleAutograd];
 
     /// The name used in reports and on the command line.
     pub fn name(self) -> &'static str {
         match self {
-            LearnerImplementation::Fused => "fused",
-            LearnerImplementation::CandleAutograd => "candle-autograd",
+            Implementation::Fused => "fused",
+            Implementation::CandleAutograd => "candle-autograd",
         }
     }
 }
 
-impl std::str::FromStr for LearnerImplementation {
+impl std::str::FromStr for Implementation {
     type Err = AgentError;
 
     fn from_str(name: &str) -> Result<Self> {
@@ -68,7 +66,7 @@ impl std::str::FromStr for LearnerImplementation {
 #[serde(deny_unknown_fields)]
 pub struct LearnerBenchConfig {
     /// The learner to time.
-    pub implementation: LearnerImplementation,
+    pub implementation: Implementation,
     /// Transitions per update (the torch reference uses 256).
     pub batch: usize,
     /// Untimed updates first.
@@ -84,7 +82,7 @@ pub struct LearnerBenchConfig {
 impl Default for LearnerBenchConfig {
     fn default() -> Self {
         Self {
-            implementation: LearnerImplementation::Fused,
+            implementation: Implementation::Fused,
             batch: 256,
             warmup_updates: 20,
             updates_per_round: 100,
@@ -131,6 +129,8 @@ pub struct LearnerBenchReport {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ActBenchConfig {
+    /// The actor to time.
+    pub implementation: Implementation,
     /// Observations per call (vectorised environments); default 1, 8, 32.
     pub batch_sizes: Vec<usize>,
     /// Untimed calls per batch size first.
@@ -146,6 +146,7 @@ pub struct ActBenchConfig {
 impl Default for ActBenchConfig {
     fn default() -> Self {
         Self {
+            implementation: Implementation::Fused,
             batch_sizes: vec![1, 8, 32],
             warmup_calls: 20,
             calls_per_round: 200,
@@ -174,6 +175,8 @@ pub struct ActBenchRow {
 /// backward to the action, shift, tanh) per second.
 #[derive(Debug, Clone, Serialize)]
 pub struct ActBenchReport {
+    /// `"fused"` or `"candle-autograd"`.
+    pub implementation: &'static str,
     /// The device, e.g. `"cpu"`.
     pub device: String,
     /// Threads candle uses.
@@ -251,12 +254,12 @@ pub fn learner(cfg: &LearnerBenchConfig) -> Result<LearnerBenchReport> {
     let dims = CAPTURE_DIMS;
     let batch = random_batch(dims, cfg.batch, cfg.seed.wrapping_add(1))?;
     let (device, mut step): (_, Box<dyn FnMut() -> Result<f64>>) = match cfg.implementation {
-        LearnerImplementation::Fused => {
+        Implementation::Fused => {
             let mut fused = FusedLearner::new(&bench_config(cfg.seed), dims)?;
             let step = move || Ok(fused.update(&batch)?.critic_loss);
             (candle_core::Device::Cpu, Box::new(step))
         }
-        LearnerImplementation::CandleAutograd => {
+        Implementation::CandleAutograd => {
             let device = default_device()?;
             let mut learner = Learner::new(&bench_config(cfg.seed), dims, &device)?;
             let tensors = batch.to_tensors(dims, &device)?;
@@ -295,7 +298,8 @@ pub fn learner(cfg: &LearnerBenchConfig) -> Result<LearnerBenchReport> {
     })
 }
 
-/// Times [`crate::Actor::explore`] (β_UB = 4.66, δ = 23.53) for each batch size.
+/// Times optimistic exploration (β_UB = 4.66, δ = 23.53) for each batch size, with
+/// [`crate::FusedActor::explore`] or [`crate::Actor::explore`].
 pub fn act(cfg: &ActBenchConfig) -> Result<ActBenchReport> {
     if cfg.rounds == 0 || cfg.calls_per_round == 0 || cfg.batch_sizes.contains(&0) {
         return Err(AgentError::Config(
@@ -304,19 +308,31 @@ pub fn act(cfg: &ActBenchConfig) -> Result<ActBenchReport> {
     }
     let device = default_device()?;
     let dims = CAPTURE_DIMS;
-    let learner = Learner::new(&bench_config(cfg.seed), dims, &device)?;
-    let mut actor = learner.actor(cfg.seed.wrapping_add(2))?;
+    let bench_cfg = bench_config(cfg.seed);
+    let learner = Learner::new(&bench_cfg, dims, &device)?;
+    let seed = cfg.seed.wrapping_add(2);
+    let mut explore: Box<dyn FnMut(&[f32]) -> Result<Vec<f32>>> = match cfg.implementation {
+        Implementation::Fused => {
+            let mut actor =
+                FusedActor::from_bytes(&learner.actor_bytes()?, &bench_cfg, dims, seed)?;
+            Box::new(move |obs| actor.explore(obs))
+        }
+        Implementation::CandleAutograd => {
+            let mut actor = learner.actor(seed)?;
+            Box::new(move |obs| actor.explore(obs))
+        }
+    };
     let mut rows = Vec::with_capacity(cfg.batch_sizes.len());
     for &batch in &cfg.batch_sizes {
         let obs = random_batch(dims, batch, cfg.seed.wrapping_add(3))?.obs;
         for _ in 0..cfg.warmup_calls {
-            actor.explore(&obs)?;
+            explore(&obs)?;
         }
         let mut rates = Vec::with_capacity(cfg.rounds);
         for _ in 0..cfg.rounds {
             let start = Instant::now();
             for _ in 0..cfg.calls_per_round {
-                actor.explore(&obs)?;
+                explore(&obs)?;
             }
             rates.push(cfg.calls_per_round as f64 / start.elapsed().as_secs_f64());
         }
@@ -330,7 +346,11 @@ pub fn act(cfg: &ActBenchConfig) -> Result<ActBenchReport> {
         });
     }
     Ok(ActBenchReport {
-        device: device_name(&device),
+        implementation: cfg.implementation.name(),
+        device: match cfg.implementation {
+            Implementation::Fused => "cpu".to_owned(),
+            Implementation::CandleAutograd => device_name(&device),
+        },
         threads: candle_core::utils::get_num_threads(),
         obs_dim: dims.obs_dim,
         act_dim: dims.act_dim,

@@ -40,6 +40,6 @@ pub use batch::{Batch, BatchTensors};
 pub use config::{CAPTURE_DIMS, Dims, OacConfig, Preset};
 pub use device::default_device;
 pub use error::{AgentError, Result};
-pub use fused::FusedLearner;
+pub use fused::{FusedActor, FusedLearner};
 pub use learner::Learner;
 pub use update::UpdateMetrics;

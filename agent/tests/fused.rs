@@ -95,3 +95,37 @@ fn fused_learner_rejects_bad_batches() -> TestResult {
     assert_eq!(fused.updates(), 0);
     Ok(())
 }
+
+#[test]
+fn fused_actor_matches_candle_actor() -> TestResult {
+    use capture_agent::{Actor, FusedActor};
+    let cfg = OacConfig {
+        hidden_sizes: [64, 48],
+        ..OacConfig::oac_reference()
+    };
+    let learner = Learner::new(&cfg, CAPTURE_DIMS, &Device::Cpu)?;
+    let blob = learner.actor_bytes()?;
+    let mut reference = Actor::from_bytes(blob.clone(), &cfg, CAPTURE_DIMS, &Device::Cpu, 5)?;
+    let mut fused = FusedActor::from_bytes(&blob, &cfg, CAPTURE_DIMS, 5)?;
+    for rows in [1, 8, 32] {
+        let obs = random_batch(CAPTURE_DIMS, rows, rows as u64)?.obs;
+        let want = reference.explore(&obs)?;
+        let got = fused.explore(&obs)?;
+        assert_eq!(want.len(), got.len());
+        for (w, g) in want.iter().zip(&got) {
+            assert!((w - g).abs() < 1e-4, "rows {rows}: {w} vs {g}");
+        }
+    }
+    let no_shift = OacConfig {
+        beta_ub: 0.0,
+        delta: 0.0,
+        ..cfg.clone()
+    };
+    let mut plain = Actor::from_bytes(blob.clone(), &no_shift, CAPTURE_DIMS, &Device::Cpu, 6)?;
+    let mut fused_plain = FusedActor::from_bytes(&blob, &no_shift, CAPTURE_DIMS, 6)?;
+    let obs = random_batch(CAPTURE_DIMS, 4, 1)?.obs;
+    let (want, got) = (plain.explore(&obs)?, fused_plain.explore(&obs)?);
+    assert!(want.iter().zip(&got).all(|(w, g)| (w - g).abs() < 1e-5));
+    assert!(fused.explore(&[0.0; 61]).is_err());
+    Ok(())
+}

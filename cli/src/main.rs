@@ -2,6 +2,7 @@
 //! each subcommand lives in `commands/` and calls into the library crates.
 
 mod commands;
+mod config;
 
 use clap::Parser;
 

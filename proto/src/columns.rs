@@ -84,10 +84,7 @@ mod tests {
 
     #[test]
     fn flags_pack_as_ones_and_zeros() {
-        assert_eq!(
-            unpack_f32(&pack_flags(&[true, false])),
-            Ok(vec![1.0, 0.0])
-        );
+        assert_eq!(unpack_f32(&pack_flags(&[true, false])), Ok(vec![1.0, 0.0]));
     }
 
     proptest! {

@@ -58,10 +58,14 @@ impl AuthInterceptor {
             return Ok(Access::Write);
         }
         let Some(header) = metadata.get("authorization") else {
-            return Err(ReplayError::Unauthenticated("missing authorization metadata"));
+            return Err(ReplayError::Unauthenticated(
+                "missing authorization metadata",
+            ));
         };
         let Ok(header) = header.to_str() else {
-            return Err(ReplayError::Unauthenticated("authorization metadata is not ascii"));
+            return Err(ReplayError::Unauthenticated(
+                "authorization metadata is not ascii",
+            ));
         };
         let Some(token) = header.strip_prefix("Bearer ") else {
             return Err(ReplayError::Unauthenticated(
@@ -91,7 +95,9 @@ impl Interceptor for AuthInterceptor {
 /// Fails unless the interceptor granted at least `needed`.
 pub fn require<T>(request: &Request<T>, needed: Access) -> Result<(), ReplayError> {
     match request.extensions().get::<Access>() {
-        None => Err(ReplayError::Unauthenticated("request did not pass authentication")),
+        None => Err(ReplayError::Unauthenticated(
+            "request did not pass authentication",
+        )),
         Some(granted) if *granted >= needed => Ok(()),
         Some(_) => Err(ReplayError::PermissionDenied(
             "the read-only token cannot call this method",

@@ -249,7 +249,10 @@ fn decode_flags(
     values: &mut Vec<f32>,
 ) -> Result<(), ReplayError> {
     decode_finite(column, bytes, 1, values)?;
-    if let Some(row) = values.iter().position(|&value| value != 0.0 && value != 1.0) {
+    if let Some(row) = values
+        .iter()
+        .position(|&value| value != 0.0 && value != 1.0)
+    {
         return Err(ReplayError::FlagNotBinary {
             column,
             row,

@@ -223,12 +223,10 @@ pub async fn run(config: &BenchConfig) -> Result<BenchReport, ReplayError> {
             context: "binding the bench listener",
             source,
         })?;
-    let address = listener
-        .local_addr()
-        .map_err(|source| ReplayError::Io {
-            context: "binding the bench listener",
-            source,
-        })?;
+    let address = listener.local_addr().map_err(|source| ReplayError::Io {
+        context: "binding the bench listener",
+        source,
+    })?;
     let endpoint = format!("http://{address}");
     let (stop, stopped) = oneshot::channel::<()>();
     let server = tokio::spawn(serve_table(listener, table, None, async move {

@@ -119,7 +119,11 @@ pub fn write(dir: &Path, data: &CheckpointData) -> Result<u64, ReplayError> {
         .and_then(|directory| directory.sync_all())
         .map_err(io_error(dir))?;
     let snapshot = &data.buffer;
-    Ok(file_bytes(snapshot.obs_dim, snapshot.act_dim, snapshot.size))
+    Ok(file_bytes(
+        snapshot.obs_dim,
+        snapshot.act_dim,
+        snapshot.size,
+    ))
 }
 
 fn write_body(writer: &mut impl Write, data: &CheckpointData) -> std::io::Result<()> {
@@ -194,7 +198,9 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
     let file = File::open(path).map_err(io_error(path))?;
     let file_len = file.metadata().map_err(io_error(path))?.len();
     if file_len < HEADER_BYTES + 4 {
-        return Err(format_error(format!("{file_len} bytes is shorter than a header")));
+        return Err(format_error(format!(
+            "{file_len} bytes is shorter than a header"
+        )));
     }
     let mut reader = Crc32Reader {
         inner: BufReader::with_capacity(1 << 20, file),
@@ -205,7 +211,14 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
     if &header[0..8] != MAGIC {
         return Err(format_error("bad magic".into()));
     }
-    let word = |offset: usize| u32::from_le_bytes([header[offset], header[offset + 1], header[offset + 2], header[offset + 3]]);
+    let word = |offset: usize| {
+        u32::from_le_bytes([
+            header[offset],
+            header[offset + 1],
+            header[offset + 2],
+            header[offset + 3],
+        ])
+    };
     let long = |offset: usize| {
         let mut bytes = [0u8; 8];
         bytes.copy_from_slice(&header[offset..offset + 8]);
@@ -213,7 +226,9 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
     };
     let (format_version, spec_version, obs_dim, act_dim) = (word(8), word(12), word(16), word(20));
     if format_version != FORMAT_VERSION {
-        return Err(format_error(format!("format version {format_version}, expected {FORMAT_VERSION}")));
+        return Err(format_error(format!(
+            "format version {format_version}, expected {FORMAT_VERSION}"
+        )));
     }
     if spec_version != TRANSITION_SPEC_VERSION {
         return Err(format_error(format!(
@@ -242,7 +257,9 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
     let (obs_dim, act_dim, size) = (obs_dim as usize, act_dim as usize, size as usize);
     let expected_len = file_bytes(obs_dim, act_dim, size);
     if file_len != expected_len {
-        return Err(format_error(format!("{file_len} bytes, expected {expected_len}")));
+        return Err(format_error(format!(
+            "{file_len} bytes, expected {expected_len}"
+        )));
     }
     let segment_count = size.div_ceil(SEGMENT_ROWS);
     let mut segments: Vec<Segment> = (0..segment_count)
@@ -280,7 +297,10 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
     }
     let computed = reader.hasher.clone().finalize();
     let mut stored = [0u8; 4];
-    reader.inner.read_exact(&mut stored).map_err(io_error(path))?;
+    reader
+        .inner
+        .read_exact(&mut stored)
+        .map_err(io_error(path))?;
     if u32::from_le_bytes(stored) != computed {
         return Err(format_error("checksum mismatch".into()));
     }

@@ -158,11 +158,18 @@ impl ReplayClient {
 
     /// Asks for a checkpoint now.
     pub async fn checkpoint(&mut self) -> Result<CheckpointResponse, ReplayError> {
-        Ok(self.inner.checkpoint(CheckpointRequest {}).await?.into_inner())
+        Ok(self
+            .inner
+            .checkpoint(CheckpointRequest {})
+            .await?
+            .into_inner())
     }
 
     /// Opens an insert stream with up to `max_in_flight` unacknowledged batches.
-    pub async fn open_insert(&mut self, max_in_flight: usize) -> Result<InsertSession, ReplayError> {
+    pub async fn open_insert(
+        &mut self,
+        max_in_flight: usize,
+    ) -> Result<InsertSession, ReplayError> {
         let max_in_flight = max_in_flight.max(1);
         let (requests, receiver) = mpsc::channel(max_in_flight);
         let acks = self
@@ -205,7 +212,11 @@ impl InsertSession {
             batch: Some(batch),
         };
         if self.requests.send(request).await.is_err() {
-            return Err(self.next_ack().await.err().unwrap_or(ReplayError::ShuttingDown));
+            return Err(self
+                .next_ack()
+                .await
+                .err()
+                .unwrap_or(ReplayError::ShuttingDown));
         }
         self.next_sequence += 1;
         self.in_flight += 1;

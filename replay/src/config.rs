@@ -88,8 +88,14 @@ impl std::fmt::Debug for AuthConfig {
     fn fmt(&self, formatter: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         formatter
             .debug_struct("AuthConfig")
-            .field("write_token", &self.write_token.as_ref().map(|_| "<redacted>"))
-            .field("read_token", &self.read_token.as_ref().map(|_| "<redacted>"))
+            .field(
+                "write_token",
+                &self.write_token.as_ref().map(|_| "<redacted>"),
+            )
+            .field(
+                "read_token",
+                &self.read_token.as_ref().map(|_| "<redacted>"),
+            )
             .finish()
     }
 }

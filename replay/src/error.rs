@@ -39,7 +39,9 @@ pub enum ReplayError {
         max: u32,
     },
     /// A column's byte length is not `count * width * 4`.
-    #[error("column {column} has {got} bytes, expected {expected} (count {count} x {width} f32 x 4 bytes)")]
+    #[error(
+        "column {column} has {got} bytes, expected {expected} (count {count} x {width} f32 x 4 bytes)"
+    )]
     ColumnLength {
         /// Name of the column.
         column: &'static str,
@@ -195,7 +197,7 @@ pub fn to_status(error: &ReplayError) -> Status {
         ReplayError::CheckpointFormat { .. } => Code::DataLoss,
         ReplayError::CheckpointIo { .. } | ReplayError::Io { .. } | ReplayError::Task(_) => {
             Code::Internal
-        },
+        }
         ReplayError::Status(status) => return status.clone(),
     };
     Status::new(code, error.to_string())

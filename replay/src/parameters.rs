@@ -96,8 +96,9 @@ impl ChunkAssembler {
                 if chunk.total_chunks == 0 || chunk.sha256.len() != 32 {
                     return fail("first chunk needs total_chunks and a 32-byte sha256".into());
                 }
-                let expected_chunks =
-                    (chunk.total_bytes as usize).div_ceil(MAX_WEIGHTS_CHUNK_BYTES).max(1);
+                let expected_chunks = (chunk.total_bytes as usize)
+                    .div_ceil(MAX_WEIGHTS_CHUNK_BYTES)
+                    .max(1);
                 if expected_chunks != chunk.total_chunks as usize {
                     return fail(format!(
                         "{} bytes need {expected_chunks} chunks, total_chunks is {}",
@@ -112,7 +113,10 @@ impl ChunkAssembler {
                     && first.total_bytes == chunk.total_bytes
                     && first.sha256 == chunk.sha256;
                 if !same {
-                    return fail(format!("chunk {} belongs to another version", chunk.chunk_index));
+                    return fail(format!(
+                        "chunk {} belongs to another version",
+                        chunk.chunk_index
+                    ));
                 }
             }
         }
@@ -321,11 +325,17 @@ mod tests {
 
     #[test]
     fn chunks_reassemble() -> Result<(), ReplayError> {
-        let blob: Vec<u8> = (0..(MAX_WEIGHTS_CHUNK_BYTES * 2 + 17)).map(|i| i as u8).collect();
+        let blob: Vec<u8> = (0..(MAX_WEIGHTS_CHUNK_BYTES * 2 + 17))
+            .map(|i| i as u8)
+            .collect();
         let weights = WeightsVersion::new(3, 100, Bytes::from(blob));
         let pieces = chunks(&weights);
         assert_eq!(pieces.len(), 3);
-        assert!(pieces.iter().all(|chunk| chunk.data.len() <= MAX_WEIGHTS_CHUNK_BYTES));
+        assert!(
+            pieces
+                .iter()
+                .all(|chunk| chunk.data.len() <= MAX_WEIGHTS_CHUNK_BYTES)
+        );
         let mut assembler = ChunkAssembler::default();
         let mut done = None;
         for chunk in pieces {
@@ -347,7 +357,11 @@ mod tests {
     fn older_versions_are_refused() -> Result<(), ReplayError> {
         let store = ParameterStore::new();
         store.publish(WeightsVersion::new(2, 0, Bytes::new()))?;
-        assert!(store.publish(WeightsVersion::new(2, 0, Bytes::new())).is_err());
+        assert!(
+            store
+                .publish(WeightsVersion::new(2, 0, Bytes::new()))
+                .is_err()
+        );
         Ok(())
     }
 }

@@ -223,7 +223,9 @@ pub(crate) async fn admit<S, T>(
         tokio::pin!(notified);
         notified.as_mut().enable();
         {
-            let mut locked = state.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            let mut locked = state
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
             if let Some(value) = attempt(&mut locked)? {
                 return Ok(value);
             }
@@ -293,6 +295,8 @@ mod tests {
         limiter.record_sample(24);
         assert!(!limiter.can_sample());
         assert!(limiter.can_insert(1));
+        limiter.record_insert(9);
+        assert!(!limiter.can_sample());
         limiter.record_insert(1);
         assert!(limiter.can_sample());
     }

@@ -44,13 +44,18 @@ pub fn spawn(table: Arc<Table>, interval: Duration) -> ScheduleHandle {
             }
         }
     });
-    info!(interval_secs = interval.as_secs(), "checkpoint schedule started");
+    info!(
+        interval_secs = interval.as_secs(),
+        "checkpoint schedule started"
+    );
     ScheduleHandle { stop, task }
 }
 
 /// Writes a final checkpoint when a checkpoint directory is configured;
 /// `Ok(None)` otherwise.
-pub async fn checkpoint_on_shutdown(table: &Table) -> Result<Option<CheckpointReport>, ReplayError> {
+pub async fn checkpoint_on_shutdown(
+    table: &Table,
+) -> Result<Option<CheckpointReport>, ReplayError> {
     if table.config().checkpoint.dir.is_none() {
         return Ok(None);
     }

@@ -271,7 +271,10 @@ impl Table {
                     return Err(ReplayError::EmptyBuffer);
                 }
                 let State {
-                    buffer, rng, limiter, ..
+                    buffer,
+                    rng,
+                    limiter,
+                    ..
                 } = &mut *state;
                 let (transitions, indices) = buffer.sample(rng, count);
                 limiter.record_sample(count as u64);

@@ -1,8 +1,8 @@
 //! Raw physics throughput: `capture bench physics`.
 
+use crate::Result;
 use crate::physics::Physics;
 use crate::targets::TargetKind;
-use crate::Result;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -46,5 +46,141 @@ pub fn physics(steps: usize, rounds: usize) -> Result<PhysicsReport> {
             max_steps_per_s: rates[rates.len() - 1],
         });
     }
-    Ok(PhysicsReport { benchmark: "physics", timestep_s: crate::scene::TIMESTEP, steps_per_round: steps, rounds, targets: rows })
+    Ok(PhysicsReport {
+        benchmark: "physics",
+        timestep_s: crate::scene::TIMESTEP,
+        steps_per_round: steps,
+        rounds,
+        targets: rows,
+    })
+}
+
+/// Environment throughput beside the raw physics rate (`capture bench env`).
+#[derive(Debug, Clone, Serialize)]
+pub struct EnvReport {
+    pub benchmark: &'static str,
+    pub scenario: String,
+    pub substeps: usize,
+    /// Raw physics steps/s of the same scene under the same torques.
+    pub physics_steps_per_s: f64,
+    /// The ceiling for environment steps: physics rate / substeps.
+    pub physics_bound_env_steps_per_s: f64,
+    /// One `CaptureEnv`, env steps/s.
+    pub single_env_steps_per_s: f64,
+    /// Share of the single environment's time spent outside MuJoCo's step.
+    pub wrapper_overhead: f64,
+    /// Mean time of one `reset` (scenario draw with IK checks), ms.
+    pub reset_ms: f64,
+    pub vectorized: Vec<VecEnvRow>,
+}
+
+/// One vectorised configuration.
+#[derive(Debug, Clone, Serialize)]
+pub struct VecEnvRow {
+    pub envs: usize,
+    pub threads: usize,
+    /// Environment steps per second summed over all instances, automatic resets included.
+    pub env_steps_per_s: f64,
+    /// Versus one single environment.
+    pub speedup: f64,
+}
+
+/// Measures `steps` control steps per configuration with seeded random actions.
+pub fn env(steps: usize, scenario_name: &str, threads: usize) -> Result<EnvReport> {
+    use crate::task::{ACT_DIM, CaptureEnv, TaskConfig, VecEnv, scenario};
+    use rand::{Rng, SeedableRng};
+    let spec = scenario::find(scenario_name, &[])?;
+    let config = TaskConfig::default();
+    let substeps = config.substeps();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let mut action = move || -> Vec<f32> {
+        (0..ACT_DIM)
+            .map(|_| rng.random_range(-0.3f32..0.3))
+            .collect()
+    };
+
+    // Raw physics: the same scene and start, the same kind of torques, no wrapper.
+    let mut env = CaptureEnv::new(config.clone())?;
+    env.reset(0, &spec)?;
+    let scenario = env
+        .scenario()
+        .cloned()
+        .ok_or(crate::SimError::EpisodeOver)?;
+    let mut physics = Physics::new(&crate::scene::SceneOptions::new(
+        scenario.target,
+        scenario.target_pose,
+    ))?;
+    physics.reset_robot(&crate::ik::with_open_hand(&scenario.start_arm));
+    let limits = crate::robot::torque_limits();
+    let physics_steps = steps * substeps;
+    let start = Instant::now();
+    for k in 0..physics_steps {
+        if k % substeps == 0 {
+            let tau: Vec<f64> = action()
+                .iter()
+                .zip(&limits)
+                .map(|(a, l)| f64::from(*a) * l)
+                .collect();
+            physics.set_torques(&tau)?;
+        }
+        if physics.step().is_err() {
+            physics.reset_robot(&crate::ik::with_open_hand(&scenario.start_arm));
+            physics.set_target_pose(&scenario.target_pose);
+        }
+    }
+    let physics_rate = physics_steps as f64 / start.elapsed().as_secs_f64();
+
+    // One environment; resets are excluded from the timing.
+    let mut elapsed = 0.0;
+    let mut done_steps = 0;
+    while done_steps < steps {
+        let a = action();
+        let start = Instant::now();
+        let result = env.step(&a)?;
+        elapsed += start.elapsed().as_secs_f64();
+        done_steps += 1;
+        if result.terminated || result.truncated {
+            env.reset(done_steps as u64, &spec)?;
+        }
+    }
+    let single = steps as f64 / elapsed;
+    let resets = 20;
+    let start = Instant::now();
+    for seed in 0..resets {
+        env.reset(1000 + seed, &spec)?;
+    }
+    let reset_ms = start.elapsed().as_secs_f64() * 1e3 / resets as f64;
+
+    let mut vectorized = Vec::new();
+    for n in [1usize, 2, 4, 8] {
+        let mut vec_env = VecEnv::new(n, config.clone(), spec.clone(), 1, threads.min(n))?;
+        vec_env.reset()?;
+        let rounds = (steps / n).max(1);
+        let mut elapsed = 0.0;
+        for _ in 0..rounds {
+            let actions: Vec<f32> = (0..n).flat_map(|_| action()).collect();
+            let start = Instant::now();
+            vec_env.step(&actions)?;
+            elapsed += start.elapsed().as_secs_f64();
+        }
+        let rate = (rounds * n) as f64 / elapsed;
+        vectorized.push(VecEnvRow {
+            envs: n,
+            threads: threads.min(n),
+            env_steps_per_s: rate,
+            speedup: rate / single,
+        });
+    }
+    let bound = physics_rate / substeps as f64;
+    Ok(EnvReport {
+        benchmark: "env",
+        scenario: scenario_name.to_string(),
+        substeps,
+        physics_steps_per_s: physics_rate,
+        physics_bound_env_steps_per_s: bound,
+        single_env_steps_per_s: single,
+        wrapper_overhead: 1.0 - single / bound,
+        reset_ms,
+        vectorized,
+    })
 }

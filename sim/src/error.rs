@@ -4,7 +4,9 @@
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     /// The MuJoCo library loaded at run time is not the one this build expects.
-    #[error("MuJoCo {found} is loaded but capture needs {expected}; run `scripts/fetch-mujoco.sh --force`")]
+    #[error(
+        "MuJoCo {found} is loaded but capture needs {expected}; run `scripts/fetch-mujoco.sh --force`"
+    )]
     MujocoVersion { found: String, expected: String },
     /// MuJoCo refused to compile a model.
     #[error("MuJoCo could not compile the model: {0}")]
@@ -19,14 +21,24 @@ pub enum SimError {
     #[error("invalid pose: {0}")]
     InvalidPose(String),
     /// MuJoCo raised a warning during a step: the physics is not trustworthy any more.
-    #[error("MuJoCo warning `{kind}` at t = {time:.4} s (info {info}): the physics diverged or hit a limit")]
-    PhysicsWarning { kind: &'static str, info: i32, time: f64 },
+    #[error(
+        "MuJoCo warning `{kind}` at t = {time:.4} s (info {info}): the physics diverged or hit a limit"
+    )]
+    PhysicsWarning {
+        kind: &'static str,
+        info: i32,
+        time: f64,
+    },
     /// The state contains NaN or infinite values.
     #[error("non-finite {what} at t = {time:.4} s")]
     NonFinite { what: &'static str, time: f64 },
     /// A vector had the wrong length.
     #[error("{what} has length {got}, expected {expected}")]
-    Shape { what: &'static str, got: usize, expected: usize },
+    Shape {
+        what: &'static str,
+        got: usize,
+        expected: usize,
+    },
     /// `step` was called on a finished episode, or before the first `reset`.
     #[error("the episode is over (or never began); call reset first")]
     EpisodeOver,
@@ -35,5 +47,8 @@ pub enum SimError {
     Config(String),
     /// Reading or writing a file failed.
     #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
 }

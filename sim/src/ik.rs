@@ -1,9 +1,9 @@
 //! Inverse kinematics of the `grasp_center` site by damped least squares on MuJoCo's site
 //! Jacobian. Used to place the arm for named scenarios and to check that grasps are reachable.
 
-use crate::physics::{NJ, N_ARM, Physics};
-use crate::pose::Pose;
 use crate::Result;
+use crate::physics::{N_ARM, NJ, Physics};
+use crate::pose::Pose;
 use nalgebra::{DMatrix, DVector, Vector3};
 
 /// Settings of the solver.
@@ -22,7 +22,13 @@ pub struct IkOptions {
 
 impl Default for IkOptions {
     fn default() -> Self {
-        Self { max_iterations: 300, damping: 0.05, position_tolerance: 1e-3, orientation_tolerance: 1e-2, max_step: 0.2 }
+        Self {
+            max_iterations: 300,
+            damping: 0.05,
+            position_tolerance: 1e-3,
+            orientation_tolerance: 1e-2,
+            max_step: 0.2,
+        }
     }
 }
 
@@ -40,10 +46,21 @@ pub struct IkSolution {
 /// Solves for arm angles that bring `grasp_center` to `goal` (orientation too unless
 /// `position_only`), starting from the physics' current arm angles, within joint ranges.
 /// Leaves the physics at the solution (fingers untouched).
-pub fn solve(physics: &mut Physics, goal: &Pose, position_only: bool, options: &IkOptions) -> Result<IkSolution> {
+pub fn solve(
+    physics: &mut Physics,
+    goal: &Pose,
+    position_only: bool,
+    options: &IkOptions,
+) -> Result<IkSolution> {
     let ranges = arm_ranges();
     let mut q = physics.joint_positions();
-    let mut solution = IkSolution { arm: [0.0; N_ARM], position_error: f64::INFINITY, orientation_error: f64::INFINITY, converged: false, iterations: 0 };
+    let mut solution = IkSolution {
+        arm: [0.0; N_ARM],
+        position_error: f64::INFINITY,
+        orientation_error: f64::INFINITY,
+        converged: false,
+        iterations: 0,
+    };
     for iteration in 0..options.max_iterations {
         physics.reset_robot(&q);
         physics.forward();
@@ -62,7 +79,10 @@ pub fn solve(physics: &mut Physics, goal: &Pose, position_only: bool, options: &
         let (jacp, jacr) = physics.grasp_center_jacobian();
         let arm_cols = |m: &DMatrix<f64>| m.columns(0, N_ARM).into_owned();
         let (j, e) = if position_only {
-            (arm_cols(&jacp), DVector::from_column_slice(e_pos.as_slice()))
+            (
+                arm_cols(&jacp),
+                DVector::from_column_slice(e_pos.as_slice()),
+            )
         } else {
             let mut j = DMatrix::zeros(6, N_ARM);
             j.rows_mut(0, 3).copy_from(&arm_cols(&jacp));
@@ -72,8 +92,11 @@ pub fn solve(physics: &mut Physics, goal: &Pose, position_only: bool, options: &
             e.rows_mut(3, 3).copy_from(&e_rot);
             (j, e)
         };
-        let jjt = &j * j.transpose() + DMatrix::identity(j.nrows(), j.nrows()) * options.damping.powi(2);
-        let Some(inverse) = jjt.try_inverse() else { break };
+        let jjt =
+            &j * j.transpose() + DMatrix::identity(j.nrows(), j.nrows()) * options.damping.powi(2);
+        let Some(inverse) = jjt.try_inverse() else {
+            break;
+        };
         let mut dq = j.transpose() * inverse * e;
         let largest = dq.abs().max();
         if largest > options.max_step {
@@ -92,14 +115,20 @@ pub fn solve(physics: &mut Physics, goal: &Pose, position_only: bool, options: &
 /// Like [`solve`], from several starting configurations: the present one, then the ready
 /// configuration with the base joint turned towards the goal and in steps of 60° around it.
 /// Returns the first converged solution, else the best one found.
-pub fn solve_with_restarts(physics: &mut Physics, goal: &Pose, position_only: bool, options: &IkOptions) -> Result<IkSolution> {
+pub fn solve_with_restarts(
+    physics: &mut Physics,
+    goal: &Pose,
+    position_only: bool,
+    options: &IkOptions,
+) -> Result<IkSolution> {
     let present = physics.joint_positions();
     let toward = goal.position.y.atan2(goal.position.x);
     let mut seeds = vec![present];
     for k in 0..6 {
         let mut q = crate::physics::ready_configuration();
         let angle = toward + k as f64 * std::f64::consts::FRAC_PI_3;
-        q[0] = (angle + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        q[0] =
+            (angle + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
         seeds.push(q);
     }
     let mut best: Option<IkSolution> = None;

@@ -14,8 +14,8 @@
 //! Nothing here knows about networking; the actors and evaluators drive it.
 
 pub mod bench;
-pub mod ik;
 pub mod error;
+pub mod ik;
 pub mod physics;
 pub mod pose;
 pub mod robot;

@@ -1,7 +1,7 @@
 //! A compiled scene: MuJoCo model and data, the names resolved once, a step that fails loudly,
 //! and the dynamic model of §2.2 (eqs. 1–2) read from MuJoCo itself.
 
-use crate::pose::{Pose, rotation_from_mujoco_mat, rotation_from_mujoco_quat, mujoco_quat};
+use crate::pose::{Pose, mujoco_quat, rotation_from_mujoco_mat, rotation_from_mujoco_quat};
 use crate::robot::{self, FINGERS};
 use crate::scene::SceneOptions;
 use crate::targets::TargetKind;
@@ -88,19 +88,31 @@ pub struct Physics {
 }
 
 fn id(model: &MjModel, kind: MjtObjBase, kind_name: &'static str, name: &str) -> Result<usize> {
-    model.name_to_id(kind, name).ok_or_else(|| SimError::MissingName { kind: kind_name, name: name.to_string() })
+    model
+        .name_to_id(kind, name)
+        .ok_or_else(|| SimError::MissingName {
+            kind: kind_name,
+            name: name.to_string(),
+        })
 }
 
 impl Physics {
     /// Compiles the scene and computes the initial kinematics.
     pub fn new(options: &SceneOptions) -> Result<Self> {
         crate::check_mujoco_version()?;
-        let model = MjModel::from_xml_string(&options.to_mjcf()).map_err(|error| SimError::Compile(error.to_string()))?;
+        let model = MjModel::from_xml_string(&options.to_mjcf())
+            .map_err(|error| SimError::Compile(error.to_string()))?;
         let model = Arc::new(model);
         let index = Self::resolve(&model)?;
         let data = MjData::new(model.clone());
         let warnings_seen = data.warning().iter().map(|w| w.number).collect();
-        let mut physics = Self { model, data, index, warnings_seen, options: options.clone() };
+        let mut physics = Self {
+            model,
+            data,
+            index,
+            warnings_seen,
+            options: options.clone(),
+        };
         physics.reset_robot(&ready_configuration());
         physics.forward();
         Ok(physics)
@@ -121,7 +133,15 @@ impl Physics {
         let mut finger_bodies = Vec::new();
         for i in 1..=FINGERS {
             for j in 1..=2 {
-                finger_bodies.push((i - 1, id(model, MjtObjBase::mjOBJ_BODY, "body", &robot::finger_body(i, j))?));
+                finger_bodies.push((
+                    i - 1,
+                    id(
+                        model,
+                        MjtObjBase::mjOBJ_BODY,
+                        "body",
+                        &robot::finger_body(i, j),
+                    )?,
+                ));
             }
         }
         let palm_geom = id(model, MjtObjBase::mjOBJ_GEOM, "geom", "palm")?;
@@ -174,7 +194,9 @@ impl Physics {
         let mut physics = Self::new(options)?;
         let region = options.target.grasp_region();
         let grasp_in_target = Pose::new(region.point, region.rotation());
-        let target = physics.grasp_center_pose().compose(&grasp_in_target.inverse());
+        let target = physics
+            .grasp_center_pose()
+            .compose(&grasp_in_target.inverse());
         physics.set_target_pose(&target);
         physics.forward();
         Ok(physics)
@@ -204,7 +226,10 @@ impl Physics {
     /// Sets simulated time to zero and forgets MuJoCo's warnings of earlier episodes.
     pub fn reset_time(&mut self) {
         self.data.set_time(0.0);
-        self.data.xfrc_applied_mut().iter_mut().for_each(|f| *f = [0.0; 6]);
+        self.data
+            .xfrc_applied_mut()
+            .iter_mut()
+            .for_each(|f| *f = [0.0; 6]);
         self.warnings_seen = self.data.warning().iter().map(|w| w.number).collect();
     }
 
@@ -241,10 +266,17 @@ impl Physics {
     /// Applies joint torques in N·m (actuator order), clipped by MuJoCo to the limits.
     pub fn set_torques(&mut self, tau: &[f64]) -> Result<()> {
         if tau.len() != NJ {
-            return Err(SimError::Shape { what: "torque vector", got: tau.len(), expected: NJ });
+            return Err(SimError::Shape {
+                what: "torque vector",
+                got: tau.len(),
+                expected: NJ,
+            });
         }
         if tau.iter().any(|t| !t.is_finite()) {
-            return Err(SimError::NonFinite { what: "torque command", time: self.time() });
+            return Err(SimError::NonFinite {
+                what: "torque command",
+                time: self.time(),
+            });
         }
         let ctrl = self.data.ctrl_mut();
         for (k, &value) in tau.iter().enumerate() {
@@ -287,7 +319,11 @@ impl Physics {
         for (k, warning) in self.data.warning().iter().enumerate() {
             if warning.number != self.warnings_seen[k] {
                 self.warnings_seen[k] = warning.number;
-                return Err(SimError::PhysicsWarning { kind: WARNING_NAMES[k.min(WARNING_NAMES.len() - 1)], info: warning.lastinfo, time });
+                return Err(SimError::PhysicsWarning {
+                    kind: WARNING_NAMES[k.min(WARNING_NAMES.len() - 1)],
+                    info: warning.lastinfo,
+                    time,
+                });
             }
         }
         if self.data.qpos().iter().any(|v| !v.is_finite()) {
@@ -317,7 +353,10 @@ impl Physics {
 
     fn site_pose(&self, site: usize) -> Pose {
         let p = self.data.site_xpos()[site];
-        Pose::new(Vector3::new(p[0], p[1], p[2]), rotation_from_mujoco_mat(&self.data.site_xmat()[site]))
+        Pose::new(
+            Vector3::new(p[0], p[1], p[2]),
+            rotation_from_mujoco_mat(&self.data.site_xmat()[site]),
+        )
     }
 
     /// The end-effector frame {E} (site `ee`): origin on the palm, z along the hand's axis.
@@ -333,14 +372,20 @@ impl Physics {
     /// The target's frame Ω_o.
     pub fn target_pose(&self) -> Pose {
         let p = self.data.xpos()[self.index.target_body];
-        Pose::new(Vector3::new(p[0], p[1], p[2]), rotation_from_mujoco_quat(&self.data.xquat()[self.index.target_body]))
+        Pose::new(
+            Vector3::new(p[0], p[1], p[2]),
+            rotation_from_mujoco_quat(&self.data.xquat()[self.index.target_body]),
+        )
     }
 
     /// Target linear velocity (m/s, world) and angular velocity (rad/s, local).
     pub fn target_velocity(&self) -> (Vector3<f64>, Vector3<f64>) {
         let d = self.index.target_dof;
         let v = &self.data.qvel()[d..d + 6];
-        (Vector3::new(v[0], v[1], v[2]), Vector3::new(v[3], v[4], v[5]))
+        (
+            Vector3::new(v[0], v[1], v[2]),
+            Vector3::new(v[3], v[4], v[5]),
+        )
     }
 
     /// The translational and rotational site Jacobians of `grasp_center`, 3×14 each, over the

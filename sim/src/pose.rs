@@ -18,7 +18,10 @@ pub struct Pose {
 
 impl Default for Pose {
     fn default() -> Self {
-        Self { position: Vector3::zeros(), rotation: UnitQuaternion::identity() }
+        Self {
+            position: Vector3::zeros(),
+            rotation: UnitQuaternion::identity(),
+        }
     }
 }
 
@@ -46,7 +49,9 @@ pub fn rotation_from_mujoco_mat(mat: &[f64; 9]) -> UnitQuaternion<f64> {
 
 /// A rotation from a MuJoCo quaternion (w, x, y, z).
 pub fn rotation_from_mujoco_quat(quat: &[f64; 4]) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(quat[0], quat[1], quat[2], quat[3]))
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        quat[0], quat[1], quat[2], quat[3],
+    ))
 }
 
 /// A MuJoCo quaternion (w, x, y, z).
@@ -79,7 +84,10 @@ impl Pose {
             return Err(SimError::InvalidPose(format!("value {bad} is not finite")));
         }
         let [x, y, z, phi, theta, psi] = values;
-        Ok(Self::new(Vector3::new(x, y, z), rotation_from_euler_xyz(phi, theta, psi)))
+        Ok(Self::new(
+            Vector3::new(x, y, z),
+            rotation_from_euler_xyz(phi, theta, psi),
+        ))
     }
 
     /// Parses `x,y,z,roll,pitch,yaw` (metres, radians), as the CLI accepts it.
@@ -93,9 +101,9 @@ impl Pose {
         }
         let mut values = [0.0; 6];
         for (slot, part) in values.iter_mut().zip(&parts) {
-            *slot = part
-                .parse::<f64>()
-                .map_err(|_| SimError::InvalidPose(format!("`{part}` in `{text}` is not a number")))?;
+            *slot = part.parse::<f64>().map_err(|_| {
+                SimError::InvalidPose(format!("`{part}` in `{text}` is not a number"))
+            })?;
         }
         Self::from_xyz_euler(values)
     }
@@ -103,12 +111,22 @@ impl Pose {
     /// (x, y, z, φ, θ, ψ), as the paper writes Ω.
     pub fn to_xyz_euler(&self) -> [f64; 6] {
         let [phi, theta, psi] = euler_xyz_from_rotation(&self.rotation);
-        [self.position.x, self.position.y, self.position.z, phi, theta, psi]
+        [
+            self.position.x,
+            self.position.y,
+            self.position.z,
+            phi,
+            theta,
+            psi,
+        ]
     }
 
     /// This pose followed by `local`, expressed in this pose's frame.
     pub fn compose(&self, local: &Pose) -> Pose {
-        Pose::new(self.position + self.rotation * local.position, self.rotation * local.rotation)
+        Pose::new(
+            self.position + self.rotation * local.position,
+            self.rotation * local.rotation,
+        )
     }
 
     pub fn inverse(&self) -> Pose {
@@ -140,12 +158,19 @@ mod tests {
     fn euler_round_trip_and_fig11_reading() {
         let rotation = rotation_from_euler_xyz(3.053, 1.240, -1.199);
         let [phi, theta, psi] = euler_xyz_from_rotation(&rotation);
-        assert!((phi - 3.053).abs() < 1e-9 && (theta - 1.240).abs() < 1e-9 && (psi + 1.199).abs() < 1e-9);
+        assert!(
+            (phi - 3.053).abs() < 1e-9
+                && (theta - 1.240).abs() < 1e-9
+                && (psi + 1.199).abs() < 1e-9
+        );
         // Fig. 11: the end-effector ends at [-1.906, -0.083, 1.1418] for a target at [-2, -1, 1];
         // in the target's frame that offset lies along its x axis.
         let offset = Vector3::new(-1.906 + 2.0, -0.083 + 1.0, 1.1418 - 1.0);
         let local = rotation.inverse() * offset;
-        assert!(local.x > 0.9 && local.y.abs() < 0.15 && local.z.abs() < 0.05, "{local:?}");
+        assert!(
+            local.x > 0.9 && local.y.abs() < 0.15 && local.z.abs() < 0.05,
+            "{local:?}"
+        );
     }
 
     #[test]

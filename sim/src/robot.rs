@@ -51,18 +51,89 @@ pub struct LinkSpec {
 
 const IDENTITY: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
 /// +90° about x: the principal y axis of links 2 and 3 becomes the link's z axis.
-const Y_ALONG_Z: [f64; 4] = [std::f64::consts::FRAC_1_SQRT_2, std::f64::consts::FRAC_1_SQRT_2, 0.0, 0.0];
+const Y_ALONG_Z: [f64; 4] = [
+    std::f64::consts::FRAC_1_SQRT_2,
+    std::f64::consts::FRAC_1_SQRT_2,
+    0.0,
+    0.0,
+];
 
 /// The six arm links, base to wrist. Torque limits are chosen for slow (≈0.15 rad/s, §4.2)
 /// motion of a 26 kg arm carrying a 40 kg target: 60 N·m at the shoulder gives about
 /// 0.2–0.4 rad/s² with the arm stretched.
 pub const ARM: [LinkSpec; 6] = [
-    LinkSpec { body: "link1", joint: "arm_joint1", length: 0.2, mass: 1.2, inertia: [0.066, 0.069, 0.0246], inertia_quat: IDENTITY, axis: [0.0, 0.0, 1.0], range_deg: [-180.0, 180.0], torque_limit: 60.0, radius: 0.10 },
-    LinkSpec { body: "link2", joint: "arm_joint2", length: 1.2, mass: 4.0, inertia: [1.405, 0.005, 1.405], inertia_quat: Y_ALONG_Z, axis: [0.0, 1.0, 0.0], range_deg: [-120.0, 120.0], torque_limit: 60.0, radius: 0.07 },
-    LinkSpec { body: "link3", joint: "arm_joint3", length: 1.2, mass: 4.0, inertia: [1.405, 0.005, 1.405], inertia_quat: Y_ALONG_Z, axis: [0.0, 1.0, 0.0], range_deg: [-160.0, 160.0], torque_limit: 40.0, radius: 0.06 },
-    LinkSpec { body: "link4", joint: "arm_joint4", length: 0.25, mass: 1.0, inertia: [0.076, 0.076, 0.0246], inertia_quat: IDENTITY, axis: [0.0, 0.0, 1.0], range_deg: [-180.0, 180.0], torque_limit: 20.0, radius: 0.06 },
-    LinkSpec { body: "link5", joint: "arm_joint5", length: 0.35, mass: 1.0, inertia: [0.095, 0.088, 0.007], inertia_quat: IDENTITY, axis: [0.0, 1.0, 0.0], range_deg: [-125.0, 125.0], torque_limit: 20.0, radius: 0.06 },
-    LinkSpec { body: "link6", joint: "arm_joint6", length: 0.15, mass: 1.0, inertia: [0.037, 0.038, 0.009], inertia_quat: IDENTITY, axis: [0.0, 0.0, 1.0], range_deg: [-180.0, 180.0], torque_limit: 10.0, radius: 0.06 },
+    LinkSpec {
+        body: "link1",
+        joint: "arm_joint1",
+        length: 0.2,
+        mass: 1.2,
+        inertia: [0.066, 0.069, 0.0246],
+        inertia_quat: IDENTITY,
+        axis: [0.0, 0.0, 1.0],
+        range_deg: [-180.0, 180.0],
+        torque_limit: 60.0,
+        radius: 0.10,
+    },
+    LinkSpec {
+        body: "link2",
+        joint: "arm_joint2",
+        length: 1.2,
+        mass: 4.0,
+        inertia: [1.405, 0.005, 1.405],
+        inertia_quat: Y_ALONG_Z,
+        axis: [0.0, 1.0, 0.0],
+        range_deg: [-120.0, 120.0],
+        torque_limit: 60.0,
+        radius: 0.07,
+    },
+    LinkSpec {
+        body: "link3",
+        joint: "arm_joint3",
+        length: 1.2,
+        mass: 4.0,
+        inertia: [1.405, 0.005, 1.405],
+        inertia_quat: Y_ALONG_Z,
+        axis: [0.0, 1.0, 0.0],
+        range_deg: [-160.0, 160.0],
+        torque_limit: 40.0,
+        radius: 0.06,
+    },
+    LinkSpec {
+        body: "link4",
+        joint: "arm_joint4",
+        length: 0.25,
+        mass: 1.0,
+        inertia: [0.076, 0.076, 0.0246],
+        inertia_quat: IDENTITY,
+        axis: [0.0, 0.0, 1.0],
+        range_deg: [-180.0, 180.0],
+        torque_limit: 20.0,
+        radius: 0.06,
+    },
+    LinkSpec {
+        body: "link5",
+        joint: "arm_joint5",
+        length: 0.35,
+        mass: 1.0,
+        inertia: [0.095, 0.088, 0.007],
+        inertia_quat: IDENTITY,
+        axis: [0.0, 1.0, 0.0],
+        range_deg: [-125.0, 125.0],
+        torque_limit: 20.0,
+        radius: 0.06,
+    },
+    LinkSpec {
+        body: "link6",
+        joint: "arm_joint6",
+        length: 0.15,
+        mass: 1.0,
+        inertia: [0.037, 0.038, 0.009],
+        inertia_quat: IDENTITY,
+        axis: [0.0, 0.0, 1.0],
+        range_deg: [-180.0, 180.0],
+        torque_limit: 10.0,
+        radius: 0.06,
+    },
 ];
 
 /// A finger phalanx (Table 1, "Finger Segment 1" and "Finger Segment 2").
@@ -78,10 +149,24 @@ pub struct SegmentSpec {
 
 /// Proximal phalanx. Its joint turns the finger outward for positive angles, so closing
 /// lowers θ_i1 (§4.2: "the angle of the first segment of each finger decreases").
-pub const SEGMENT1: SegmentSpec = SegmentSpec { length: 1.0, mass: 1.6, inertia: [0.496, 0.496, 0.011], range_deg: [-40.0, 60.0], torque_limit: 10.0, radius: 0.05 };
+pub const SEGMENT1: SegmentSpec = SegmentSpec {
+    length: 1.0,
+    mass: 1.6,
+    inertia: [0.496, 0.496, 0.011],
+    range_deg: [-40.0, 60.0],
+    torque_limit: 10.0,
+    radius: 0.05,
+};
 /// Distal phalanx. Its joint curls the finger inward for positive angles, so closing raises
 /// θ_i2 and r_g = Σ(θ_i2 − θ_i1) grows as the gripper encloses (§3.6).
-pub const SEGMENT2: SegmentSpec = SegmentSpec { length: 1.0, mass: 1.6, inertia: [0.496, 0.496, 0.011], range_deg: [-10.0, 120.0], torque_limit: 10.0, radius: 0.045 };
+pub const SEGMENT2: SegmentSpec = SegmentSpec {
+    length: 1.0,
+    mass: 1.6,
+    inertia: [0.496, 0.496, 0.011],
+    range_deg: [-10.0, 120.0],
+    torque_limit: 10.0,
+    radius: 0.045,
+};
 
 /// Number of fingers, spaced 90° around the palm axis.
 pub const FINGERS: usize = 4;
@@ -148,7 +233,10 @@ pub struct Damping {
 
 impl Default for Damping {
     fn default() -> Self {
-        Self { arm: ARM_DAMPING, finger: FINGER_DAMPING }
+        Self {
+            arm: ARM_DAMPING,
+            finger: FINGER_DAMPING,
+        }
     }
 }
 
@@ -270,7 +358,10 @@ fn hand_xml(indent: &str, top: f64) -> String {
 pub fn contact_xml() -> String {
     let mut xml = String::from("  <contact>\n");
     for i in 1..=FINGERS {
-        xml.push_str(&format!("    <exclude body1=\"link6\" body2=\"{}\"/>\n", finger_body(i, 2)));
+        xml.push_str(&format!(
+            "    <exclude body1=\"link6\" body2=\"{}\"/>\n",
+            finger_body(i, 2)
+        ));
     }
     xml.push_str("  </contact>\n");
     xml

@@ -38,12 +38,21 @@ impl Integrator {
 
 impl SceneOptions {
     pub fn new(target: TargetKind, target_pose: Pose) -> Self {
-        Self { target, target_pose, damping: Damping::default(), timestep: TIMESTEP, integrator: Integrator::default() }
+        Self {
+            target,
+            target_pose,
+            damping: Damping::default(),
+            timestep: TIMESTEP,
+            integrator: Integrator::default(),
+        }
     }
 
     /// No joint damping: the free motion conserves kinetic energy (used by the checks).
     pub fn without_damping(mut self) -> Self {
-        self.damping = Damping { arm: 0.0, finger: 0.0 };
+        self.damping = Damping {
+            arm: 0.0,
+            finger: 0.0,
+        };
         self
     }
 

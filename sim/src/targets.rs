@@ -23,6 +23,10 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
+/// Stand-off of the pre-grasp pose behind the capture pose along the approach axis, m: the
+/// hand comes in straight along the axis over this last stretch.
+pub const PRE_GRASP_DISTANCE: f64 = 0.3;
+
 /// The four target types.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 #[serde(rename_all = "lowercase")]
@@ -34,7 +38,12 @@ pub enum TargetKind {
 }
 
 impl TargetKind {
-    pub const ALL: [TargetKind; 4] = [TargetKind::Satellite, TargetKind::Plate, TargetKind::Rod, TargetKind::Irregular];
+    pub const ALL: [TargetKind; 4] = [
+        TargetKind::Satellite,
+        TargetKind::Plate,
+        TargetKind::Rod,
+        TargetKind::Irregular,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -179,6 +188,14 @@ impl GraspRegion {
     /// the `grasp_center` site should take.
     pub fn capture_pose(&self, target: &Pose) -> Pose {
         target.compose(&Pose::new(self.point, self.rotation()))
+    }
+
+    /// The pre-grasp pose: the capture pose backed off along the approach axis.
+    pub fn pre_grasp_pose(capture: &Pose) -> Pose {
+        Pose::new(
+            capture.position - capture.rotation * Vector3::z() * PRE_GRASP_DISTANCE,
+            capture.rotation,
+        )
     }
 
     /// All equivalent capture poses (one per symmetry turn).

@@ -13,5 +13,8 @@ pub fn check_mujoco_version() -> Result<()> {
     if found == EXPECTED {
         return Ok(());
     }
-    Err(SimError::MujocoVersion { found: found.to_string(), expected: EXPECTED.to_string() })
+    Err(SimError::MujocoVersion {
+        found: found.to_string(),
+        expected: EXPECTED.to_string(),
+    })
 }

@@ -11,7 +11,11 @@ use rand_chacha::ChaCha8Rng;
 fn free_space(damped: bool) -> Physics {
     let far = Pose::parse("20,20,20,0,0,0").expect("pose");
     let options = SceneOptions::new(TargetKind::Satellite, far);
-    let options = if damped { options } else { options.without_damping() };
+    let options = if damped {
+        options
+    } else {
+        options.without_damping()
+    };
     Physics::new(&options).expect("scene")
 }
 
@@ -60,7 +64,9 @@ fn kinetic_energy_is_conserved_in_free_motion() {
 
 fn free_motion_energy_drift(integrator: Integrator) -> f64 {
     let far = Pose::parse("20,20,20,0,0,0").expect("pose");
-    let options = SceneOptions::new(TargetKind::Satellite, far).without_damping().with_integrator(integrator);
+    let options = SceneOptions::new(TargetKind::Satellite, far)
+        .without_damping()
+        .with_integrator(integrator);
     let mut physics = Physics::new(&options).expect("scene");
     physics.reset_robot(&mid_configuration());
     let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -72,14 +78,24 @@ fn free_motion_energy_drift(integrator: Integrator) -> f64 {
     let mut worst: f64 = 0.0;
     for _ in 0..2500 {
         physics.step().expect("stable free motion");
-        assert_eq!(physics.data().nefc(), 0, "a constraint became active at t = {}", physics.time());
+        assert_eq!(
+            physics.data().nefc(),
+            0,
+            "a constraint became active at t = {}",
+            physics.time()
+        );
         worst = worst.max((physics.kinetic_energy() - t0).abs() / t0);
     }
-    eprintln!("{integrator:?}: kinetic energy {t0:.4} J, worst relative drift {worst:.2e} over 5 s");
+    eprintln!(
+        "{integrator:?}: kinetic energy {t0:.4} J, worst relative drift {worst:.2e} over 5 s"
+    );
     // MuJoCo's own energy agrees with ½ q̇ᵀ M q̇.
     physics.forward();
     let mujoco = physics.data().energy()[1];
-    assert!((mujoco - physics.kinetic_energy()).abs() < 1e-9 * t0.max(1.0), "{mujoco}");
+    assert!(
+        (mujoco - physics.kinetic_energy()).abs() < 1e-9 * t0.max(1.0),
+        "{mujoco}"
+    );
     worst
 }
 
@@ -97,7 +113,10 @@ fn inverse_dynamics_of_a_recorded_trajectory_reproduces_the_torques() {
     let mut worst: f64 = 0.0;
     for step in 0..400 {
         if step % 20 == 0 {
-            let tau: Vec<f64> = limits.iter().map(|l| rng.random_range(-0.3..0.3) * l).collect();
+            let tau: Vec<f64> = limits
+                .iter()
+                .map(|l| rng.random_range(-0.3..0.3) * l)
+                .collect();
             physics.set_torques(&tau).expect("torques");
         }
         let tau = DVector::from_column_slice(&physics.data().ctrl()[..NJ]);
@@ -127,7 +146,10 @@ fn exposed_model_matches_forward_dynamics() {
         physics.reset_robot(&q);
         let qdot: [f64; NJ] = std::array::from_fn(|_| rng.random_range(-0.5..0.5));
         physics.set_joint_velocities(&qdot);
-        let tau: Vec<f64> = capture_sim::robot::torque_limits().iter().map(|l| rng.random_range(-0.5..0.5) * l).collect();
+        let tau: Vec<f64> = capture_sim::robot::torque_limits()
+            .iter()
+            .map(|l| rng.random_range(-0.5..0.5) * l)
+            .collect();
         physics.set_torques(&tau).expect("torques");
         physics.forward();
         let qacc = physics.joint_accelerations();
@@ -157,8 +179,14 @@ fn a_diverging_step_fails_loudly() {
 #[test]
 fn bad_torque_vectors_are_refused() {
     let mut physics = free_space(true);
-    assert!(matches!(physics.set_torques(&[0.0; 3]), Err(SimError::Shape { .. })));
+    assert!(matches!(
+        physics.set_torques(&[0.0; 3]),
+        Err(SimError::Shape { .. })
+    ));
     let mut tau = [0.0; NJ];
     tau[2] = f64::NAN;
-    assert!(matches!(physics.set_torques(&tau), Err(SimError::NonFinite { .. })));
+    assert!(matches!(
+        physics.set_torques(&tau),
+        Err(SimError::NonFinite { .. })
+    ));
 }

@@ -92,6 +92,68 @@ impl Mat<'_> {
     }
 }
 
+/// Below this many rows (an actor's few observations) `gemm`'s packing of the whole weight
+/// matrix costs more than the product; [`small_matmul`] streams the weights instead.
+const SMALL_ROWS: usize = 16;
+
+/// [`matmul`] for a few rows: axpy over contiguous weight rows when `rhs.cs == 1`, otherwise
+/// dot products over contiguous weight columns (`rhs.rs == 1`, the transposed case).
+fn small_matmul(
+    dst: &mut [f32],
+    m: usize,
+    n: usize,
+    k: usize,
+    lhs: Mat,
+    rhs: Mat,
+    accumulate: bool,
+) {
+    if !accumulate {
+        dst[..m * n].fill(0.0);
+    }
+    for i in 0..m {
+        let out = &mut dst[i * n..(i + 1) * n];
+        if rhs.cs == 1 {
+            for kk in 0..k {
+                let a = lhs.data[i * lhs.rs + kk * lhs.cs];
+                let row = &rhs.data[kk * rhs.rs..kk * rhs.rs + n];
+                for (o, w) in out.iter_mut().zip(row) {
+                    *o += a * w;
+                }
+            }
+        } else {
+            let lhs_row: Vec<f32> = (0..k)
+                .map(|kk| lhs.data[i * lhs.rs + kk * lhs.cs])
+                .collect();
+            for (j, o) in out.iter_mut().enumerate() {
+                let column = &rhs.data[j * rhs.cs..];
+                *o += dot(&lhs_row, column, k, rhs.rs);
+            }
+        }
+    }
+}
+
+/// Σ_kk a[kk] · b[kk · stride] with eight partial sums (so that it vectorises when stride = 1).
+fn dot(a: &[f32], b: &[f32], k: usize, stride: usize) -> f32 {
+    if stride != 1 {
+        return (0..k).map(|kk| a[kk] * b[kk * stride]).sum();
+    }
+    let (a, b) = (&a[..k], &b[..k]);
+    let mut lanes = [0.0f32; 8];
+    let (a_chunks, b_chunks) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = a_chunks
+        .remainder()
+        .iter()
+        .zip(b_chunks.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in a_chunks.zip(b_chunks) {
+        for lane in 0..8 {
+            lanes[lane] += x[lane] * y[lane];
+        }
+    }
+    lanes.iter().sum::<f32>() + tail
+}
+
 /// dst[m, n] (row-major, stride n) = (accumulate ? dst : 0) + lhs[m, k] · rhs[k, n].
 #[allow(clippy::too_many_arguments)] // a BLAS-shaped call: sizes, operands, mode, threads
 fn matmul(
@@ -108,6 +170,10 @@ fn matmul(
         dst.len() >= m * n && lhs.fits(m, k) && rhs.fits(k, n),
         "matmul operand too small"
     );
+    if m < SMALL_ROWS {
+        small_matmul(dst, m, n, k, lhs, rhs, accumulate);
+        return;
+    }
     // SAFETY: the assertion above keeps every index gemm touches inside the three slices; dst
     // is borrowed mutably, so it aliases neither operand.
     unsafe {

@@ -6,8 +6,11 @@
 //! It starts from a [`Learner`] (same initial parameters, same noise stream), produces the same
 //! numbers up to float rounding (tested against it), and writes the same weight blobs.
 
+mod actor;
 mod dense;
 mod step;
+
+pub use actor::FusedActor;
 
 use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;

@@ -3,6 +3,8 @@
 use clap::{Args, Subcommand};
 
 // The agent's benchmarks live beside this file, in `bench_learner.rs`.
+#[path = "bench_env.rs"]
+mod bench_env;
 #[path = "bench_learner.rs"]
 mod bench_learner;
 
@@ -10,6 +12,8 @@ mod bench_learner;
 pub enum BenchCommand {
     /// Raw MuJoCo steps per second for the scene with each target, on one core.
     Physics(PhysicsArgs),
+    /// Environment steps/s: one instance and vectorised N = 1, 2, 4, 8, beside raw physics.
+    Env(bench_env::EnvArgs),
     /// Full OAC learner updates per second (batch 256, obs 60, act 14, 256x256), beside the
     /// PyTorch reference when torch is importable.
     Learner(bench_learner::LearnerArgs),
@@ -33,6 +37,7 @@ pub struct PhysicsArgs {
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Physics(args) => physics(args),
+        BenchCommand::Env(args) => bench_env::env(args),
         BenchCommand::Learner(args) => bench_learner::learner(args),
         BenchCommand::Act(args) => bench_learner::act(args),
     }
@@ -44,10 +49,19 @@ fn physics(args: PhysicsArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&report)?);
         return Ok(());
     }
-    println!("raw physics steps/s, one core ({} steps x {} rounds, timestep {} s)", args.steps, args.rounds, report.timestep_s);
-    println!("{:<10} {:>12} {:>12} {:>12}", "target", "min", "median", "max");
+    println!(
+        "raw physics steps/s, one core ({} steps x {} rounds, timestep {} s)",
+        args.steps, args.rounds, report.timestep_s
+    );
+    println!(
+        "{:<10} {:>12} {:>12} {:>12}",
+        "target", "min", "median", "max"
+    );
     for row in &report.targets {
-        println!("{:<10} {:>12.0} {:>12.0} {:>12.0}", row.target, row.min_steps_per_s, row.median_steps_per_s, row.max_steps_per_s);
+        println!(
+            "{:<10} {:>12.0} {:>12.0} {:>12.0}",
+            row.target, row.min_steps_per_s, row.median_steps_per_s, row.max_steps_per_s
+        );
     }
     Ok(())
 }

@@ -6,7 +6,7 @@ use std::process::{Command, Stdio};
 
 use anyhow::Context;
 use capture_agent::bench::{
-    self, ActBenchConfig, LearnerBenchConfig, LearnerBenchReport, LearnerImplementation,
+    self, ActBenchConfig, Implementation, LearnerBenchConfig, LearnerBenchReport,
 };
 use clap::Args;
 use serde::Serialize;
@@ -15,7 +15,7 @@ use serde::Serialize;
 pub struct LearnerArgs {
     /// `fused` (the hand-written CPU update) or `candle-autograd` (straightforward candle).
     #[arg(long, default_value = "fused")]
-    pub implementation: LearnerImplementation,
+    pub implementation: Implementation,
     /// Threads for candle (sets RAYON_NUM_THREADS and CANDLE_NUM_THREADS) and for torch.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -41,6 +41,9 @@ pub struct LearnerArgs {
 
 #[derive(Debug, Args)]
 pub struct ActArgs {
+    /// `fused` (hand-written CPU code) or `candle-autograd` (straightforward candle).
+    #[arg(long, default_value = "fused")]
+    pub implementation: Implementation,
     /// Threads for candle (sets RAYON_NUM_THREADS and CANDLE_NUM_THREADS).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
@@ -176,6 +179,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
 pub fn act(args: ActArgs) -> anyhow::Result<()> {
     set_threads(args.threads)?;
     let cfg = ActBenchConfig {
+        implementation: args.implementation,
         rounds: args.rounds,
         calls_per_round: args.calls_per_round,
         ..ActBenchConfig::default()
@@ -186,8 +190,8 @@ pub fn act(args: ActArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "OAC exploration actions/s (policy + both critics + ∇Q_UB), {} thread(s), {} rounds x {} calls",
-        report.threads, report.rounds, args.calls_per_round
+        "OAC exploration actions/s ({}: policy + both critics + ∇Q_UB), {} thread(s), {} rounds x {} calls",
+        report.implementation, report.threads, report.rounds, args.calls_per_round
     );
     println!(
         "{:>6} {:>12} {:>12} {:>12} {:>12}",

@@ -1,6 +1,7 @@
 //! Subcommands of `capture`, one module each.
 
 mod bench;
+mod env;
 mod model;
 mod train;
 
@@ -21,6 +22,9 @@ enum Command {
     /// Inspect and export the MuJoCo model of the robot and its targets.
     #[command(subcommand)]
     Model(model::ModelCommand),
+    /// The capture task: scenarios and rollouts.
+    #[command(subcommand)]
+    Env(env::EnvCommand),
     /// Benchmarks; every one prints a report, or one JSON object with `--json`.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -30,6 +34,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Train(args) => train::run(args),
         Command::Model(command) => model::run(command),
+        Command::Env(command) => env::run(command),
         Command::Bench(command) => bench::run(command),
     }
 }

@@ -39,7 +39,12 @@ fn export(args: ExportArgs) -> anyhow::Result<()> {
     let options = SceneOptions::new(target, pose);
     // Compile once so that a scene MuJoCo would refuse is never written.
     capture_sim::Physics::new(&options).context("the exported scene does not compile")?;
-    std::fs::write(&args.out, options.to_mjcf()).with_context(|| format!("cannot write {}", args.out.display()))?;
-    println!("wrote {} ({target} at {})", args.out.display(), args.target_pose.as_deref().unwrap_or("its default pose"));
+    std::fs::write(&args.out, options.to_mjcf())
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    println!(
+        "wrote {} ({target} at {})",
+        args.out.display(),
+        args.target_pose.as_deref().unwrap_or("its default pose")
+    );
     Ok(())
 }

@@ -30,7 +30,15 @@ pub struct RewardConfig {
 
 impl Default for RewardConfig {
     fn default() -> Self {
-        Self { k_t: 1.0, k_p: 0.5, k_g: 0.5, r_t: -0.05, c_t: 5.0, contact_window_s: 1.0, grasp_term_in_approach: false }
+        Self {
+            k_t: 1.0,
+            k_p: 0.5,
+            k_g: 0.5,
+            r_t: -0.05,
+            c_t: 5.0,
+            contact_window_s: 1.0,
+            grasp_term_in_approach: false,
+        }
     }
 }
 
@@ -48,7 +56,11 @@ pub struct StageConfig {
 
 impl Default for StageConfig {
     fn default() -> Self {
-        Self { switch_distance_m: 0.08, switch_angle_rad: 0.15, switch_speed_m_per_s: 0.1 }
+        Self {
+            switch_distance_m: 0.08,
+            switch_angle_rad: 0.15,
+            switch_speed_m_per_s: 0.1,
+        }
     }
 }
 
@@ -66,7 +78,11 @@ pub struct SuccessConfig {
 
 impl Default for SuccessConfig {
     fn default() -> Self {
-        Self { hold_s: 0.5, max_relative_speed_m_per_s: 0.03, max_relative_angular_speed_rad_per_s: 0.05 }
+        Self {
+            hold_s: 0.5,
+            max_relative_speed_m_per_s: 0.03,
+            max_relative_angular_speed_rad_per_s: 0.05,
+        }
     }
 }
 
@@ -84,7 +100,11 @@ pub struct CaptureRange {
 
 impl Default for CaptureRange {
     fn default() -> Self {
-        Self { min: [-3.0, -2.0, 0.3], max: [-1.0, 1.5, 2.2], max_displacement_m: 0.5 }
+        Self {
+            min: [-3.0, -2.0, 0.3],
+            max: [-1.0, 1.5, 2.2],
+            max_displacement_m: 0.5,
+        }
     }
 }
 
@@ -118,7 +138,9 @@ impl Default for TaskConfig {
 impl TaskConfig {
     /// Physics steps per control step.
     pub fn substeps(&self) -> usize {
-        (self.control_period_s / crate::scene::TIMESTEP).round().max(1.0) as usize
+        (self.control_period_s / crate::scene::TIMESTEP)
+            .round()
+            .max(1.0) as usize
     }
 
     /// Control steps per episode before truncation.

@@ -135,7 +135,11 @@ impl CaptureEnv {
                 config.control_period_s, config.time_limit_s
             )));
         }
-        Ok(Self { config, simulations: BTreeMap::new(), episode: None })
+        Ok(Self {
+            config,
+            simulations: BTreeMap::new(),
+            episode: None,
+        })
     }
 
     pub fn config(&self) -> &TaskConfig {
@@ -170,9 +174,17 @@ impl CaptureEnv {
         let hand = physics.grasp_center_pose().rotation;
         let candidates = region.equivalent_capture_poses(&scenario.target_pose);
         let symmetry = (0..candidates.len())
-            .min_by(|&a, &b| candidates[a].rotation.angle_to(&hand).total_cmp(&candidates[b].rotation.angle_to(&hand)))
+            .min_by(|&a, &b| {
+                candidates[a]
+                    .rotation
+                    .angle_to(&hand)
+                    .total_cmp(&candidates[b].rotation.angle_to(&hand))
+            })
             .unwrap_or(0);
-        let in_hand = physics.grasp_center_pose().inverse().compose(&physics.target_pose());
+        let in_hand = physics
+            .grasp_center_pose()
+            .inverse()
+            .compose(&physics.target_pose());
         let mut episode = Episode {
             scenario,
             symmetry,
@@ -197,18 +209,32 @@ impl CaptureEnv {
     /// Applies `action` (14 normalised torques in [−1, 1]) for one control period.
     pub fn step(&mut self, action: &[f32]) -> Result<StepResult> {
         if action.len() != ACT_DIM {
-            return Err(SimError::Shape { what: "action", got: action.len(), expected: ACT_DIM });
+            return Err(SimError::Shape {
+                what: "action",
+                got: action.len(),
+                expected: ACT_DIM,
+            });
         }
         let episode = self.episode.as_mut().ok_or(SimError::EpisodeOver)?;
         if episode.done {
             return Err(SimError::EpisodeOver);
         }
-        let physics = self.simulations.get_mut(&episode.scenario.target).ok_or(SimError::EpisodeOver)?;
+        let physics = self
+            .simulations
+            .get_mut(&episode.scenario.target)
+            .ok_or(SimError::EpisodeOver)?;
         if action.iter().any(|a| !a.is_finite()) {
-            return Err(SimError::NonFinite { what: "action", time: physics.time() });
+            return Err(SimError::NonFinite {
+                what: "action",
+                time: physics.time(),
+            });
         }
         let limits = crate::robot::torque_limits();
-        let tau: Vec<f64> = action.iter().zip(&limits).map(|(a, limit)| f64::from(a.clamp(-1.0, 1.0)) * limit).collect();
+        let tau: Vec<f64> = action
+            .iter()
+            .zip(&limits)
+            .map(|(a, limit)| f64::from(a.clamp(-1.0, 1.0)) * limit)
+            .collect();
         physics.set_torques(&tau)?;
 
         let config = &self.config;
@@ -250,7 +276,10 @@ impl CaptureEnv {
             let qdot = nalgebra::DVector::from_column_slice(&physics.joint_velocities());
             let ee_speed = (jacp * qdot).norm();
             let s = &config.stage;
-            if d_p < s.switch_distance_m && o_p < s.switch_angle_rad && ee_speed < s.switch_speed_m_per_s {
+            if d_p < s.switch_distance_m
+                && o_p < s.switch_angle_rad
+                && ee_speed < s.switch_speed_m_per_s
+            {
                 episode.stage = Stage::Enclose;
                 episode.enclose_start_error = Some([d_p, o_p]);
             }
@@ -282,13 +311,14 @@ impl CaptureEnv {
         } else {
             episode.hold_time = 0.0;
         }
-        let pose_ok = episode
-            .enclose_start_error
-            .is_some_and(|[d, o]| d <= config.stage.switch_distance_m && o <= config.stage.switch_angle_rad);
+        let pose_ok = episode.enclose_start_error.is_some_and(|[d, o]| {
+            d <= config.stage.switch_distance_m && o <= config.stage.switch_angle_rad
+        });
 
         let start = episode.scenario.target_pose.position;
         let range = &config.capture_range;
-        let outside = (0..3).any(|k| target.position[k] < range.min[k] || target.position[k] > range.max[k]);
+        let outside =
+            (0..3).any(|k| target.position[k] < range.min[k] || target.position[k] > range.max[k]);
         let displaced = (target.position - start).norm() > range.max_displacement_m;
 
         let end = if diverged {
@@ -309,7 +339,16 @@ impl CaptureEnv {
 
         let q = physics.joint_positions();
         let finger_q = std::array::from_fn(|i| [q[6 + 2 * i], q[6 + 2 * i + 1]]);
-        let terms = reward::compute(&config.reward, &RewardInputs { d_p, o_p, finger_q, four_finger_contact, enclosing });
+        let terms = reward::compute(
+            &config.reward,
+            &RewardInputs {
+                d_p,
+                o_p,
+                finger_q,
+                four_finger_contact,
+                enclosing,
+            },
+        );
         let observation = if diverged {
             episode.last_observation.clone()
         } else {
@@ -337,7 +376,13 @@ impl CaptureEnv {
             hold_time: episode.hold_time,
             end,
         };
-        Ok(StepResult { observation, reward: terms.total, terminated, truncated, info })
+        Ok(StepResult {
+            observation,
+            reward: terms.total,
+            terminated,
+            truncated,
+            info,
+        })
     }
 
     /// The planned capture pose g of the current episode.
@@ -359,12 +404,28 @@ fn planned_pose(physics: &Physics, symmetry: usize) -> Pose {
     candidates[symmetry.min(candidates.len() - 1)]
 }
 
-fn observe(physics: &Physics, planned: &Pose, enclosing: bool, finger_contact: [bool; 4]) -> Vec<f32> {
+fn observe(
+    physics: &Physics,
+    planned: &Pose,
+    enclosing: bool,
+    finger_contact: [bool; 4],
+) -> Vec<f32> {
     let mut out = vec![0.0; OBS_DIM];
     let q = physics.joint_positions();
     let qdot = physics.joint_velocities();
     let ee = physics.grasp_center_pose();
     let target = physics.target_pose();
-    observation::write(&ObservationParts { q: &q, qdot: &qdot, ee: &ee, target: &target, planned, enclosing, finger_contact }, &mut out);
+    observation::write(
+        &ObservationParts {
+            q: &q,
+            qdot: &qdot,
+            ee: &ee,
+            target: &target,
+            planned,
+            enclosing,
+            finger_contact,
+        },
+        &mut out,
+    );
     out
 }

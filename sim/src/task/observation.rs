@@ -62,7 +62,11 @@ pub fn bounds() -> Vec<[f64; 2]> {
     for k in ARM_QDOT.chain(FINGER_QDOT) {
         b[k] = [-MAX_JOINT_SPEED, MAX_JOINT_SPEED];
     }
-    for k in EE_POSITION.chain(TARGET_POSITION).chain(PLANNED_POSITION).chain(POSITION_ERROR) {
+    for k in EE_POSITION
+        .chain(TARGET_POSITION)
+        .chain(PLANNED_POSITION)
+        .chain(POSITION_ERROR)
+    {
         b[k] = [-MAX_POSITION, MAX_POSITION];
     }
     for k in EE_ROTATION.chain(TARGET_ROTATION).chain(PLANNED_ROTATION) {
@@ -78,7 +82,14 @@ pub fn bounds() -> Vec<[f64; 2]> {
 /// The two first columns of R, as 6 numbers.
 pub fn rotation_6d(rotation: &UnitQuaternion<f64>) -> [f64; 6] {
     let m = rotation.to_rotation_matrix().into_inner();
-    [m[(0, 0)], m[(1, 0)], m[(2, 0)], m[(0, 1)], m[(1, 1)], m[(2, 1)]]
+    [
+        m[(0, 0)],
+        m[(1, 0)],
+        m[(2, 0)],
+        m[(0, 1)],
+        m[(1, 1)],
+        m[(2, 1)],
+    ]
 }
 
 /// Everything that goes into one observation.
@@ -113,6 +124,10 @@ pub fn write(parts: &ObservationParts<'_>, out: &mut [f32]) {
     let error: Vector3<f64> = parts.planned.position - parts.ee.position;
     put(POSITION_ERROR, error.as_slice());
     put(STAGE..STAGE + 1, &[if parts.enclosing { 1.0 } else { 0.0 }]);
-    let contacts: Vec<f64> = parts.finger_contact.iter().map(|&c| if c { 1.0 } else { 0.0 }).collect();
+    let contacts: Vec<f64> = parts
+        .finger_contact
+        .iter()
+        .map(|&c| if c { 1.0 } else { 0.0 })
+        .collect();
     put(FINGER_CONTACT, &contacts);
 }

@@ -37,11 +37,29 @@ pub fn compute(config: &RewardConfig, inputs: &RewardInputs) -> RewardTerms {
     let r_t = config.r_t;
     let r_p = 1.0 / (1.0 + inputs.d_p + inputs.o_p);
     let grasp_active = inputs.enclosing || config.grasp_term_in_approach;
-    let enclosing_sum: f64 = inputs.finger_q.iter().map(|[theta1, theta2]| theta2 - theta1).sum();
-    let c_t = if inputs.enclosing && inputs.four_finger_contact { config.c_t } else { 0.0 };
-    let r_g = if grasp_active { enclosing_sum + c_t } else { 0.0 };
+    let enclosing_sum: f64 = inputs
+        .finger_q
+        .iter()
+        .map(|[theta1, theta2]| theta2 - theta1)
+        .sum();
+    let c_t = if inputs.enclosing && inputs.four_finger_contact {
+        config.c_t
+    } else {
+        0.0
+    };
+    let r_g = if grasp_active {
+        enclosing_sum + c_t
+    } else {
+        0.0
+    };
     let total = config.k_t * r_t + config.k_p * r_p + config.k_g * r_g;
-    RewardTerms { r_t, r_p, r_g, c_t, total }
+    RewardTerms {
+        r_t,
+        r_p,
+        r_g,
+        c_t,
+        total,
+    }
 }
 
 #[cfg(test)]
@@ -64,7 +82,13 @@ mod tests {
         assert!((terms.r_p - r_p).abs() < 1e-12);
         assert!((terms.r_g - r_g).abs() < 1e-12);
         assert!((terms.total - (config.k_t * config.r_t + 0.5 * r_p + 0.5 * r_g)).abs() < 1e-12);
-        let approach = compute(&config, &RewardInputs { enclosing: false, ..inputs });
+        let approach = compute(
+            &config,
+            &RewardInputs {
+                enclosing: false,
+                ..inputs
+            },
+        );
         assert_eq!(approach.r_g, 0.0);
         assert_eq!(approach.c_t, 0.0);
     }

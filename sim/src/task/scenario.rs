@@ -99,7 +99,7 @@ pub fn builtin() -> Vec<ScenarioSpec> {
         fixed("a2", TargetKind::Satellite, [-0.79, -0.79, 0.57]),
         fixed("a3", TargetKind::Satellite, [0.5, 0.0, 0.0]),
         fixed("plate", TargetKind::Plate, [2.8, 1.2, -1.0]),
-        fixed("rod", TargetKind::Rod, [2.9, 1.3, -1.3]),
+        fixed("rod", TargetKind::Rod, [2.0, 0.3, 0.3]),
         fixed("irregular", TargetKind::Irregular, [3.053, 1.240, -1.199]),
         random("random", TargetKind::ALL.to_vec()),
     ];
@@ -118,8 +118,15 @@ pub fn find(name: &str, extra: &[ScenarioSpec]) -> Result<ScenarioSpec> {
         .cloned()
         .or_else(|| builtin().into_iter().find(|spec| spec.name == name))
         .ok_or_else(|| {
-            let known: Vec<String> = builtin().into_iter().chain(extra.iter().cloned()).map(|s| s.name).collect();
-            SimError::InvalidPose(format!("unknown scenario `{name}`; known: {}", known.join(", ")))
+            let known: Vec<String> = builtin()
+                .into_iter()
+                .chain(extra.iter().cloned())
+                .map(|s| s.name)
+                .collect();
+            SimError::InvalidPose(format!(
+                "unknown scenario `{name}`; known: {}",
+                known.join(", ")
+            ))
         })
 }
 
@@ -139,7 +146,12 @@ pub fn uniform_rotation(rng: &mut impl Rng) -> UnitQuaternion<f64> {
 impl ScenarioSpec {
     /// Checks the spec for values that cannot work.
     pub fn validate(&self) -> Result<()> {
-        let bad = |why: String| Err(SimError::InvalidPose(format!("scenario `{}`: {why}", self.name)));
+        let bad = |why: String| {
+            Err(SimError::InvalidPose(format!(
+                "scenario `{}`: {why}",
+                self.name
+            )))
+        };
         if self.targets.is_empty() {
             return bad("lists no target types".into());
         }
@@ -147,12 +159,23 @@ impl ScenarioSpec {
         if all.clone().any(|v| !v.is_finite()) {
             return bad("position bounds must be finite".into());
         }
-        if self.position_min.iter().zip(&self.position_max).any(|(lo, hi)| lo > hi) {
+        if self
+            .position_min
+            .iter()
+            .zip(&self.position_max)
+            .any(|(lo, hi)| lo > hi)
+        {
             return bad("position_min exceeds position_max".into());
         }
         match &self.attitude {
-            AttitudeSpec::Fixed(a) if a.iter().any(|v| !v.is_finite()) => bad("attitude must be finite".into()),
-            AttitudeSpec::Ranges { min, max } if min.iter().zip(max).any(|(lo, hi)| !(lo <= hi)) => bad("attitude ranges are empty or not finite".into()),
+            AttitudeSpec::Fixed(a) if a.iter().any(|v| !v.is_finite()) => {
+                bad("attitude must be finite".into())
+            }
+            AttitudeSpec::Ranges { min, max }
+                if min.iter().zip(max).any(|(lo, hi)| !(lo <= hi)) =>
+            {
+                bad("attitude ranges are empty or not finite".into())
+            }
             _ => Ok(()),
         }
     }
@@ -160,7 +183,11 @@ impl ScenarioSpec {
     /// Draws a concrete scenario for `seed`. `simulations` holds one simulation per target type
     /// (the environment's, created on demand); they are used for inverse kinematics and to
     /// reject draws whose capture pose is out of reach or whose target touches the robot.
-    pub fn draw(&self, seed: u64, simulations: &mut BTreeMap<TargetKind, Physics>) -> Result<Scenario> {
+    pub fn draw(
+        &self,
+        seed: u64,
+        simulations: &mut BTreeMap<TargetKind, Physics>,
+    ) -> Result<Scenario> {
         self.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         const MAX_TRIES: usize = 200;
@@ -168,40 +195,78 @@ impl ScenarioSpec {
             let target = self.targets[rng.random_range(0..self.targets.len())];
             let position = Vector3::from_fn(|k, _| {
                 let (lo, hi) = (self.position_min[k], self.position_max[k]);
-                if lo == hi { lo } else { rng.random_range(lo..hi) }
+                if lo == hi {
+                    lo
+                } else {
+                    rng.random_range(lo..hi)
+                }
             });
             let rotation = match &self.attitude {
                 AttitudeSpec::Fixed([a, b, c]) => rotation_from_euler_xyz(*a, *b, *c),
                 AttitudeSpec::Uniform => uniform_rotation(&mut rng),
                 AttitudeSpec::Ranges { min, max } => {
-                    let mut angle = |k: usize| if min[k] == max[k] { min[k] } else { rng.random_range(min[k]..max[k]) };
+                    let mut angle = |k: usize| {
+                        if min[k] == max[k] {
+                            min[k]
+                        } else {
+                            rng.random_range(min[k]..max[k])
+                        }
+                    };
                     rotation_from_euler_xyz(angle(0), angle(1), angle(2))
                 }
             };
             let target_pose = Pose::new(position, rotation);
             let physics = simulation(simulations, target)?;
             if let Some(start_arm) = feasible_start(physics, &target_pose, self.ee_start)? {
-                return Ok(Scenario { name: self.name.clone(), target, target_pose, start_arm });
+                return Ok(Scenario {
+                    name: self.name.clone(),
+                    target,
+                    target_pose,
+                    start_arm,
+                });
             }
-            if matches!(self.attitude, AttitudeSpec::Fixed(_)) && self.position_min == self.position_max && self.targets.len() == 1 {
+            if matches!(self.attitude, AttitudeSpec::Fixed(_))
+                && self.position_min == self.position_max
+                && self.targets.len() == 1
+            {
                 break;
             }
         }
-        Err(SimError::InvalidPose(format!("scenario `{}` drew no reachable, collision-free pose for seed {seed}", self.name)))
+        Err(SimError::InvalidPose(format!(
+            "scenario `{}` drew no reachable, collision-free pose for seed {seed}",
+            self.name
+        )))
     }
 }
 
 /// The start configuration for a target at `target_pose`, or `None` when the capture pose is
 /// out of reach or the target overlaps the robot at the start.
-fn feasible_start(physics: &mut Physics, target_pose: &Pose, ee_start: Option<[f64; 3]>) -> Result<Option<[f64; N_ARM]>> {
+fn feasible_start(
+    physics: &mut Physics,
+    target_pose: &Pose,
+    ee_start: Option<[f64; 3]>,
+) -> Result<Option<[f64; N_ARM]>> {
     let region = physics.options().target.grasp_region();
     // The capture pose must be reachable with the planned attitude …
-    physics.set_target_pose(&Pose::new(Vector3::new(50.0, 50.0, 50.0), target_pose.rotation));
+    physics.set_target_pose(&Pose::new(
+        Vector3::new(50.0, 50.0, 50.0),
+        target_pose.rotation,
+    ));
     physics.reset_robot(&crate::physics::ready_configuration());
     let goal = region.capture_pose(target_pose);
     let reach = ik::solve_with_restarts(physics, &goal, false, &IkOptions::default())?;
     if !reach.converged {
-        tracing::debug!(position_error = reach.position_error, orientation_error = reach.orientation_error, "capture pose out of reach");
+        tracing::debug!(
+            position_error = reach.position_error,
+            orientation_error = reach.orientation_error,
+            "capture pose out of reach"
+        );
+        return Ok(None);
+    }
+    let pre_grasp = crate::targets::GraspRegion::pre_grasp_pose(&goal);
+    let pre = ik::solve_with_restarts(physics, &pre_grasp, false, &IkOptions::default())?;
+    if !pre.converged {
+        tracing::debug!("pre-grasp pose out of reach");
         return Ok(None);
     }
     // … and the start must put the grasp centre where the scenario says.
@@ -213,11 +278,19 @@ fn feasible_start(physics: &mut Physics, target_pose: &Pose, ee_start: Option<[f
             let start = Vector3::from(point);
             let mut away = start - target_pose.position;
             away.z = 0.0;
-            let away = if away.norm() > 1e-6 { away.normalize() } else { Vector3::x() };
+            let away = if away.norm() > 1e-6 {
+                away.normalize()
+            } else {
+                Vector3::x()
+            };
             let goal = Pose::new(start, crate::pose::rotation_from_x_z(Vector3::z(), -away));
             let start = ik::solve_with_restarts(physics, &goal, false, &IkOptions::default())?;
             if !start.converged {
-                tracing::debug!(position_error = start.position_error, orientation_error = start.orientation_error, "start pose out of reach");
+                tracing::debug!(
+                    position_error = start.position_error,
+                    orientation_error = start.orientation_error,
+                    "start pose out of reach"
+                );
                 return Ok(None);
             }
             start.arm
@@ -238,10 +311,18 @@ fn feasible_start(physics: &mut Physics, target_pose: &Pose, ee_start: Option<[f
 }
 
 /// The simulation of `kind` in `simulations`, compiled on first use.
-pub(crate) fn simulation(simulations: &mut BTreeMap<TargetKind, Physics>, kind: TargetKind) -> Result<&mut Physics> {
+pub(crate) fn simulation(
+    simulations: &mut BTreeMap<TargetKind, Physics>,
+    kind: TargetKind,
+) -> Result<&mut Physics> {
     if let std::collections::btree_map::Entry::Vacant(slot) = simulations.entry(kind) {
-        let options = crate::scene::SceneOptions::new(kind, crate::scene::SceneOptions::default_target_pose(kind));
+        let options = crate::scene::SceneOptions::new(
+            kind,
+            crate::scene::SceneOptions::default_target_pose(kind),
+        );
         slot.insert(Physics::new(&options)?);
     }
-    simulations.get_mut(&kind).ok_or_else(|| SimError::Config(format!("no simulation of {kind}")))
+    simulations
+        .get_mut(&kind)
+        .ok_or_else(|| SimError::Config(format!("no simulation of {kind}")))
 }

@@ -15,8 +15,6 @@ use nalgebra::{DMatrix, DVector, Vector3};
 /// Gains and limits of the controller.
 #[derive(Debug, Clone, Copy)]
 pub struct ScriptedController {
-    /// Stand-off of the pre-grasp point behind P along the approach axis, m.
-    pub pre_grasp_distance: f64,
     /// Position gain of the resolved-rate law, 1/s.
     pub k_position: f64,
     /// Orientation gain, 1/s.
@@ -36,7 +34,6 @@ pub struct ScriptedController {
 impl Default for ScriptedController {
     fn default() -> Self {
         Self {
-            pre_grasp_distance: 0.5,
             k_position: 0.8,
             k_orientation: 0.8,
             max_speed: 0.25,
@@ -52,73 +49,117 @@ impl Default for ScriptedController {
 #[derive(Debug, Clone, Default)]
 pub struct ScriptedState {
     reached_pre_grasp: bool,
-    /// Arm angles at the pre-grasp pose, chosen so that the joint-space path from the start
-    /// is free of the target; `None` until planned (or when no free path was found).
-    pre_grasp_arm: Option<[f64; N_ARM]>,
+    /// Joint-space waypoints ending at the pre-grasp angles, chosen so that the piecewise
+    /// straight path from the start is free of the target; empty when no free path was found.
+    waypoints: Vec<[f64; N_ARM]>,
     planned: bool,
 }
 
 /// Samples checked along a joint-space path.
 const PATH_SAMPLES: usize = 24;
 
-/// Finds arm angles at the pre-grasp pose whose straight joint-space path from the present
-/// angles does not touch the target, trying several IK starting points.
-fn plan_pre_grasp(env: &CaptureEnv, pre_grasp: &crate::pose::Pose) -> Option<[f64; N_ARM]> {
-    let physics = env.physics()?;
-    let mut planner = crate::physics::Physics::new(physics.options()).ok()?;
+/// Joint-space waypoints from the present angles to arm angles at the pre-grasp pose whose
+/// piecewise straight path does not touch the target: directly, or through the arm raised
+/// straight up (turning the base there), trying several IK starting points; failing that, the
+/// straight path to the first solution.
+fn plan_pre_grasp(env: &CaptureEnv, pre_grasp: &crate::pose::Pose) -> Vec<[f64; N_ARM]> {
+    let Some(physics) = env.physics() else {
+        return Vec::new();
+    };
+    let Ok(mut planner) = crate::physics::Physics::new(physics.options()) else {
+        return Vec::new();
+    };
     let target = physics.target_pose();
-    let start = physics.joint_positions();
-    let mut seeds = vec![start, crate::physics::ready_configuration()];
+    let start_full = physics.joint_positions();
+    let start: [f64; N_ARM] = std::array::from_fn(|k| start_full[k]);
+    let mut seeds = vec![start_full, crate::physics::ready_configuration()];
     for k in 0..6 {
         let mut q = crate::physics::ready_configuration();
         q[0] = -std::f64::consts::PI + k as f64 * std::f64::consts::PI / 3.0;
         seeds.push(q);
     }
-    for seed in seeds {
-        planner.set_target_pose(&crate::pose::Pose::new(Vector3::new(50.0, 50.0, 50.0), target.rotation));
-        planner.reset_robot(&seed);
-        let solution = crate::ik::solve(&mut planner, pre_grasp, false, &crate::ik::IkOptions::default()).ok()?;
-        if !solution.converged {
-            continue;
-        }
+    let mut free_segment = |from: &[f64; N_ARM], to: &[f64; N_ARM]| {
         planner.set_target_pose(&target);
-        let free = (0..=PATH_SAMPLES).all(|i| {
+        (0..=PATH_SAMPLES).all(|i| {
             let s = i as f64 / PATH_SAMPLES as f64;
-            let mut q = start;
-            for k in 0..N_ARM {
-                q[k] = start[k] + s * (solution.arm[k] - start[k]);
-            }
-            planner.reset_robot(&q);
+            let arm: [f64; N_ARM] = std::array::from_fn(|k| from[k] + s * (to[k] - from[k]));
+            planner.reset_robot(&crate::ik::with_open_hand(&arm));
             planner.forward();
             planner.target_contacts().points == 0
-        });
-        if free {
-            return Some(solution.arm);
+        })
+    };
+    let mut solutions = Vec::new();
+    let Ok(mut solver) = crate::physics::Physics::new(physics.options()) else {
+        return Vec::new();
+    };
+    solver.set_target_pose(&crate::pose::Pose::new(
+        Vector3::new(50.0, 50.0, 50.0),
+        target.rotation,
+    ));
+    for seed in seeds {
+        solver.reset_robot(&seed);
+        match crate::ik::solve(
+            &mut solver,
+            pre_grasp,
+            false,
+            &crate::ik::IkOptions::default(),
+        ) {
+            Ok(solution) if solution.converged => solutions.push(solution.arm),
+            _ => {}
         }
     }
-    None
+    tracing::debug!(
+        ik_solutions = solutions.len(),
+        "pre-grasp inverse kinematics"
+    );
+    for pre in &solutions {
+        if free_segment(&start, pre) {
+            return vec![*pre];
+        }
+    }
+    for pre in &solutions {
+        let up_here: [f64; N_ARM] = [start[0], 0.0, 0.0, 0.0, 0.0, 0.0];
+        let up_there: [f64; N_ARM] = [pre[0], 0.0, 0.0, 0.0, 0.0, 0.0];
+        if free_segment(&start, &up_here)
+            && free_segment(&up_here, &up_there)
+            && free_segment(&up_there, pre)
+        {
+            return vec![up_here, up_there, *pre];
+        }
+    }
+    // No free path found: go straight and accept the risk of touching the target.
+    solutions.first().map(|pre| vec![*pre]).unwrap_or_default()
 }
+
+/// A waypoint counts as reached when every arm joint is this close, rad.
+const WAYPOINT_TOLERANCE: f64 = 0.02;
 
 impl ScriptedController {
     /// The action for the environment's present state.
     pub fn act(&self, env: &CaptureEnv, state: &mut ScriptedState) -> [f32; ACT_DIM] {
         let mut action = [0.0f32; ACT_DIM];
-        let (Some(physics), Some(goal), Some(stage)) = (env.physics(), env.planned_pose(), env.stage()) else {
+        let (Some(physics), Some(goal), Some(stage)) =
+            (env.physics(), env.planned_pose(), env.stage())
+        else {
             return action;
         };
         let limits = robot::torque_limits();
         let ee = physics.grasp_center_pose();
-        let approach_axis = goal.rotation * Vector3::z();
-        let pre_grasp = goal.position - approach_axis * self.pre_grasp_distance;
+        let pre_grasp = crate::targets::GraspRegion::pre_grasp_pose(&goal).position;
         if !state.reached_pre_grasp && (ee.position - pre_grasp).norm() < self.pre_grasp_tolerance {
             state.reached_pre_grasp = true;
         }
-        let waypoint = if state.reached_pre_grasp { goal.position } else { pre_grasp };
+        let waypoint = if state.reached_pre_grasp {
+            goal.position
+        } else {
+            pre_grasp
+        };
         let enclosing = stage == Stage::Enclose;
         if !state.planned {
             state.planned = true;
             let pre_grasp_pose = crate::pose::Pose::new(pre_grasp, goal.rotation);
-            state.pre_grasp_arm = plan_pre_grasp(env, &pre_grasp_pose);
+            state.waypoints = plan_pre_grasp(env, &pre_grasp_pose);
+            tracing::debug!(waypoints = state.waypoints.len(), "scripted pre-grasp plan");
         }
         let q = physics.joint_positions();
 
@@ -143,10 +184,15 @@ impl ScriptedController {
             Some(inverse) => j.transpose() * inverse * twist,
             None => DVector::zeros(N_ARM),
         };
-        if let (false, Some(target_arm)) = (state.reached_pre_grasp, state.pre_grasp_arm) {
-            // Phase 1: straight joint-space motion to the planned pre-grasp angles.
+        while state.waypoints.len() > 1
+            && (0..N_ARM).all(|k| (state.waypoints[0][k] - q[k]).abs() < WAYPOINT_TOLERANCE)
+        {
+            state.waypoints.remove(0);
+        }
+        if let (false, Some(waypoint)) = (state.reached_pre_grasp, state.waypoints.first()) {
+            // Phase 1: piecewise straight joint-space motion to the planned pre-grasp angles.
             for k in 0..N_ARM {
-                qdot_des[k] = self.k_position * (target_arm[k] - q[k]);
+                qdot_des[k] = self.k_position * (waypoint[k] - q[k]);
             }
         }
         let largest = qdot_des.abs().max();

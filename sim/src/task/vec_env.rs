@@ -18,6 +18,8 @@ pub struct VecEnv {
     seeds: Vec<u64>,
     spec: ScenarioSpec,
     threads: usize,
+    /// Persistent workers (none for one thread: the caller steps every environment).
+    pool: Option<rayon::ThreadPool>,
 }
 
 /// One step of all environments.
@@ -35,13 +37,42 @@ pub fn episode_seed(base: u64, index: usize, episode: u64) -> u64 {
 
 impl VecEnv {
     /// `n` environments on `threads` worker threads (at most `n`).
-    pub fn new(n: usize, config: TaskConfig, spec: ScenarioSpec, base_seed: u64, threads: usize) -> Result<Self> {
+    pub fn new(
+        n: usize,
+        config: TaskConfig,
+        spec: ScenarioSpec,
+        base_seed: u64,
+        threads: usize,
+    ) -> Result<Self> {
         if n == 0 {
-            return Err(SimError::Config("a vectorised environment needs at least one instance".into()));
+            return Err(SimError::Config(
+                "a vectorised environment needs at least one instance".into(),
+            ));
         }
-        let envs = (0..n).map(|_| CaptureEnv::new(config.clone())).collect::<Result<Vec<_>>>()?;
+        let envs = (0..n)
+            .map(|_| CaptureEnv::new(config.clone()))
+            .collect::<Result<Vec<_>>>()?;
         let seeds = (0..n).map(|i| episode_seed(base_seed, i, 0)).collect();
-        Ok(Self { envs, seeds, spec, threads: threads.clamp(1, n) })
+        let threads = threads.clamp(1, n);
+        let pool = if threads > 1 {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .thread_name(|k| format!("env-worker-{k}"))
+                .build()
+                .map_err(|error| {
+                    SimError::Config(format!("cannot start environment workers: {error}"))
+                })?;
+            Some(pool)
+        } else {
+            None
+        };
+        Ok(Self {
+            envs,
+            seeds,
+            spec,
+            threads,
+            pool,
+        })
     }
 
     pub fn len(&self) -> usize {
@@ -68,13 +99,21 @@ impl VecEnv {
     pub fn step(&mut self, actions: &[f32]) -> Result<VecStep> {
         let n = self.envs.len();
         if actions.len() != n * ACT_DIM {
-            return Err(SimError::Shape { what: "batched actions", got: actions.len(), expected: n * ACT_DIM });
+            return Err(SimError::Shape {
+                what: "batched actions",
+                got: actions.len(),
+                expected: n * ACT_DIM,
+            });
         }
         let spec = self.spec.clone();
         let seeds: Vec<u64> = self.seeds.iter().map(|s| s.wrapping_add(1)).collect();
         let outcomes = self.parallel(|index, env| {
             let result = env.step(&actions[index * ACT_DIM..(index + 1) * ACT_DIM])?;
-            let reset = if result.terminated || result.truncated { Some(env.reset(seeds[index], &spec)?) } else { None };
+            let reset = if result.terminated || result.truncated {
+                Some(env.reset(seeds[index], &spec)?)
+            } else {
+                None
+            };
             Ok((result, reset))
         })?;
         let mut results = Vec::with_capacity(n);
@@ -87,29 +126,43 @@ impl VecEnv {
             results.push(result);
             reset_observations.push(reset);
         }
-        Ok(VecStep { results, reset_observations })
+        Ok(VecStep {
+            results,
+            reset_observations,
+        })
     }
 
     /// Runs `work` on every environment, split over the worker threads, in index order.
-    fn parallel<T: Send>(&mut self, work: impl Fn(usize, &mut CaptureEnv) -> Result<T> + Sync) -> Result<Vec<T>> {
-        let n = self.envs.len();
-        let chunk = n.div_ceil(self.threads);
-        let work = &work;
-        let outputs: Vec<Result<Vec<T>>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = self
+    fn parallel<T: Send>(
+        &mut self,
+        work: impl Fn(usize, &mut CaptureEnv) -> Result<T> + Sync,
+    ) -> Result<Vec<T>> {
+        use rayon::prelude::*;
+        let outputs: Vec<Result<T>> = match &self.pool {
+            None => self
                 .envs
-                .chunks_mut(chunk)
+                .iter_mut()
                 .enumerate()
-                .map(|(c, envs)| {
-                    scope.spawn(move || envs.iter_mut().enumerate().map(|(k, env)| work(c * chunk + k, env)).collect::<Result<Vec<T>>>())
+                .map(|(index, env)| work(index, env))
+                .collect(),
+            Some(pool) => {
+                let chunk = self.envs.len().div_ceil(self.threads);
+                let envs = &mut self.envs;
+                pool.install(|| {
+                    envs.par_chunks_mut(chunk)
+                        .enumerate()
+                        .flat_map_iter(|(c, chunk_envs)| {
+                            let work = &work;
+                            chunk_envs
+                                .iter_mut()
+                                .enumerate()
+                                .map(move |(k, env)| work(c * chunk + k, env))
+                                .collect::<Vec<_>>()
+                        })
+                        .collect()
                 })
-                .collect();
-            handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(SimError::Config("an environment worker panicked".into())))).collect()
-        });
-        let mut all = Vec::with_capacity(n);
-        for output in outputs {
-            all.extend(output?);
-        }
-        Ok(all)
+            }
+        };
+        outputs.into_iter().collect()
     }
 }

@@ -1,0 +1,181 @@
+//! `capture env …`: list scenarios and roll out a policy, one JSON record per step.
+
+use crate::config::CaptureConfig;
+use capture_sim::task::scenario;
+use capture_sim::task::scripted::{ScriptedController, ScriptedState};
+use capture_sim::task::{ACT_DIM, CaptureEnv, EndReason, StepInfo};
+use clap::{Args, Subcommand};
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(Debug, Subcommand)]
+pub enum EnvCommand {
+    /// List the scenarios (built-in and from the config file).
+    Scenarios(ScenariosArgs),
+    /// Run one episode and print every step.
+    Rollout(RolloutArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ScenariosArgs {
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct RolloutArgs {
+    /// Scenario name (`capture env scenarios` lists them).
+    #[arg(long, default_value = "fig11")]
+    pub scenario: String,
+    /// `random`, `scripted`, or the path of a policy checkpoint (safetensors).
+    #[arg(long, default_value = "scripted")]
+    pub policy: String,
+    /// Seed of the scenario draw and of the random policy.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Config file (TOML).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// One JSON record per step, then a summary record; otherwise a short table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(command: EnvCommand) -> anyhow::Result<()> {
+    match command {
+        EnvCommand::Scenarios(args) => scenarios(args),
+        EnvCommand::Rollout(args) => rollout(args),
+    }
+}
+
+fn scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
+    let config = CaptureConfig::load(args.config.as_deref())?;
+    for spec in scenario::builtin().into_iter().chain(config.scenarios) {
+        let targets: Vec<&str> = spec.targets.iter().map(|t| t.name()).collect();
+        println!(
+            "{:<18} targets {:<32} position {:?}..{:?} attitude {:?}",
+            spec.name,
+            targets.join(","),
+            spec.position_min,
+            spec.position_max,
+            spec.attitude
+        );
+    }
+    Ok(())
+}
+
+/// The summary record closing a rollout.
+#[derive(Debug, Serialize)]
+struct Summary<'a> {
+    record: &'static str,
+    scenario: &'a str,
+    target: &'a str,
+    policy: &'a str,
+    seed: u64,
+    steps: usize,
+    episode_return: f64,
+    end: Option<EndReason>,
+    success: bool,
+    /// Seconds of simulated time.
+    duration_s: f64,
+    enclose_start_error: Option<[f64; 2]>,
+    max_arm_joint_speed_rad_per_s: f64,
+    max_contact_force_n: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct StepRecord<'a> {
+    record: &'static str,
+    reward: f64,
+    terminated: bool,
+    truncated: bool,
+    #[serde(flatten)]
+    info: &'a StepInfo,
+}
+
+enum Policy {
+    Random(rand_chacha::ChaCha8Rng),
+    Scripted(ScriptedController, ScriptedState),
+}
+
+fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
+    let config = CaptureConfig::load(args.config.as_deref())?;
+    let spec = scenario::find(&args.scenario, &config.scenarios)?;
+    let mut env = CaptureEnv::new(config.task.clone())?;
+    let mut policy = match args.policy.as_str() {
+        "random" => Policy::Random(rand_chacha::ChaCha8Rng::seed_from_u64(args.seed)),
+        "scripted" => Policy::Scripted(ScriptedController::default(), ScriptedState::default()),
+        path => anyhow::bail!(
+            "policy `{path}`: checkpoint policies are loaded by `capture evaluate`; here use `random` or `scripted`"
+        ),
+    };
+    env.reset(args.seed, &spec)?;
+    let mut out = std::io::stdout().lock();
+    let target = env.scenario().map(|s| s.target.name()).unwrap_or("unknown");
+    let mut episode_return = 0.0;
+    let mut max_speed: f64 = 0.0;
+    let mut max_force: f64 = 0.0;
+    let mut last = None;
+    let mut steps = 0;
+    loop {
+        let action: Vec<f32> = match &mut policy {
+            Policy::Random(rng) => (0..ACT_DIM)
+                .map(|_| rng.random_range(-1.0f32..1.0))
+                .collect(),
+            Policy::Scripted(controller, state) => controller.act(&env, state).to_vec(),
+        };
+        let result = env.step(&action)?;
+        steps += 1;
+        episode_return += result.reward;
+        max_speed = result.info.joint_velocities[..6]
+            .iter()
+            .fold(max_speed, |m, v| m.max(v.abs()));
+        max_force = max_force.max(result.info.contacts.max_normal_force);
+        if args.json {
+            let record = StepRecord {
+                record: "step",
+                reward: result.reward,
+                terminated: result.terminated,
+                truncated: result.truncated,
+                info: &result.info,
+            };
+            writeln!(out, "{}", serde_json::to_string(&record)?)?;
+        } else if steps % 20 == 0 || result.terminated || result.truncated {
+            writeln!(
+                out,
+                "t={:>6.2}s stage={:<8} d_p={:.3} m o_p={:.3} rad fingers={} reward={:.3}",
+                result.info.time,
+                format!("{:?}", result.info.stage),
+                result.info.d_p,
+                result.info.o_p,
+                result.info.contacts.fingers_touching(),
+                result.reward
+            )?;
+        }
+        let done = result.terminated || result.truncated;
+        last = Some(result.info);
+        if done {
+            break;
+        }
+    }
+    let last = last.ok_or_else(|| anyhow::anyhow!("the episode had no steps"))?;
+    let summary = Summary {
+        record: "summary",
+        scenario: &args.scenario,
+        target,
+        policy: &args.policy,
+        seed: args.seed,
+        steps,
+        episode_return,
+        end: last.end,
+        success: last.end == Some(EndReason::Success),
+        duration_s: last.time,
+        enclose_start_error: last.enclose_start_error,
+        max_arm_joint_speed_rad_per_s: max_speed,
+        max_contact_force_n: max_force,
+    };
+    writeln!(out, "{}", serde_json::to_string(&summary)?)?;
+    Ok(())
+}

@@ -1,0 +1,109 @@
+//! A real replay server on 127.0.0.1:0 for the integration tests.
+#![allow(dead_code, clippy::unwrap_used)]
+
+use std::sync::Arc;
+
+use capture_replay::config::RateLimiterConfig;
+use capture_replay::parameters::ParameterStore;
+use capture_replay::server::serve_table;
+use capture_replay::{
+    ClientConfig, ReplayClient, ReplayConfig, ReplayError, Table, Transition, Transitions,
+};
+use tokio::net::TcpListener;
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+
+pub const OBS_DIM: u32 = 3;
+pub const ACT_DIM: u32 = 2;
+
+pub struct TestServer {
+    pub endpoint: String,
+    pub table: Arc<Table>,
+    stop: oneshot::Sender<()>,
+    task: JoinHandle<Result<(), ReplayError>>,
+}
+
+impl TestServer {
+    pub async fn start(config: ReplayConfig) -> Self {
+        Self::start_with(Arc::new(Table::open(config).unwrap()), None).await
+    }
+
+    pub async fn start_with(table: Arc<Table>, parameters: Option<Arc<ParameterStore>>) -> Self {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let endpoint = format!("http://{}", listener.local_addr().unwrap());
+        let (stop, stopped) = oneshot::channel::<()>();
+        let task = tokio::spawn(serve_table(
+            listener,
+            table.clone(),
+            parameters,
+            async move {
+                let _ = stopped.await;
+            },
+        ));
+        Self {
+            endpoint,
+            table,
+            stop,
+            task,
+        }
+    }
+
+    pub async fn client(&self) -> ReplayClient {
+        ReplayClient::connect(ClientConfig::new(self.endpoint.clone()))
+            .await
+            .unwrap()
+    }
+
+    pub async fn client_with_token(&self, token: &str) -> ReplayClient {
+        ReplayClient::connect(ClientConfig::new(self.endpoint.clone()).with_token(token))
+            .await
+            .unwrap()
+    }
+
+    pub async fn stop(self) -> Result<(), ReplayError> {
+        let _ = self.stop.send(());
+        self.task.await.unwrap()
+    }
+}
+
+/// A small server: obs 3, act 2, capacity 1000, rate limiter off.
+pub fn small_config() -> ReplayConfig {
+    ReplayConfig {
+        capacity: 1000,
+        obs_dim: OBS_DIM,
+        act_dim: ACT_DIM,
+        max_batch: 256,
+        rate_limiter: RateLimiterConfig {
+            enabled: false,
+            min_size_to_sample: 1,
+            ..RateLimiterConfig::default()
+        },
+        ..ReplayConfig::default()
+    }
+}
+
+/// Transitions `start..start + count` with values that identify them.
+pub fn transitions(start: usize, count: usize, obs_dim: usize, act_dim: usize) -> Transitions {
+    let mut batch = Transitions::with_capacity(obs_dim, act_dim, count);
+    for index in start..start + count {
+        let base = index as f32;
+        let obs: Vec<f32> = (0..obs_dim).map(|k| base + k as f32 * 1e-3).collect();
+        let next_obs: Vec<f32> = (0..obs_dim).map(|k| -base - k as f32 * 1e-3).collect();
+        let action: Vec<f32> = (0..act_dim).map(|k| base * 0.5 + k as f32).collect();
+        batch
+            .push(Transition {
+                obs: &obs,
+                action: &action,
+                reward: base * 0.25 + 0.1,
+                next_obs: &next_obs,
+                terminated: index % 7 == 0,
+                truncated: index % 11 == 0,
+            })
+            .unwrap();
+    }
+    batch
+}
+
+pub fn small_batch(start: usize, count: usize) -> Transitions {
+    transitions(start, count, OBS_DIM as usize, ACT_DIM as usize)
+}

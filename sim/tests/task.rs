@@ -1,0 +1,288 @@
+//! Conformance of the capture environment, in the manner of dm_control's `suite_test.py`.
+
+use capture_sim::SimError;
+use capture_sim::task::env::EndReason;
+use capture_sim::task::observation::{self, ACT_DIM, OBS_DIM};
+use capture_sim::task::reward::{self, RewardInputs};
+use capture_sim::task::scenario::{self, ScenarioSpec};
+use capture_sim::task::scripted::{ScriptedController, ScriptedState};
+use capture_sim::task::{CaptureEnv, Stage, TaskConfig, VecEnv};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn spec(name: &str) -> ScenarioSpec {
+    scenario::find(name, &[]).expect("built-in scenario")
+}
+
+fn random_action(rng: &mut ChaCha8Rng) -> Vec<f32> {
+    (0..ACT_DIM)
+        .map(|_| rng.random_range(-1.0f32..1.0))
+        .collect()
+}
+
+#[test]
+fn same_seed_same_episode() {
+    let run = || {
+        let mut env = CaptureEnv::new(TaskConfig::default()).expect("env");
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let mut trace = env.reset(42, &spec("random")).expect("reset");
+        for _ in 0..150 {
+            let result = env.step(&random_action(&mut rng)).expect("step");
+            trace.extend(&result.observation);
+            trace.push(result.reward as f32);
+            if result.terminated || result.truncated {
+                break;
+            }
+        }
+        trace
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
+fn different_seeds_draw_different_scenarios() {
+    let mut env = CaptureEnv::new(TaskConfig::default()).expect("env");
+    let a = env.reset(1, &spec("random")).expect("reset");
+    let b = env.reset(2, &spec("random")).expect("reset");
+    assert_ne!(a, b);
+}
+
+/// Runs a random policy over `steps` control steps with resets, checking every observation.
+#[test]
+fn random_policy_runs_ten_thousand_steps_inside_the_spec() {
+    let bounds = observation::bounds();
+    let mut env = CaptureEnv::new(TaskConfig::default()).expect("env");
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut observation = env.reset(0, &spec("random")).expect("reset");
+    let mut episodes = 1;
+    let mut diverged = 0;
+    for _ in 0..10_000 {
+        assert_eq!(observation.len(), OBS_DIM);
+        for (k, value) in observation.iter().enumerate() {
+            assert!(value.is_finite(), "entry {k} is {value}");
+            let [lo, hi] = bounds[k];
+            assert!(
+                f64::from(*value) >= lo && f64::from(*value) <= hi,
+                "entry {k} = {value} outside [{lo}, {hi}]"
+            );
+        }
+        let result = env.step(&random_action(&mut rng)).expect("step");
+        observation = result.observation;
+        if result.info.end == Some(EndReason::Diverged) {
+            diverged += 1;
+        }
+        if result.terminated || result.truncated {
+            observation = env.reset(episodes, &spec("random")).expect("reset");
+            episodes += 1;
+        }
+    }
+    assert_eq!(diverged, 0, "the physics diverged under random torques");
+    eprintln!("10000 random steps over {episodes} episodes");
+}
+
+#[test]
+fn reward_is_the_formula_of_its_terms() {
+    let config = TaskConfig::default();
+    let mut env = CaptureEnv::new(config.clone()).expect("env");
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    env.reset(3, &spec("fig11")).expect("reset");
+    for _ in 0..100 {
+        let result = env.step(&random_action(&mut rng)).expect("step");
+        let info = &result.info;
+        let q = info.joint_positions;
+        let inputs = RewardInputs {
+            d_p: info.d_p,
+            o_p: info.o_p,
+            finger_q: std::array::from_fn(|i| [q[6 + 2 * i], q[6 + 2 * i + 1]]),
+            four_finger_contact: info.four_finger_contact,
+            enclosing: info.stage == Stage::Enclose,
+        };
+        let terms = reward::compute(&config.reward, &inputs);
+        assert_eq!(terms, info.terms);
+        let r = config.reward.k_t * terms.r_t
+            + config.reward.k_p * terms.r_p
+            + config.reward.k_g * terms.r_g;
+        assert!((result.reward - r).abs() < 1e-12);
+        assert!((terms.r_p - 1.0 / (1.0 + info.d_p + info.o_p)).abs() < 1e-12);
+        if result.terminated || result.truncated {
+            break;
+        }
+    }
+}
+
+/// The scripted controller captures the Fig. 11 satellite, and success fires on exactly the
+/// first step at which the measured criteria hold.
+#[test]
+fn scripted_controller_captures_fig11_and_success_fires_exactly_then() {
+    let config = TaskConfig::default();
+    let mut env = CaptureEnv::new(config.clone()).expect("env");
+    env.reset(0, &spec("fig11")).expect("reset");
+    let controller = ScriptedController::default();
+    let mut state = ScriptedState::default();
+    let mut infos = Vec::new();
+    loop {
+        let action = controller.act(&env, &mut state);
+        let result = env.step(&action).expect("step");
+        let done = result.terminated || result.truncated;
+        infos.push((result.terminated, result.truncated, result.info));
+        if done {
+            break;
+        }
+    }
+    let (terminated, truncated, last) = infos.last().cloned().expect("steps");
+    assert_eq!(
+        last.end,
+        Some(EndReason::Success),
+        "ended with {:?} at t = {}",
+        last.end,
+        last.time
+    );
+    assert!(terminated && !truncated);
+    let criteria = |info: &capture_sim::task::StepInfo| {
+        info.stage == Stage::Enclose
+            && info.contacts.all_fingers()
+            && info.hold_time + 1e-9 >= config.success.hold_s
+    };
+    let first = infos
+        .iter()
+        .position(|(_, _, info)| criteria(info))
+        .expect("criteria met");
+    assert_eq!(
+        first,
+        infos.len() - 1,
+        "success must fire the first time the criteria hold"
+    );
+    let [d, o] = last.enclose_start_error.expect("enclosing began");
+    assert!(d <= config.stage.switch_distance_m && o <= config.stage.switch_angle_rad);
+    let max_arm_speed = infos
+        .iter()
+        .flat_map(|(_, _, i)| i.joint_velocities[..6].to_vec())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    eprintln!(
+        "fig11 captured at t = {:.2} s, max arm joint speed {max_arm_speed:.3} rad/s",
+        last.time
+    );
+}
+
+#[test]
+fn truncation_and_termination_are_distinct() {
+    // Time limit: truncated, never terminated.
+    let config = TaskConfig {
+        time_limit_s: 1.0,
+        ..TaskConfig::default()
+    };
+    let mut env = CaptureEnv::new(config).expect("env");
+    env.reset(0, &spec("fig11")).expect("reset");
+    let mut steps = 0;
+    loop {
+        let result = env.step(&[0.0; ACT_DIM]).expect("step");
+        steps += 1;
+        assert!(!(result.terminated && result.truncated));
+        if result.truncated {
+            assert!(!result.terminated);
+            assert_eq!(result.info.end, Some(EndReason::TimeLimit));
+            break;
+        }
+        assert!(!result.terminated, "zero torque must not end the episode");
+    }
+    assert_eq!(steps, 20, "1 s at 20 Hz");
+    assert!(matches!(
+        env.step(&[0.0; ACT_DIM]),
+        Err(SimError::EpisodeOver)
+    ));
+
+    // A target outside the capture range: terminated, not truncated.
+    let mut config = TaskConfig::default();
+    config.capture_range.max = [-2.5, 1.5, 2.2];
+    let mut env = CaptureEnv::new(config).expect("env");
+    env.reset(0, &spec("fig11")).expect("reset");
+    let result = env.step(&[0.0; ACT_DIM]).expect("step");
+    assert!(result.terminated && !result.truncated);
+    assert_eq!(result.info.end, Some(EndReason::TargetLost));
+}
+
+#[test]
+fn vectorised_environments_equal_separate_ones() {
+    let n = 3;
+    let base_seed = 17;
+    let mut vec_env =
+        VecEnv::new(n, TaskConfig::default(), spec("random"), base_seed, 2).expect("vec env");
+    let mut singles: Vec<CaptureEnv> = (0..n)
+        .map(|_| CaptureEnv::new(TaskConfig::default()).expect("env"))
+        .collect();
+    let batched = vec_env.reset().expect("reset");
+    let mut separate = Vec::new();
+    for (i, env) in singles.iter_mut().enumerate() {
+        separate.extend(
+            env.reset(
+                capture_sim::task::vec_env::episode_seed(base_seed, i, 0),
+                &spec("random"),
+            )
+            .expect("reset"),
+        );
+    }
+    assert_eq!(batched, separate);
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    for _ in 0..60 {
+        let actions: Vec<f32> = (0..n * ACT_DIM)
+            .map(|_| rng.random_range(-1.0f32..1.0))
+            .collect();
+        let step = vec_env.step(&actions).expect("step");
+        for (i, env) in singles.iter_mut().enumerate() {
+            let single = env
+                .step(&actions[i * ACT_DIM..(i + 1) * ACT_DIM])
+                .expect("step");
+            assert_eq!(single.observation, step.results[i].observation);
+            assert_eq!(single.reward, step.results[i].reward);
+            assert_eq!(single.terminated, step.results[i].terminated);
+            assert_eq!(single.truncated, step.results[i].truncated);
+            if single.terminated || single.truncated {
+                let seed =
+                    capture_sim::task::vec_env::episode_seed(base_seed, i, 0).wrapping_add(1);
+                let fresh = env.reset(seed, &spec("random")).expect("reset");
+                assert_eq!(Some(fresh), step.reset_observations[i].clone());
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_actions_and_scenarios_get_clear_errors() {
+    let mut env = CaptureEnv::new(TaskConfig::default()).expect("env");
+    assert!(matches!(
+        env.step(&[0.0; ACT_DIM]),
+        Err(SimError::EpisodeOver)
+    ));
+    env.reset(0, &spec("fig11")).expect("reset");
+    assert!(matches!(env.step(&[0.0; 3]), Err(SimError::Shape { .. })));
+    let mut action = [0.0f32; ACT_DIM];
+    action[5] = f32::NAN;
+    assert!(matches!(env.step(&action), Err(SimError::NonFinite { .. })));
+    // The episode goes on after a refused action.
+    env.step(&[0.0; ACT_DIM])
+        .expect("a good action still works");
+    let error = scenario::find("fig99", &[]).expect_err("unknown");
+    assert!(
+        error.to_string().contains("fig11"),
+        "the message lists known scenarios: {error}"
+    );
+    let mut custom = spec("fig11");
+    custom.name = "mine".into();
+    custom.position_min = [0.0, 0.0, 5.0];
+    assert!(custom.validate().is_err(), "min above max is refused");
+    custom.position_max = [0.0, 0.0, 5.0];
+    custom.position_min = [0.0, 0.0, 5.0];
+    assert_eq!(
+        scenario::find("mine", &[custom.clone()])
+            .expect("config scenario")
+            .name,
+        "mine"
+    );
+    assert!(
+        CaptureEnv::new(TaskConfig {
+            control_period_s: 0.0,
+            ..TaskConfig::default()
+        })
+        .is_err()
+    );
+}
