@@ -298,6 +298,9 @@ pub fn learner(cfg: &LearnerBenchConfig) -> Result<LearnerBenchReport> {
     })
 }
 
+/// One exploration call: B × obs_dim observations in, B × act_dim actions out.
+type ExploreFn = dyn FnMut(&[f32]) -> Result<Vec<f32>>;
+
 /// Times optimistic exploration (β_UB = 4.66, δ = 23.53) for each batch size, with
 /// [`crate::FusedActor::explore`] or [`crate::Actor::explore`].
 pub fn act(cfg: &ActBenchConfig) -> Result<ActBenchReport> {
@@ -311,7 +314,7 @@ pub fn act(cfg: &ActBenchConfig) -> Result<ActBenchReport> {
     let bench_cfg = bench_config(cfg.seed);
     let learner = Learner::new(&bench_cfg, dims, &device)?;
     let seed = cfg.seed.wrapping_add(2);
-    let mut explore: Box<dyn FnMut(&[f32]) -> Result<Vec<f32>>> = match cfg.implementation {
+    let mut explore: Box<ExploreFn> = match cfg.implementation {
         Implementation::Fused => {
             let mut actor =
                 FusedActor::from_bytes(&learner.actor_bytes()?, &bench_cfg, dims, seed)?;

@@ -240,13 +240,15 @@ impl Default for Damping {
     }
 }
 
-/// `<default>` classes of the robot: joint classes hold damping, armature and range limits;
-/// collision geoms are in group 3 and collide only with the target (contype 1, conaffinity 2);
-/// finger pads win contact parameter mixing (`priority="1"`).
+/// `<default>` classes of the robot: joint classes hold damping, armature and range limits.
+/// Every geom is a primitive that serves both for collision and for display, so it sits in
+/// group 2, which stock viewers show; robot geoms collide only with the target (contype 1,
+/// conaffinity 2), never with each other. Finger pads win contact parameter mixing
+/// (`priority="1"`) and carry their own solref/solimp/friction.
 pub fn defaults_xml(damping: Damping) -> String {
     format!(
         r#"    <default class="robot">
-      <geom contype="1" conaffinity="2" group="3" rgba="0.75 0.77 0.8 1" friction="0.8 0.01 0.0001"/>
+      <geom contype="1" conaffinity="2" group="2" rgba="0.75 0.77 0.8 1" friction="0.8 0.01 0.0001"/>
       <default class="arm_joint">
         <joint damping="{arm_d}" armature="{arm_a}" limited="true"/>
       </default>

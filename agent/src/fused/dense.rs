@@ -94,7 +94,7 @@ impl Mat<'_> {
 
 /// Below this many rows (an actor's few observations) `gemm`'s packing of the whole weight
 /// matrix costs more than the product; [`small_matmul`] streams the weights instead.
-const SMALL_ROWS: usize = 16;
+const SMALL_ROWS: usize = 4;
 
 /// [`matmul`] for a few rows: axpy over contiguous weight rows when `rhs.cs == 1`, otherwise
 /// dot products over contiguous weight columns (`rhs.rs == 1`, the transposed case).

@@ -16,6 +16,23 @@ pub enum EnvCommand {
     Scenarios(ScenariosArgs),
     /// Run one episode and print every step.
     Rollout(RolloutArgs),
+    /// Success rate of the scripted baseline per target type on held-out random scenarios.
+    Baseline(BaselineArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BaselineArgs {
+    /// Episodes per target type.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Picks the held-out set.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// One JSON object (summary and every episode).
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -47,7 +64,35 @@ pub fn run(command: EnvCommand) -> anyhow::Result<()> {
     match command {
         EnvCommand::Scenarios(args) => scenarios(args),
         EnvCommand::Rollout(args) => rollout(args),
+        EnvCommand::Baseline(args) => baseline(args),
     }
+}
+
+fn baseline(args: BaselineArgs) -> anyhow::Result<()> {
+    use capture_sim::task::evaluate::{self, Scripted};
+    let config = CaptureConfig::load(args.config.as_deref())?;
+    let mut controller = Scripted::default();
+    let report = evaluate::evaluate(&mut controller, "scripted", &config.task, &capture_sim::TargetKind::ALL, args.episodes, args.seed)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+        return Ok(());
+    }
+    println!("scripted baseline, {} held-out episodes per target, seed {}", args.episodes, args.seed);
+    println!("{:<10} {:>8} {:>17} {:>10} {:>10} {:>10} {:>10}", "target", "success", "wilson95", "pos mm", "ori deg", "max q̇", "t_capture");
+    for row in &report.targets {
+        println!(
+            "{:<10} {:>7.1}% {:>7.1}%..{:>5.1}% {:>10.1} {:>10.2} {:>10.3} {:>10.1}",
+            row.target.name(),
+            100.0 * row.success_rate,
+            100.0 * row.success_wilson95_low,
+            100.0 * row.success_wilson95_high,
+            row.mean_position_error_mm.unwrap_or(f64::NAN),
+            row.mean_orientation_error_deg.unwrap_or(f64::NAN),
+            row.max_arm_joint_speed_rad_per_s,
+            row.mean_time_to_capture_s.unwrap_or(f64::NAN)
+        );
+    }
+    Ok(())
 }
 
 fn scenarios(args: ScenariosArgs) -> anyhow::Result<()> {

@@ -11,6 +11,7 @@
 
 pub mod config;
 pub mod env;
+pub mod evaluate;
 pub mod observation;
 pub mod reward;
 pub mod scenario;
