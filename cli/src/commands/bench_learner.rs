@@ -127,12 +127,15 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         updates_per_round: args.updates_per_round,
         ..LearnerBenchConfig::default()
     };
-    let candle = bench::learner(&cfg)?;
+    // Torch first: once candle and rayon have started their thread pools in this process,
+    // their idle threads steal the cores from the child (torch at 2 threads fell from ~94 to
+    // ~10 updates/s when run after the candle side).
     let torch = if args.no_torch {
         Err("skipped (--no-torch)".to_owned())
     } else {
         torch_updates_per_s(&args.python, args.threads)?
     };
+    let candle = bench::learner(&cfg)?;
     let output = LearnerOutput {
         ratio_to_torch: torch.as_ref().ok().map(|t| candle.updates_per_s / t),
         torch_updates_per_s: torch.as_ref().ok().copied(),

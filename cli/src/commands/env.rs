@@ -72,13 +72,26 @@ fn baseline(args: BaselineArgs) -> anyhow::Result<()> {
     use capture_sim::task::evaluate::{self, Scripted};
     let config = CaptureConfig::load(args.config.as_deref())?;
     let mut controller = Scripted::default();
-    let report = evaluate::evaluate(&mut controller, "scripted", &config.task, &capture_sim::TargetKind::ALL, args.episodes, args.seed)?;
+    let report = evaluate::evaluate(
+        &mut controller,
+        "scripted",
+        &config.task,
+        &capture_sim::TargetKind::ALL,
+        args.episodes,
+        args.seed,
+    )?;
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
         return Ok(());
     }
-    println!("scripted baseline, {} held-out episodes per target, seed {}", args.episodes, args.seed);
-    println!("{:<10} {:>8} {:>17} {:>10} {:>10} {:>10} {:>10}", "target", "success", "wilson95", "pos mm", "ori deg", "max q̇", "t_capture");
+    println!(
+        "scripted baseline, {} held-out episodes per target, seed {}",
+        args.episodes, args.seed
+    );
+    println!(
+        "{:<10} {:>8} {:>17} {:>10} {:>10} {:>10} {:>10}",
+        "target", "success", "wilson95", "pos mm", "ori deg", "max q̇", "t_capture"
+    );
     for row in &report.targets {
         println!(
             "{:<10} {:>7.1}% {:>7.1}%..{:>5.1}% {:>10.1} {:>10.2} {:>10.3} {:>10.1}",

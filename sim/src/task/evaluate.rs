@@ -6,8 +6,8 @@ use super::config::TaskConfig;
 use super::env::{CaptureEnv, EndReason};
 use super::scenario::{self, ScenarioSpec};
 use super::scripted::{ScriptedController, ScriptedState};
-use crate::targets::TargetKind;
 use crate::Result;
+use crate::targets::TargetKind;
 use serde::Serialize;
 
 /// Anything that picks actions for a capture environment.
@@ -97,14 +97,22 @@ pub fn wilson95(successes: usize, n: usize) -> (f64, f64) {
 /// Seeds of the held-out set: disjoint from the training seeds, which actors draw from
 /// `vec_env::episode_seed` (a different mixing), and chosen by `seed`.
 pub fn held_out_seed(seed: u64, target: TargetKind, episode: usize) -> u64 {
-    (seed ^ 0xC0FF_EE00_0000_0000) .wrapping_add(((target.index() as u64) << 32) | episode as u64)
+    (seed ^ 0xC0FF_EE00_0000_0000).wrapping_add(((target.index() as u64) << 32) | episode as u64)
 }
 
 /// Runs one episode of `spec` with `seed`.
-pub fn run_episode(env: &mut CaptureEnv, controller: &mut dyn Controller, spec: &ScenarioSpec, seed: u64) -> Result<EpisodeRecord> {
+pub fn run_episode(
+    env: &mut CaptureEnv,
+    controller: &mut dyn Controller,
+    spec: &ScenarioSpec,
+    seed: u64,
+) -> Result<EpisodeRecord> {
     let mut observation = env.reset(seed, spec)?;
     controller.reset();
-    let target = env.scenario().map(|s| s.target).unwrap_or(TargetKind::Satellite);
+    let target = env
+        .scenario()
+        .map(|s| s.target)
+        .unwrap_or(TargetKind::Satellite);
     let mut record = EpisodeRecord {
         target,
         seed,
@@ -124,8 +132,12 @@ pub fn run_episode(env: &mut CaptureEnv, controller: &mut dyn Controller, spec: 
         record.steps += 1;
         record.episode_return += result.reward;
         let info = &result.info;
-        record.max_arm_joint_speed_rad_per_s = info.joint_velocities[..6].iter().fold(record.max_arm_joint_speed_rad_per_s, |m, v| m.max(v.abs()));
-        record.peak_contact_force_n = record.peak_contact_force_n.max(info.contacts.max_normal_force);
+        record.max_arm_joint_speed_rad_per_s = info.joint_velocities[..6]
+            .iter()
+            .fold(record.max_arm_joint_speed_rad_per_s, |m, v| m.max(v.abs()));
+        record.peak_contact_force_n = record
+            .peak_contact_force_n
+            .max(info.contacts.max_normal_force);
         if let Some([d, o]) = info.enclose_start_error {
             record.position_error_mm = Some(d * 1e3);
             record.orientation_error_deg = Some(o.to_degrees());
@@ -166,8 +178,14 @@ pub fn summarise(episodes: &[EpisodeRecord]) -> Vec<TargetSummary> {
             success_wilson95_high: high,
             mean_position_error_mm: mean(these.iter().filter_map(|e| e.position_error_mm)),
             mean_orientation_error_deg: mean(these.iter().filter_map(|e| e.orientation_error_deg)),
-            max_arm_joint_speed_rad_per_s: these.iter().map(|e| e.max_arm_joint_speed_rad_per_s).fold(0.0, f64::max),
-            peak_contact_force_n: these.iter().map(|e| e.peak_contact_force_n).fold(0.0, f64::max),
+            max_arm_joint_speed_rad_per_s: these
+                .iter()
+                .map(|e| e.max_arm_joint_speed_rad_per_s)
+                .fold(0.0, f64::max),
+            peak_contact_force_n: these
+                .iter()
+                .map(|e| e.peak_contact_force_n)
+                .fold(0.0, f64::max),
             mean_time_to_capture_s: mean(these.iter().filter_map(|e| e.time_to_capture_s)),
             mean_return: mean(these.iter().map(|e| e.episode_return)).unwrap_or(0.0),
         });
@@ -176,16 +194,34 @@ pub fn summarise(episodes: &[EpisodeRecord]) -> Vec<TargetSummary> {
 }
 
 /// Evaluates `controller` on `episodes` held-out draws of `random-<target>` per target type.
-pub fn evaluate(controller: &mut dyn Controller, name: &str, config: &TaskConfig, targets: &[TargetKind], episodes: usize, seed: u64) -> Result<EvaluationReport> {
+pub fn evaluate(
+    controller: &mut dyn Controller,
+    name: &str,
+    config: &TaskConfig,
+    targets: &[TargetKind],
+    episodes: usize,
+    seed: u64,
+) -> Result<EvaluationReport> {
     let mut env = CaptureEnv::new(config.clone())?;
     let mut records = Vec::new();
     for &target in targets {
         let spec = scenario::find(&format!("random-{target}"), &[])?;
         for episode in 0..episodes {
-            records.push(run_episode(&mut env, controller, &spec, held_out_seed(seed, target, episode))?);
+            records.push(run_episode(
+                &mut env,
+                controller,
+                &spec,
+                held_out_seed(seed, target, episode),
+            )?);
         }
     }
-    Ok(EvaluationReport { policy: name.to_string(), seed, episodes_per_target: episodes, targets: summarise(&records), episodes: records })
+    Ok(EvaluationReport {
+        policy: name.to_string(),
+        seed,
+        episodes_per_target: episodes,
+        targets: summarise(&records),
+        episodes: records,
+    })
 }
 
 #[cfg(test)]
@@ -196,7 +232,10 @@ mod tests {
     fn wilson_interval_matches_known_values() {
         // 8 of 10: the textbook interval is [0.490, 0.943].
         let (low, high) = wilson95(8, 10);
-        assert!((low - 0.4902).abs() < 1e-3 && (high - 0.9433).abs() < 1e-3, "{low} {high}");
+        assert!(
+            (low - 0.4902).abs() < 1e-3 && (high - 0.9433).abs() < 1e-3,
+            "{low} {high}"
+        );
         let (low, high) = wilson95(0, 20);
         assert_eq!(low, 0.0);
         assert!((high - 0.1611).abs() < 1e-3);
