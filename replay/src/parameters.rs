@@ -158,6 +158,7 @@ impl ChunkAssembler {
 #[derive(Debug)]
 pub struct ParameterStore {
     latest: watch::Sender<Option<Arc<WeightsVersion>>>,
+    closing: watch::Sender<bool>,
 }
 
 impl Default for ParameterStore {
@@ -171,7 +172,19 @@ impl ParameterStore {
     pub fn new() -> Self {
         Self {
             latest: watch::Sender::new(None),
+            closing: watch::Sender::new(false),
         }
+    }
+
+    /// Ends every open watch stream (server shutdown).
+    pub fn close(&self) {
+        self.closing.send_replace(true);
+    }
+
+    /// Resolves once [`Self::close`] was called.
+    pub async fn closed(&self) {
+        let mut closing = self.closing.subscribe();
+        let _ = closing.wait_for(|closed| *closed).await;
     }
 
     /// Makes `weights` the latest; its version must exceed the current one.
@@ -278,6 +291,7 @@ impl Parameters for ParameterService {
         require(&request, Access::Read)?;
         let mut newer_than = request.into_inner().newer_than_version;
         let mut published = self.store.subscribe();
+        let store = self.store.clone();
         let (sender, receiver) = mpsc::channel(CHUNK_BUFFER);
         tokio::spawn(async move {
             loop {
@@ -293,6 +307,10 @@ impl Parameters for ParameterService {
                 tokio::select! {
                     changed = published.changed() => if changed.is_err() { return },
                     _ = sender.closed() => return,
+                    _ = store.closed() => {
+                        let _ = sender.send(Err(Status::unavailable("parameter server shutting down"))).await;
+                        return;
+                    }
                 }
             }
         });

@@ -71,6 +71,10 @@ async fn run_insert_stream(
     loop {
         let request = tokio::select! {
             _ = acks.closed() => return,
+            _ = table.closed() => {
+                let _ = acks.send(Err(ReplayError::ShuttingDown.into())).await;
+                return;
+            }
             message = inbound.message() => message,
         };
         let request = match request {
@@ -186,6 +190,7 @@ pub async fn serve_table(
     let replay = ReplayServer::new(ReplayService::new(table.clone()))
         .max_decoding_message_size(config.max_message_bytes)
         .max_encoding_message_size(config.max_message_bytes);
+    let closing_parameters = parameters.clone();
     let parameter_service = parameters.map(|store| {
         InterceptedService::new(ParameterService::new(store).into_server(), auth.clone())
     });
@@ -223,6 +228,9 @@ pub async fn serve_table(
                 .set_not_serving::<ReplayServer<ReplayService>>()
                 .await;
             closing_table.close();
+            if let Some(store) = closing_parameters {
+                store.close();
+            }
         })
         .await;
     if let Some(schedule) = schedule {

@@ -88,6 +88,7 @@ pub struct Table {
     rejected_batches: AtomicU64,
     checkpoints_written: AtomicU64,
     checkpoint_running: tokio::sync::Mutex<()>,
+    closing: tokio::sync::watch::Sender<bool>,
 }
 
 impl std::fmt::Debug for Table {
@@ -186,6 +187,7 @@ impl Table {
             rejected_batches: AtomicU64::new(0),
             checkpoints_written: AtomicU64::new(0),
             checkpoint_running: tokio::sync::Mutex::new(()),
+            closing: tokio::sync::watch::Sender::new(false),
         }
     }
 
@@ -309,8 +311,16 @@ impl Table {
     /// [`ReplayError::ShuttingDown`].
     pub fn close(&self) {
         self.lock().closed = true;
+        self.closing.send_replace(true);
         self.inserts_ready.notify_waiters();
         self.samples_ready.notify_waiters();
+    }
+
+    /// Resolves once [`Self::close`] was called; open streams end on it so a
+    /// graceful shutdown does not wait for clients that never hang up.
+    pub async fn closed(&self) {
+        let mut closing = self.closing.subscribe();
+        let _ = closing.wait_for(|closed| *closed).await;
     }
 
     /// All slots `0..size` in slot order (tests, tools; copies everything).

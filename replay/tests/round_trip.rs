@@ -114,3 +114,16 @@ async fn pipelined_batches_are_acked_in_order() {
     assert_eq!(server.table.contents(), small_batch(0, 500));
     server.stop().await.unwrap();
 }
+
+#[tokio::test]
+async fn shutdown_ends_open_insert_streams() {
+    let server = TestServer::start(small_config()).await;
+    let mut client = server.client().await;
+    let mut session = client.open_insert(1).await.unwrap();
+    session.send(small_batch(0, 5).to_proto()).await.unwrap();
+    // The first ack arrives; the stream stays open while the server stops.
+    session.send(small_batch(5, 5).to_proto()).await.unwrap();
+    server.stop().await.unwrap();
+    // Whatever the last ack, finishing returns instead of hanging.
+    let _ = session.finish().await;
+}

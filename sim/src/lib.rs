@@ -14,6 +14,7 @@
 //! Nothing here knows about networking; the actors and evaluators drive it.
 
 pub mod bench;
+pub mod control;
 pub mod error;
 pub mod ik;
 pub mod physics;

@@ -175,9 +175,8 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     let mut episode_return = 0.0;
     let mut max_speed: f64 = 0.0;
     let mut max_force: f64 = 0.0;
-    let mut last = None;
     let mut steps = 0;
-    loop {
+    let last = loop {
         let action: Vec<f32> = match &mut policy {
             Policy::Random(rng) => (0..ACT_DIM)
                 .map(|_| rng.random_range(-1.0f32..1.0))
@@ -212,13 +211,10 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
                 result.reward
             )?;
         }
-        let done = result.terminated || result.truncated;
-        last = Some(result.info);
-        if done {
-            break;
+        if result.terminated || result.truncated {
+            break result.info;
         }
-    }
-    let last = last.ok_or_else(|| anyhow::anyhow!("the episode had no steps"))?;
+    };
     let summary = Summary {
         record: "summary",
         scenario: &args.scenario,

@@ -2,6 +2,7 @@
 
 mod bench;
 mod env;
+mod experiment;
 mod model;
 mod train;
 
@@ -28,6 +29,9 @@ enum Command {
     /// Benchmarks; every one prints a report, or one JSON object with `--json`.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Learning-curve experiments (OAC vs SAC on the reacher and the approach stage).
+    #[command(subcommand)]
+    Experiment(experiment::ExperimentCommand),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -36,5 +40,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Model(command) => model::run(command),
         Command::Env(command) => env::run(command),
         Command::Bench(command) => bench::run(command),
+        Command::Experiment(command) => experiment::run(command),
     }
 }

@@ -1,21 +1,408 @@
-//! `capture train`: the README's main job.
+//! `capture train`: the README's main job. Replay server, learner, actors and a periodic
+//! evaluator run in one process on one machine, talking over real gRPC on 127.0.0.1 through
+//! the same service code the separate processes use.
 
+use anyhow::Context;
+use capture_actor::{ActorConfig, ActorStatus};
+use capture_agent::{Dims, OacConfig, Preset};
+use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
+use capture_replay::config::ReplayConfig;
+use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
 use clap::Args;
+use serde::Serialize;
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Run directory for config, metrics, checkpoints and plots.
+    /// Run directory: config, metrics (JSONL and CSV), checkpoints, evaluations.
     #[arg(long, default_value = "runs/default")]
-    pub out: std::path::PathBuf,
+    pub out: PathBuf,
+    /// Continue the run in `--out` from its checkpoints.
+    #[arg(long)]
+    pub resume: bool,
+    /// Environment steps to collect in total (this invocation stops there).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub env_steps: u64,
+    /// Hyperparameter preset: `paper` (Table 2) or `oac-reference`.
+    #[arg(long, default_value = "oac-reference")]
+    pub preset: String,
+    /// β_UB = δ = 0: plain SAC exploration.
+    #[arg(long)]
+    pub sac: bool,
+    /// Environments stepped by the embedded actor.
+    #[arg(long, default_value_t = 4)]
+    pub envs: usize,
+    /// Scenario the actor draws training episodes from.
+    #[arg(long, default_value = "random")]
+    pub scenario: String,
+    /// Gradient steps per environment step (the replay's samples-per-insert ÷ batch size).
+    #[arg(long, default_value_t = 0.25)]
+    pub updates_per_step: f64,
+    /// Evaluate the deterministic policy every this many seconds.
+    #[arg(long, default_value_t = 300)]
+    pub eval_every_s: u64,
+    /// Held-out episodes per target type in each evaluation.
+    #[arg(long, default_value_t = 5)]
+    pub eval_episodes: usize,
+    /// Base seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// The resolved configuration, written to `config.json` in the run directory.
+#[derive(Debug, Serialize)]
+struct RunConfig<'a> {
+    preset: &'a str,
+    sac: bool,
+    env_steps: u64,
+    envs: usize,
+    scenario: &'a str,
+    updates_per_step: f64,
+    seed: u64,
+    oac: &'a OacConfig,
+    task: &'a TaskConfig,
+    replay: &'a ReplayConfig,
+}
+
+/// One metrics record (JSONL line and CSV row).
+#[derive(Debug, Serialize)]
+struct Record {
+    wall_s: f64,
+    env_steps: u64,
+    episodes: u64,
+    updates: u64,
+    updates_per_s: f64,
+    env_steps_per_s: f64,
+    learner_wait_fraction: f64,
+    weights_version: u64,
+    replay_size: u64,
+    train_return: Option<f64>,
+    train_success_rate: Option<f64>,
+    critic_loss: Option<f64>,
+    policy_loss: Option<f64>,
+    alpha: Option<f64>,
+    eval_success_rate: Option<f64>,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    // The embedded actor–learner loop arrives with the distributed issue; until then say so
-    // plainly instead of pretending to train.
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    runtime.block_on(train(args))
+}
+
+async fn train(args: TrainArgs) -> anyhow::Result<()> {
+    let preset: Preset = args.preset.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut oac = preset.config();
+    oac.seed = args.seed;
+    if args.sac {
+        oac.beta_ub = 0.0;
+        oac.delta = 0.0;
+    }
+    if args.out.exists() && !args.resume && args.out.join("metrics.jsonl").exists() {
+        anyhow::bail!(
+            "{} already holds a run; pass --resume to continue it or choose another --out",
+            args.out.display()
+        );
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let checkpoints = args.out.join("checkpoints");
+    let task = TaskConfig::default();
+    let mut replay = ReplayConfig {
+        capacity: oac.buffer_capacity as u64,
+        obs_dim: OBS_DIM as u32,
+        act_dim: ACT_DIM as u32,
+        seed: args.seed,
+        ..ReplayConfig::default()
+    };
+    replay.rate_limiter.samples_per_insert = args.updates_per_step * oac.batch_size as f64;
+    replay.rate_limiter.min_size_to_sample = (oac.warmup_steps as u64).max(oac.batch_size as u64);
+    replay.rate_limiter.tolerance = 1000.0 * oac.batch_size as f64;
+    replay.checkpoint.dir = Some(checkpoints.join("replay"));
+    replay.checkpoint.interval_secs = 600;
+    let run_config = RunConfig {
+        preset: preset.name(),
+        sac: args.sac,
+        env_steps: args.env_steps,
+        envs: args.envs,
+        scenario: &args.scenario,
+        updates_per_step: args.updates_per_step,
+        seed: args.seed,
+        oac: &oac,
+        task: &task,
+        replay: &replay,
+    };
+    std::fs::write(
+        args.out.join("config.json"),
+        serde_json::to_vec_pretty(&run_config)?,
+    )?;
+
+    let (shutdown_tx, shutdown_rx) = watch::channel(false);
+    let shutdown = move || {
+        let mut rx = shutdown_rx.clone();
+        async move {
+            let _ = rx.wait_for(|stop| *stop).await;
+        }
+    };
+
+    // Replay server.
+    let replay_listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+    let replay_address = format!("http://{}", replay_listener.local_addr()?);
+    let replay_task = tokio::spawn(capture_replay::server::serve(
+        replay_listener,
+        replay.clone(),
+        shutdown(),
+    ));
+
+    // Learner and its parameters server.
+    let store = Arc::new(ParameterStore::new());
+    let parameters_listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+    let parameters_address = format!("http://{}", parameters_listener.local_addr()?);
+    let parameters_task = tokio::spawn(capture_learner::serve_parameters(
+        parameters_listener,
+        store.clone(),
+        Default::default(),
+        shutdown(),
+    ));
+    let learner_config = LearnerConfig {
+        replay: replay_address.clone(),
+        oac: oac.clone(),
+        obs_dim: OBS_DIM,
+        act_dim: ACT_DIM,
+        checkpoint_dir: Some(checkpoints.join("learner")),
+        ..LearnerConfig::default()
+    };
+    let (learner_status_tx, learner_status) = watch::channel(LearnerStatus::default());
+    let learner_task = tokio::spawn(capture_learner::run(
+        learner_config,
+        store.clone(),
+        learner_status_tx,
+        shutdown(),
+    ));
+
+    // Actor.
+    let previous_steps = read_previous_env_steps(&args.out);
+    let actor_config = ActorConfig {
+        replay: replay_address,
+        parameters: parameters_address.clone(),
+        envs: args.envs,
+        threads: 2,
+        seed: args.seed.wrapping_add(previous_steps),
+        scenario: args.scenario.clone(),
+        task: task.clone(),
+        oac: oac.clone(),
+        max_env_steps: Some(args.env_steps.saturating_sub(previous_steps)),
+        ..ActorConfig::default()
+    };
+    let (actor_status_tx, actor_status) = watch::channel(ActorStatus::default());
+    let mut actor_task = tokio::spawn(capture_actor::run(
+        actor_config,
+        actor_status_tx,
+        shutdown(),
+    ));
+
+    let progress = indicatif::ProgressBar::new(args.env_steps);
+    progress.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} env steps  {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    progress.set_position(previous_steps);
+    let mut jsonl = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(args.out.join("metrics.jsonl"))?;
+    let csv_path = args.out.join("metrics.csv");
+    let new_csv = !csv_path.exists();
+    let mut csv = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&csv_path)?;
+    if new_csv {
+        writeln!(
+            csv,
+            "wall_s,env_steps,episodes,updates,updates_per_s,env_steps_per_s,learner_wait_fraction,weights_version,replay_size,train_return,train_success_rate,critic_loss,policy_loss,alpha,eval_success_rate"
+        )?;
+    }
+    let start = Instant::now();
+    let mut last_eval = Instant::now();
+    let mut tick = tokio::time::interval(Duration::from_secs(5));
+    let mut last_return = None;
+    let mut last_success = None;
+    let mut interrupted = false;
+    let mut actor_result = None;
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = tokio::signal::ctrl_c() => {
+                progress.println("interrupted: writing final checkpoints");
+                interrupted = true;
+            }
+            result = &mut actor_task => {
+                actor_result = Some(result);
+                break;
+            }
+        }
+        if interrupted {
+            break;
+        }
+        let actor = actor_status.borrow().clone();
+        let learner = learner_status.borrow().clone();
+        last_return = actor.mean_return.or(last_return);
+        last_success = actor.success_rate.or(last_success);
+        let mut eval_success_rate = None;
+        if last_eval.elapsed() >= Duration::from_secs(args.eval_every_s) {
+            last_eval = Instant::now();
+            if let Some(weights) = store.latest() {
+                let blob = weights.blob.to_vec();
+                let oac = oac.clone();
+                let task = task.clone();
+                let episodes = args.eval_episodes;
+                let seed = args.seed;
+                let report = tokio::task::spawn_blocking(
+                    move || -> anyhow::Result<evaluate::EvaluationReport> {
+                        let mut policy = capture_actor::policy::DeterministicPolicy::from_bytes(
+                            blob,
+                            &oac,
+                            Dims {
+                                obs_dim: OBS_DIM,
+                                act_dim: ACT_DIM,
+                            },
+                        )?;
+                        Ok(evaluate::evaluate(
+                            &mut policy,
+                            "oac",
+                            &task,
+                            &capture_sim::TargetKind::ALL,
+                            episodes,
+                            seed,
+                        )?)
+                    },
+                )
+                .await??;
+                let successes: usize = report.targets.iter().map(|t| t.successes).sum();
+                let total: usize = report.targets.iter().map(|t| t.episodes).sum();
+                eval_success_rate = Some(successes as f64 / total.max(1) as f64);
+                let path = args
+                    .out
+                    .join(format!("eval-{:09}.json", actor.env_steps + previous_steps));
+                std::fs::write(path, serde_json::to_vec_pretty(&report)?)?;
+            }
+        }
+        let env_steps = previous_steps + actor.env_steps;
+        let record = Record {
+            wall_s: start.elapsed().as_secs_f64(),
+            env_steps,
+            episodes: actor.episodes,
+            updates: learner.updates,
+            updates_per_s: learner.updates_per_s,
+            env_steps_per_s: actor.env_steps_per_s,
+            learner_wait_fraction: learner.wait_fraction,
+            weights_version: learner.version,
+            replay_size: actor.replay_size,
+            train_return: last_return,
+            train_success_rate: last_success,
+            critic_loss: learner.last.as_ref().map(|m| m.critic_loss),
+            policy_loss: learner.last.as_ref().map(|m| m.policy_loss),
+            alpha: learner.last.as_ref().map(|m| m.alpha),
+            eval_success_rate,
+        };
+        write_record(&mut jsonl, &mut csv, &record)?;
+        progress.set_position(env_steps.min(args.env_steps));
+        progress.set_message(format!(
+            "{:.0} upd/s  {:.0} steps/s  return {}  success {}",
+            learner.updates_per_s,
+            actor.env_steps_per_s,
+            last_return
+                .map(|r| format!("{r:.1}"))
+                .unwrap_or_else(|| "-".into()),
+            last_success
+                .map(|s| format!("{:.0}%", 100.0 * s))
+                .unwrap_or_else(|| "-".into()),
+        ));
+    }
+    let _ = shutdown_tx.send(true);
+    let actor_result = match actor_result {
+        Some(result) => result,
+        None => actor_task.await,
+    };
+    actor_result.context("actor task")??;
+    let actor = actor_status.borrow().clone();
+    let learner = learner_status.borrow().clone();
+    let final_record = Record {
+        wall_s: start.elapsed().as_secs_f64(),
+        env_steps: previous_steps + actor.env_steps,
+        episodes: actor.episodes,
+        updates: learner.updates,
+        updates_per_s: learner.updates_per_s,
+        env_steps_per_s: actor.env_steps_per_s,
+        learner_wait_fraction: learner.wait_fraction,
+        weights_version: learner.version,
+        replay_size: actor.replay_size,
+        train_return: actor.mean_return.or(last_return),
+        train_success_rate: actor.success_rate.or(last_success),
+        critic_loss: learner.last.as_ref().map(|m| m.critic_loss),
+        policy_loss: learner.last.as_ref().map(|m| m.policy_loss),
+        alpha: learner.last.as_ref().map(|m| m.alpha),
+        eval_success_rate: None,
+    };
+    write_record(&mut jsonl, &mut csv, &final_record)?;
+    learner_task.await.context("learner task")??;
+    replay_task.await.context("replay task")??;
+    parameters_task.await.context("parameters task")??;
+    progress.finish_with_message("done");
     println!(
-        "capture train: not yet available (the embedded replay/learner/actor loop is not built yet); \
-         run directory would be {}",
+        "run directory: {} (config.json, metrics.jsonl, metrics.csv, checkpoints/, eval-*.json)",
         args.out.display()
     );
     Ok(())
+}
+
+/// Appends one record to the JSONL and CSV metrics.
+fn write_record(
+    jsonl: &mut std::fs::File,
+    csv: &mut std::fs::File,
+    record: &Record,
+) -> anyhow::Result<()> {
+    writeln!(jsonl, "{}", serde_json::to_string(record)?)?;
+    let opt = |v: Option<f64>| v.map(|x| format!("{x}")).unwrap_or_default();
+    writeln!(
+        csv,
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        record.wall_s,
+        record.env_steps,
+        record.episodes,
+        record.updates,
+        record.updates_per_s,
+        record.env_steps_per_s,
+        record.learner_wait_fraction,
+        record.weights_version,
+        record.replay_size,
+        opt(record.train_return),
+        opt(record.train_success_rate),
+        opt(record.critic_loss),
+        opt(record.policy_loss),
+        opt(record.alpha),
+        opt(record.eval_success_rate)
+    )?;
+    Ok(())
+}
+
+/// Environment steps recorded by an earlier invocation of this run (for `--resume`).
+fn read_previous_env_steps(out: &std::path::Path) -> u64 {
+    let Ok(text) = std::fs::read_to_string(out.join("metrics.jsonl")) else {
+        return 0;
+    };
+    text.lines()
+        .rev()
+        .find_map(|line| serde_json::from_str::<serde_json::Value>(line).ok())
+        .and_then(|value| value.get("env_steps").and_then(serde_json::Value::as_u64))
+        .unwrap_or(0)
 }

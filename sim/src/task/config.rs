@@ -120,6 +120,11 @@ pub struct TaskConfig {
     pub stage: StageConfig,
     pub success: SuccessConfig,
     pub capture_range: CaptureRange,
+    /// Makes the approach stage a task of its own: the episode terminates with
+    /// `EndReason::Success` at the control step where the env would switch to the enclose
+    /// stage (the switch tolerances of `stage` define success). Off by default (the full
+    /// two-stage task).
+    pub approach_only: bool,
 }
 
 impl Default for TaskConfig {
@@ -131,6 +136,7 @@ impl Default for TaskConfig {
             stage: StageConfig::default(),
             success: SuccessConfig::default(),
             capture_range: CaptureRange::default(),
+            approach_only: false,
         }
     }
 }

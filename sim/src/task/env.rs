@@ -14,6 +14,9 @@
 //! `max_displacement_m` from its start; a physics step that fails (MuJoCo warning, NaN).
 //! **Truncation** (the bootstrap stays): the time limit. They are never both true.
 //!
+//! **Approach only** (`TaskConfig::approach_only`): the switch to enclose is itself the
+//! success and terminates the episode.
+//!
 //! **Success** (measured): in the enclose stage, all four fingers touch the target and the
 //! target's motion relative to the grasp centre stays below `max_relative_speed_m_per_s` and
 //! `max_relative_angular_speed_rad_per_s` for `hold_s` without a break; and the pose error when
@@ -271,6 +274,7 @@ impl CaptureEnv {
         episode.last_in_hand = in_hand;
 
         // Stage switch.
+        let mut switched = false;
         if episode.stage == Stage::Approach && !diverged {
             let (jacp, _) = physics.grasp_center_jacobian();
             let qdot = nalgebra::DVector::from_column_slice(&physics.joint_velocities());
@@ -282,6 +286,7 @@ impl CaptureEnv {
             {
                 episode.stage = Stage::Enclose;
                 episode.enclose_start_error = Some([d_p, o_p]);
+                switched = true;
             }
         }
 
@@ -303,7 +308,9 @@ impl CaptureEnv {
         };
 
         // Hold for success.
-        let enclosing = episode.stage == Stage::Enclose;
+        // In approach-only mode the enclose stage never runs: the switching step is scored and
+        // observed as the approach it ends.
+        let enclosing = episode.stage == Stage::Enclose && !config.approach_only;
         let steady = relative_speed < config.success.max_relative_speed_m_per_s
             && relative_angular < config.success.max_relative_angular_speed_rad_per_s;
         if enclosing && contacts.all_fingers() && steady {
@@ -329,6 +336,8 @@ impl CaptureEnv {
             Some(EndReason::PalmContact)
         } else if outside || displaced {
             Some(EndReason::TargetLost)
+        } else if switched && config.approach_only {
+            Some(EndReason::Success)
         } else if pose_ok && episode.hold_time + 1e-9 >= config.success.hold_s {
             Some(EndReason::Success)
         } else if episode.steps >= config.max_steps() {

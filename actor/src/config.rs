@@ -1,0 +1,59 @@
+//! The actor's configuration.
+
+use capture_agent::OacConfig;
+use capture_sim::task::TaskConfig;
+use serde::{Deserialize, Serialize};
+
+/// Everything an actor needs; every field has a typed default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActorConfig {
+    /// Replay server, `http://host:port`.
+    pub replay: String,
+    /// Write token for inserts.
+    pub replay_token: Option<String>,
+    /// Parameters service (the learner), `http://host:port`.
+    pub parameters: String,
+    pub parameters_token: Option<String>,
+    /// Environments stepped together (K).
+    pub envs: usize,
+    /// Worker threads for the environments.
+    pub threads: usize,
+    /// Base seed; environment i of episode e draws `vec_env::episode_seed(seed, i, e)`.
+    pub seed: u64,
+    /// Scenario to draw episodes from.
+    pub scenario: String,
+    pub task: TaskConfig,
+    /// OAC settings used for exploration (β_UB, δ) and the warm-up count.
+    pub oac: OacConfig,
+    /// Transitions per insert batch.
+    pub insert_batch: usize,
+    /// Insert batches in flight before the actor waits (backpressure).
+    pub max_in_flight: usize,
+    /// Largest number of transitions kept locally while the replay is unreachable; the
+    /// oldest are dropped beyond it (and counted).
+    pub local_buffer: usize,
+    /// Stop after this many environment steps (none: run until shut down).
+    pub max_env_steps: Option<u64>,
+}
+
+impl Default for ActorConfig {
+    fn default() -> Self {
+        Self {
+            replay: "http://127.0.0.1:50051".into(),
+            replay_token: None,
+            parameters: "http://127.0.0.1:50052".into(),
+            parameters_token: None,
+            envs: 4,
+            threads: 2,
+            seed: 0,
+            scenario: "random".into(),
+            task: TaskConfig::default(),
+            oac: OacConfig::oac_reference(),
+            insert_batch: 256,
+            max_in_flight: 4,
+            local_buffer: 100_000,
+            max_env_steps: None,
+        }
+    }
+}

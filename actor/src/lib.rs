@@ -1,0 +1,25 @@
+//! The actor and evaluator roles.
+//!
+//! An actor steps K capture environments ([`capture_sim::task::VecEnv`]), each with its own
+//! seed, with random actions until the replay buffer holds the warm-up count (§3.1 step 4) and
+//! then with the optimistic exploration policy of the latest weights. It streams batched
+//! transitions to the replay server with backpressure, reconnects with exponential backoff
+//! and keeps collecting into a bounded local buffer while disconnected.
+//!
+//! An evaluator fetches weights (the latest, or a given version) and scores the
+//! deterministic policy tanh(μ_T) on seeded held-out scenarios.
+//!
+//! - [`config`]: [`ActorConfig`];
+//! - [`weights`]: fetching and watching weight versions over gRPC;
+//! - [`policy`]: the agent's policy as a [`capture_sim::task::evaluate::Controller`];
+//! - [`run`]: the actor loop.
+
+pub mod config;
+mod error;
+pub mod policy;
+mod run;
+pub mod weights;
+
+pub use config::ActorConfig;
+pub use error::ActorError;
+pub use run::{ActorStatus, run};

@@ -1,0 +1,320 @@
+//! The actor loop. Environments step on a dedicated thread (they are CPU-bound); the network
+//! side — inserting batches with backpressure and watching weights — runs on the tokio
+//! runtime. The two meet in a bounded queue, which is the local buffer kept while the replay
+//! server is unreachable.
+
+use crate::{ActorConfig, ActorError};
+use capture_agent::Dims;
+use capture_agent::fused::FusedActor;
+use capture_replay::batch::{Transition, Transitions};
+use capture_replay::client::{ClientConfig, ReplayClient};
+use capture_replay::parameters::WeightsVersion;
+use capture_sim::task::{ACT_DIM, EndReason, OBS_DIM, VecEnv, scenario};
+use rand::{Rng, SeedableRng};
+use std::collections::VecDeque;
+use std::future::Future;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::{Notify, watch};
+use tracing::{info, warn};
+
+/// What an actor reports while it runs.
+#[derive(Debug, Clone, Default)]
+pub struct ActorStatus {
+    pub env_steps: u64,
+    pub episodes: u64,
+    /// Mean return of the episodes finished in the last window.
+    pub mean_return: Option<f64>,
+    /// Share of successes among episodes finished in the last window.
+    pub success_rate: Option<f64>,
+    pub env_steps_per_s: f64,
+    /// Weights version the policy uses (0 while acting randomly).
+    pub weights_version: u64,
+    /// Transitions acknowledged by the replay server.
+    pub inserted: u64,
+    /// Replay size reported by the last acknowledgement.
+    pub replay_size: u64,
+    /// Transitions dropped because the local buffer overflowed while disconnected.
+    pub dropped: u64,
+}
+
+/// The bounded queue between the environment thread and the sender.
+#[derive(Debug, Default)]
+struct Outbox {
+    queue: Mutex<VecDeque<Transitions>>,
+    queued: AtomicU64,
+    dropped: AtomicU64,
+    ready: Notify,
+}
+
+/// Runs an actor until `shutdown` resolves or `max_env_steps` is reached.
+pub async fn run(
+    config: ActorConfig,
+    status: watch::Sender<ActorStatus>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), ActorError> {
+    let spec = scenario::find(&config.scenario, &[])?;
+    let mut env = VecEnv::new(
+        config.envs,
+        config.task.clone(),
+        spec,
+        config.seed,
+        config.threads,
+    )?;
+    let dims = Dims {
+        obs_dim: OBS_DIM,
+        act_dim: ACT_DIM,
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let outbox = Arc::new(Outbox::default());
+    let replay_size = Arc::new(AtomicU64::new(0));
+    let inserted = Arc::new(AtomicU64::new(0));
+
+    let (weights_tx, weights_rx) = watch::channel::<Option<WeightsVersion>>(None);
+    let watcher = tokio::spawn(crate::weights::watch_versions(
+        config.parameters.clone(),
+        config.parameters_token.clone(),
+        weights_tx,
+    ));
+    let sender = tokio::spawn(send_loop(
+        config.clone(),
+        outbox.clone(),
+        replay_size.clone(),
+        inserted.clone(),
+        stop.clone(),
+    ));
+
+    let thread_stop = stop.clone();
+    let thread_outbox = outbox.clone();
+    let thread_size = replay_size.clone();
+    let thread_inserted = inserted.clone();
+    let thread_config = config.clone();
+    let worker = std::thread::Builder::new()
+        .name(format!("actor-{}", config.seed))
+        .spawn(move || -> Result<(), ActorError> {
+            let config = thread_config;
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed ^ 0xA5A5);
+            let mut observations = env.reset()?;
+            let n = env.len();
+            let mut policy: Option<(u64, FusedActor)> = None;
+            let mut returns = vec![0.0f64; n];
+            let mut pending = Transitions::with_capacity(OBS_DIM, ACT_DIM, config.insert_batch);
+            let (mut env_steps, mut episodes) = (0u64, 0u64);
+            let mut window = (Instant::now(), 0u64, Vec::<f64>::new(), 0u64);
+            while !thread_stop.load(Ordering::Relaxed)
+                && config.max_env_steps.is_none_or(|max| env_steps < max)
+            {
+                // Newer weights?
+                if let Some(latest) = weights_rx.borrow().as_ref()
+                    && policy.as_ref().is_none_or(|(v, _)| *v < latest.version)
+                {
+                    let actor = FusedActor::from_bytes(
+                        &latest.blob,
+                        &config.oac,
+                        dims,
+                        config.seed ^ latest.version,
+                    )?;
+                    policy = Some((latest.version, actor));
+                }
+                let warm = thread_size.load(Ordering::Relaxed) >= config.oac.warmup_steps as u64;
+                let actions: Vec<f32> = match (&mut policy, warm) {
+                    (Some((_, actor)), true) => actor.explore(&observations)?,
+                    _ => (0..n * ACT_DIM)
+                        .map(|_| rng.random_range(-1.0f32..1.0))
+                        .collect(),
+                };
+                let step = env.step(&actions)?;
+                for (i, result) in step.results.iter().enumerate() {
+                    let obs = &observations[i * OBS_DIM..(i + 1) * OBS_DIM];
+                    pending
+                        .push(Transition {
+                            obs,
+                            action: &actions[i * ACT_DIM..(i + 1) * ACT_DIM],
+                            reward: result.reward as f32,
+                            next_obs: &result.observation,
+                            terminated: result.terminated,
+                            truncated: result.truncated,
+                        })
+                        .map_err(ActorError::Replay)?;
+                    returns[i] += result.reward;
+                    if result.terminated || result.truncated {
+                        episodes += 1;
+                        window.2.push(returns[i]);
+                        if result.info.end == Some(EndReason::Success) {
+                            window.3 += 1;
+                        }
+                        returns[i] = 0.0;
+                    }
+                    let next = step.reset_observations[i]
+                        .as_deref()
+                        .unwrap_or(&result.observation);
+                    observations[i * OBS_DIM..(i + 1) * OBS_DIM].copy_from_slice(next);
+                }
+                env_steps += n as u64;
+                window.1 += n as u64;
+                if pending.count() >= config.insert_batch {
+                    let full = std::mem::replace(
+                        &mut pending,
+                        Transitions::with_capacity(OBS_DIM, ACT_DIM, config.insert_batch),
+                    );
+                    thread_outbox.push(full, config.local_buffer);
+                }
+                if window.0.elapsed() >= Duration::from_secs(1) {
+                    let finished = window.2.len();
+                    status.send_replace(ActorStatus {
+                        env_steps,
+                        episodes,
+                        mean_return: (finished > 0)
+                            .then(|| window.2.iter().sum::<f64>() / finished as f64),
+                        success_rate: (finished > 0).then(|| window.3 as f64 / finished as f64),
+                        env_steps_per_s: window.1 as f64 / window.0.elapsed().as_secs_f64(),
+                        weights_version: if warm {
+                            policy.as_ref().map_or(0, |(v, _)| *v)
+                        } else {
+                            0
+                        },
+                        inserted: thread_inserted.load(Ordering::Relaxed),
+                        replay_size: thread_size.load(Ordering::Relaxed),
+                        dropped: thread_outbox.dropped.load(Ordering::Relaxed),
+                    });
+                    window = (Instant::now(), 0, Vec::new(), 0);
+                }
+            }
+            if pending.count() > 0 {
+                thread_outbox.push(pending, config.local_buffer);
+            }
+            Ok(())
+        })
+        .map_err(|e| ActorError::Thread(e.to_string()))?;
+
+    let finished = tokio::task::spawn_blocking(move || worker.join());
+    tokio::pin!(finished);
+    let early = tokio::select! {
+        _ = shutdown => None,
+        joined = &mut finished => Some(joined),
+    };
+    stop.store(true, Ordering::Relaxed);
+    let joined = match early {
+        Some(joined) => joined,
+        None => finished.await,
+    }
+    .map_err(|e| ActorError::Thread(e.to_string()))?;
+    // Let the sender drain what is queued, briefly, then stop it.
+    stop.store(true, Ordering::Relaxed);
+    outbox.ready.notify_one();
+    let _ = tokio::time::timeout(Duration::from_secs(5), sender).await;
+    watcher.abort();
+    joined.map_err(|_| ActorError::Thread("the environment thread panicked".into()))?
+}
+
+impl Outbox {
+    fn push(&self, batch: Transitions, limit: usize) {
+        let mut queue = self
+            .queue
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        self.queued
+            .fetch_add(batch.count() as u64, Ordering::Relaxed);
+        queue.push_back(batch);
+        while self.queued.load(Ordering::Relaxed) > limit as u64 && queue.len() > 1 {
+            if let Some(oldest) = queue.pop_front() {
+                self.queued
+                    .fetch_sub(oldest.count() as u64, Ordering::Relaxed);
+                self.dropped
+                    .fetch_add(oldest.count() as u64, Ordering::Relaxed);
+            }
+        }
+        drop(queue);
+        self.ready.notify_one();
+    }
+
+    fn pop(&self) -> Option<Transitions> {
+        let mut queue = self
+            .queue
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        let batch = queue.pop_front()?;
+        self.queued
+            .fetch_sub(batch.count() as u64, Ordering::Relaxed);
+        Some(batch)
+    }
+}
+
+/// Sends queued batches over one insert stream; on failure reconnects with exponential
+/// backoff (100 ms doubling to 5 s) and resends the batch it was holding.
+async fn send_loop(
+    config: ActorConfig,
+    outbox: Arc<Outbox>,
+    replay_size: Arc<AtomicU64>,
+    inserted: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+) {
+    let mut client_config = ClientConfig::new(config.replay.clone());
+    if let Some(token) = &config.replay_token {
+        client_config = client_config.with_token(token.clone());
+    }
+    let mut delay = Duration::from_millis(100);
+    let mut holding: Option<Transitions> = None;
+    loop {
+        let session = match ReplayClient::connect(client_config.clone()).await {
+            Ok(mut client) => client.open_insert(config.max_in_flight).await,
+            Err(error) => Err(error),
+        };
+        let mut session = match session {
+            Ok(session) => {
+                delay = Duration::from_millis(100);
+                session
+            }
+            Err(error) => {
+                if stop.load(Ordering::Relaxed)
+                    && holding.is_none()
+                    && outbox.queued.load(Ordering::Relaxed) == 0
+                {
+                    return;
+                }
+                warn!(%error, delay_ms = delay.as_millis() as u64, "replay unreachable; buffering locally");
+                tokio::time::sleep(delay).await;
+                delay = (delay * 2).min(Duration::from_secs(5));
+                continue;
+            }
+        };
+        loop {
+            let batch = match holding.take().or_else(|| outbox.pop()) {
+                Some(batch) => batch,
+                None => {
+                    if stop.load(Ordering::Relaxed) {
+                        if let Ok(acks) = session.finish().await {
+                            for ack in acks {
+                                inserted.fetch_add(u64::from(ack.accepted), Ordering::Relaxed);
+                                replay_size.store(ack.size, Ordering::Relaxed);
+                            }
+                        }
+                        info!(
+                            inserted = inserted.load(Ordering::Relaxed),
+                            "actor sender stopped"
+                        );
+                        return;
+                    }
+                    let _ =
+                        tokio::time::timeout(Duration::from_millis(200), outbox.ready.notified())
+                            .await;
+                    continue;
+                }
+            };
+            match session.send(batch.to_proto()).await {
+                Ok(ack) => {
+                    if let Some(ack) = ack {
+                        inserted.fetch_add(u64::from(ack.accepted), Ordering::Relaxed);
+                        replay_size.store(ack.size, Ordering::Relaxed);
+                    }
+                }
+                Err(error) => {
+                    warn!(%error, "insert stream broke; reconnecting");
+                    holding = Some(batch);
+                    break;
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,372 @@
+//! `capture experiment learn`: one process trains one algorithm on one task, seed after seed.
+//!
+//! Per seed: K environments; uniformly random actions for the warm-up steps, then the
+//! exploration policy (OAC's optimistic shift, or plain SAC sampling when β_UB = δ = 0) from a
+//! [`FusedActor`] refreshed from the learner every `--refresh-every` updates; a local replay
+//! ring; one [`FusedLearner`] update per environment step once the warm-up is over (UTD 1).
+//! Terminations mask the bootstrap, truncations do not (`next_obs` is the true final
+//! observation either way). Every `--eval-every` steps, deterministic episodes tanh(μ) on fixed
+//! evaluation seeds. Every line of `metrics.jsonl` is flushed as it is written.
+
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use capture_agent::{Actor, Batch, Dims, FusedActor, FusedLearner, OacConfig};
+use capture_sim::control::{ApproachEnv, Environment, Reacher, ReacherConfig};
+use capture_sim::task::{TaskConfig, scenario};
+use clap::Args;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+use super::replay::Replay;
+use super::{Algo, Task};
+
+#[derive(Debug, Args)]
+pub struct LearnArgs {
+    /// Which task.
+    #[arg(long, value_enum)]
+    pub task: Task,
+    /// OAC, or SAC (the same learner with β_UB = δ = 0).
+    #[arg(long, value_enum)]
+    pub algo: Algo,
+    /// Seeds, comma-separated; run one after another.
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+    pub seeds: Vec<u64>,
+    /// Environment steps per seed (all K environments together).
+    #[arg(long)]
+    pub steps: usize,
+    /// Output directory; each seed writes DIR/<task>/<algo>/seed<k>/.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Random-action steps before the first update (default: 1000 for the reacher, the
+    /// preset's 10 000 for the approach).
+    #[arg(long)]
+    pub warmup: Option<usize>,
+    /// K: environments stepped side by side.
+    #[arg(long, default_value_t = 1)]
+    pub envs: usize,
+    /// Environment steps between evaluations (default: 1000 reacher, 2000 approach).
+    #[arg(long)]
+    pub eval_every: Option<usize>,
+    /// Deterministic episodes per evaluation (default: 10 reacher, 1 approach — its
+    /// scenario is fixed, so one episode is the policy's whole answer).
+    #[arg(long)]
+    pub eval_episodes: Option<usize>,
+    /// Updates between refreshes of the exploration actor from the learner.
+    #[arg(long, default_value_t = 50)]
+    pub refresh_every: u64,
+    /// Threads for the learner's matrix products.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Overrides the preset's β_UB (OAC only; SAC keeps 0).
+    #[arg(long)]
+    pub beta_ub: Option<f64>,
+    /// Overrides the preset's δ (OAC only; SAC keeps 0).
+    #[arg(long)]
+    pub delta: Option<f64>,
+    /// Directory name of this variant under DIR/<task>/ (default: the algorithm's name).
+    #[arg(long)]
+    pub label: Option<String>,
+    /// Approach: the scenario.
+    #[arg(long, default_value = "fig11")]
+    pub scenario: String,
+    /// Approach: the episode's time limit, s (the scripted controller needs about 12 s).
+    #[arg(long, default_value_t = 20.0)]
+    pub approach_time_limit_s: f64,
+}
+
+/// Candle and gemm read their thread counts once, at first use, from the environment.
+fn set_threads(threads: usize) -> anyhow::Result<()> {
+    anyhow::ensure!(threads > 0, "--threads must be positive");
+    let value = threads.to_string();
+    // SAFETY: called from `main`'s thread before any other thread exists and before candle
+    // first reads these variables.
+    unsafe {
+        std::env::set_var("RAYON_NUM_THREADS", &value);
+        std::env::set_var("CANDLE_NUM_THREADS", &value);
+    }
+    Ok(())
+}
+
+pub fn run(args: LearnArgs) -> anyhow::Result<()> {
+    set_threads(args.threads)?;
+    anyhow::ensure!(
+        args.envs > 0 && args.steps > 0,
+        "--envs and --steps must be positive"
+    );
+    for &seed in &args.seeds {
+        let dir = args
+            .out
+            .join(args.task.name())
+            .join(args.label.as_deref().unwrap_or(args.algo.name()))
+            .join(format!("seed{seed}"));
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        train_seed(&args, seed, &dir).with_context(|| format!("seed {seed}"))?;
+    }
+    Ok(())
+}
+
+/// The hyperparameters: the `oac-reference` preset, SAC with the shift off, the task's warm-up.
+fn agent_config(args: &LearnArgs, seed: u64) -> OacConfig {
+    let mut cfg = OacConfig::oac_reference();
+    cfg.seed = seed;
+    cfg.warmup_steps = args.warmup.unwrap_or(match args.task {
+        Task::Reacher => 1000,
+        Task::Approach => cfg.warmup_steps,
+    });
+    cfg.buffer_capacity = cfg.buffer_capacity.min(args.steps.max(cfg.batch_size));
+    match args.algo {
+        Algo::Sac => (cfg.beta_ub, cfg.delta) = (0.0, 0.0),
+        Algo::Oac => {
+            cfg.beta_ub = args.beta_ub.unwrap_or(cfg.beta_ub);
+            cfg.delta = args.delta.unwrap_or(cfg.delta);
+        }
+    }
+    cfg
+}
+
+fn make_env(args: &LearnArgs) -> anyhow::Result<Box<dyn Environment>> {
+    Ok(match args.task {
+        Task::Reacher => Box::new(Reacher::new(ReacherConfig::default())?),
+        Task::Approach => {
+            let config = TaskConfig {
+                time_limit_s: args.approach_time_limit_s,
+                ..TaskConfig::default()
+            };
+            Box::new(ApproachEnv::new(
+                config,
+                scenario::find(&args.scenario, &[])?,
+            )?)
+        }
+    })
+}
+
+/// Seed of training episode `episode` of environment `index` (evaluation uses its own range).
+fn episode_seed(seed: u64, index: usize, episode: u64) -> u64 {
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((index as u64) << 40) ^ episode
+}
+
+/// Evaluation episode seeds: the same for every evaluation and every training seed.
+const EVAL_SEED_BASE: u64 = 1 << 62;
+
+/// Writes one JSON object per line, flushed at once.
+struct Metrics(File);
+
+impl Metrics {
+    fn write(&mut self, value: serde_json::Value) -> anyhow::Result<()> {
+        writeln!(self.0, "{value}")?;
+        self.0.flush()?;
+        Ok(())
+    }
+}
+
+/// Sums of update metrics between two evaluations.
+#[derive(Debug, Default)]
+struct UpdateTotals {
+    count: u64,
+    critic_loss: f64,
+    policy_loss: f64,
+    alpha: f64,
+    entropy: f64,
+    mean_q: f64,
+}
+
+impl UpdateTotals {
+    fn mean(&self, total: f64) -> Option<f64> {
+        (self.count > 0).then(|| total / self.count as f64)
+    }
+}
+
+fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
+    let cfg = agent_config(args, seed);
+    let mut envs = (0..args.envs)
+        .map(|_| make_env(args))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut eval_env = make_env(args)?;
+    let dims = Dims {
+        obs_dim: envs[0].obs_dim(),
+        act_dim: envs[0].act_dim(),
+    };
+    let eval_every = args.eval_every.unwrap_or(match args.task {
+        Task::Reacher => 1000,
+        Task::Approach => 2000,
+    });
+    let eval_episodes = args.eval_episodes.unwrap_or(match args.task {
+        Task::Reacher => 10,
+        Task::Approach => 1,
+    });
+    std::fs::write(
+        dir.join("config.json"),
+        serde_json::to_string_pretty(&json!({
+            "task": args.task.name(), "algo": args.algo.name(), "label": args.label,
+            "seed": seed,
+            "steps": args.steps, "envs": args.envs, "eval_every": eval_every,
+            "eval_episodes": eval_episodes, "refresh_every": args.refresh_every,
+            "threads": args.threads, "scenario": args.scenario,
+            "approach_time_limit_s": args.approach_time_limit_s, "agent": cfg,
+        }))?,
+    )?;
+    let mut metrics = Metrics(File::create(dir.join("metrics.jsonl"))?);
+    let mut learner = FusedLearner::new(&cfg, dims)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0F_AC7105);
+    let mut refreshes = 0u64;
+    let mut actor = FusedActor::from_bytes(&learner.actor_bytes()?, &cfg, dims, seed)?;
+    let mut replay = Replay::new(dims, cfg.buffer_capacity);
+    let mut batch = Batch::default();
+    let mut totals = UpdateTotals::default();
+    let start = Instant::now();
+
+    let k = envs.len();
+    let mut episodes = vec![0u64; k];
+    let mut returns = vec![0.0f64; k];
+    let mut lengths = vec![0usize; k];
+    let mut obs = Vec::with_capacity(k * dims.obs_dim);
+    for (index, env) in envs.iter_mut().enumerate() {
+        obs.extend(env.reset(episode_seed(seed, index, 0))?);
+    }
+    let mut env_steps = 0usize;
+    let mut next_eval = 0usize;
+    while env_steps < args.steps {
+        if env_steps >= next_eval {
+            let eval = evaluate(eval_env.as_mut(), &learner, &cfg, dims, eval_episodes)?;
+            metrics.write(json!({
+                "kind": "eval", "env_steps": env_steps, "updates": learner.updates(),
+                "eval_return": eval.mean_return, "eval_success_rate": eval.success_rate,
+                "eval_length": eval.mean_length,
+                "critic_loss": totals.mean(totals.critic_loss),
+                "policy_loss": totals.mean(totals.policy_loss),
+                "alpha": totals.mean(totals.alpha).unwrap_or(learner.alpha()),
+                "entropy": totals.mean(totals.entropy), "mean_q": totals.mean(totals.mean_q),
+                "wall_s": start.elapsed().as_secs_f64(),
+            }))?;
+            totals = UpdateTotals::default();
+            next_eval += eval_every;
+        }
+        let actions = if env_steps < cfg.warmup_steps {
+            (0..k * dims.act_dim)
+                .map(|_| rng.random_range(-1.0f32..1.0))
+                .collect()
+        } else {
+            actor.explore(&obs)?
+        };
+        for (index, env) in envs.iter_mut().enumerate() {
+            let (o, a) = (index * dims.obs_dim, index * dims.act_dim);
+            let action = &actions[a..a + dims.act_dim];
+            let t = env.step(action)?;
+            replay.push(
+                &obs[o..o + dims.obs_dim],
+                action,
+                t.reward as f32,
+                &t.observation,
+                t.terminated,
+            );
+            returns[index] += t.reward;
+            lengths[index] += 1;
+            env_steps += 1;
+            let next = if t.done() {
+                metrics.write(json!({
+                    "kind": "episode", "env_steps": env_steps, "episode_return": returns[index],
+                    "episode_length": lengths[index], "success": t.success,
+                    "terminated": t.terminated, "wall_s": start.elapsed().as_secs_f64(),
+                }))?;
+                episodes[index] += 1;
+                (returns[index], lengths[index]) = (0.0, 0);
+                env.reset(episode_seed(seed, index, episodes[index]))?
+            } else {
+                t.observation
+            };
+            obs[o..o + dims.obs_dim].copy_from_slice(&next);
+        }
+        if env_steps >= cfg.warmup_steps && replay.len() >= cfg.batch_size {
+            for _ in 0..k {
+                replay.sample_into(&mut rng, cfg.batch_size, &mut batch);
+                let m = learner.update(&batch)?;
+                totals.count += 1;
+                totals.critic_loss += m.critic_loss;
+                totals.policy_loss += m.policy_loss;
+                totals.alpha += m.alpha;
+                totals.entropy += m.entropy;
+                totals.mean_q += m.mean_q;
+                if learner.updates().is_multiple_of(args.refresh_every.max(1)) {
+                    refreshes += 1;
+                    let noise_seed = seed ^ refreshes.wrapping_mul(0xA24B_AED4_963E_E407);
+                    actor =
+                        FusedActor::from_bytes(&learner.actor_bytes()?, &cfg, dims, noise_seed)?;
+                }
+            }
+        }
+    }
+    let eval = evaluate(eval_env.as_mut(), &learner, &cfg, dims, eval_episodes)?;
+    metrics.write(json!({
+        "kind": "eval", "env_steps": env_steps, "updates": learner.updates(),
+        "eval_return": eval.mean_return, "eval_success_rate": eval.success_rate,
+        "eval_length": eval.mean_length,
+        "critic_loss": totals.mean(totals.critic_loss),
+        "policy_loss": totals.mean(totals.policy_loss),
+        "alpha": totals.mean(totals.alpha).unwrap_or(learner.alpha()),
+        "entropy": totals.mean(totals.entropy), "mean_q": totals.mean(totals.mean_q),
+        "wall_s": start.elapsed().as_secs_f64(), "final": true,
+    }))?;
+    learner.save(&dir.join("learner.safetensors"))?;
+    tracing::info!(
+        task = args.task.name(),
+        algo = args.algo.name(),
+        seed,
+        env_steps,
+        eval_return = eval.mean_return,
+        wall_s = start.elapsed().as_secs_f64(),
+        "seed finished"
+    );
+    Ok(())
+}
+
+/// What one evaluation measured.
+#[derive(Debug)]
+struct Evaluation {
+    mean_return: f64,
+    mean_length: f64,
+    /// Fraction of successful episodes, for tasks with a goal.
+    success_rate: Option<f64>,
+}
+
+/// Deterministic episodes tanh(μ_T) of the learner's current policy on fixed seeds.
+fn evaluate(
+    env: &mut dyn Environment,
+    learner: &FusedLearner,
+    cfg: &OacConfig,
+    dims: Dims,
+    episodes: usize,
+) -> anyhow::Result<Evaluation> {
+    let actor = Actor::from_bytes(
+        learner.actor_bytes()?,
+        cfg,
+        dims,
+        &candle_core::Device::Cpu,
+        0,
+    )?;
+    let (mut total, mut steps, mut successes, mut has_goal) = (0.0, 0usize, 0usize, false);
+    for episode in 0..episodes {
+        let mut obs = env.reset(EVAL_SEED_BASE + episode as u64)?;
+        loop {
+            let t = env.step(&actor.deterministic(&obs)?)?;
+            total += t.reward;
+            steps += 1;
+            if t.done() {
+                has_goal |= t.success.is_some();
+                successes += usize::from(t.success == Some(true));
+                break;
+            }
+            obs = t.observation;
+        }
+    }
+    let n = episodes.max(1) as f64;
+    Ok(Evaluation {
+        mean_return: total / n,
+        mean_length: steps as f64 / n,
+        success_rate: has_goal.then(|| successes as f64 / n),
+    })
+}

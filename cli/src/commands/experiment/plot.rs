@@ -1,0 +1,92 @@
+//! The learning-curve PNG: evaluation return against environment steps, one line per algorithm
+//! (mean over seeds) inside a band of ± one standard deviation.
+
+use std::path::Path;
+
+use anyhow::Context;
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+use super::report::Curve;
+
+/// Registers `path` as the plot's sans-serif font (read once; kept for the process's life).
+pub fn load_font(path: &Path) -> anyhow::Result<()> {
+    let bytes = std::fs::read(path).with_context(|| format!("font {}", path.display()))?;
+    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    register_font("sans-serif", FontStyle::Normal, bytes)
+        .map_err(|_| anyhow::anyhow!("{} is not a usable TrueType font", path.display()))
+}
+
+/// Colour of an algorithm's line: OAC blue, SAC red, anything else grey.
+fn colour(algo: &str) -> RGBColor {
+    match algo {
+        "oac" => RGBColor(31, 119, 180),
+        "sac" => RGBColor(214, 39, 40),
+        _ => RGBColor(90, 90, 90),
+    }
+}
+
+/// Draws `curves` of `task` into `path` (800 × 500 px).
+pub fn draw(path: &Path, task: &str, curves: &[Curve]) -> anyhow::Result<()> {
+    let points = curves.iter().flat_map(|c| c.points.iter());
+    let (mut x_max, mut y_min, mut y_max) = (1.0f64, f64::INFINITY, f64::NEG_INFINITY);
+    for &(x, mean, std, _, _) in points {
+        x_max = x_max.max(x);
+        y_min = y_min.min(mean - std);
+        y_max = y_max.max(mean + std);
+    }
+    if !(y_min.is_finite() && y_max.is_finite()) {
+        return Ok(());
+    }
+    let pad = ((y_max - y_min) * 0.05).max(1e-3);
+    let root = BitMapBackend::new(path, (800, 500)).into_drawing_area();
+    let plot_error = |e: String| anyhow::anyhow!("plotting {}: {e}", path.display());
+    root.fill(&WHITE).map_err(|e| plot_error(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{task}: evaluation return (mean ± std over seeds)"),
+            ("sans-serif", 22),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..x_max, (y_min - pad)..(y_max + pad))
+        .map_err(|e| plot_error(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("environment steps")
+        .y_desc("deterministic evaluation return")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| plot_error(e.to_string()))?;
+    for c in curves {
+        let col = colour(&c.algo);
+        let mut band: Vec<(f64, f64)> = c.points.iter().map(|p| (p.0, p.1 + p.2)).collect();
+        band.extend(c.points.iter().rev().map(|p| (p.0, p.1 - p.2)));
+        chart
+            .draw_series(std::iter::once(Polygon::new(band, col.mix(0.2).filled())))
+            .map_err(|e| plot_error(e.to_string()))?;
+        chart
+            .draw_series(LineSeries::new(
+                c.points.iter().map(|p| (p.0, p.1)),
+                col.stroke_width(2),
+            ))
+            .map_err(|e| plot_error(e.to_string()))?
+            .label(format!(
+                "{} ({} seeds)",
+                c.algo.to_uppercase(),
+                c.seeds.len()
+            ))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], col.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .label_font(("sans-serif", 16))
+        .draw()
+        .map_err(|e| plot_error(e.to_string()))?;
+    root.present().map_err(|e| plot_error(e.to_string()))?;
+    Ok(())
+}

@@ -1,0 +1,50 @@
+//! The learner's configuration.
+
+use capture_agent::OacConfig;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// Everything the learner needs; every field has a typed default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LearnerConfig {
+    /// Replay server address, `http://host:port`.
+    pub replay: String,
+    /// Token for sampling (the read-only token suffices).
+    pub replay_token: Option<String>,
+    /// OAC hyperparameters.
+    pub oac: OacConfig,
+    /// Observation and action lengths.
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    /// Publish weights every this many updates.
+    pub publish_every: u64,
+    /// Batches sampled ahead of the update.
+    pub prefetch: usize,
+    /// Directory for checkpoints; none disables them.
+    pub checkpoint_dir: Option<PathBuf>,
+    /// Checkpoint every this many updates.
+    pub checkpoint_every: u64,
+    /// Stop after this many updates (none: run until shut down).
+    pub max_updates: Option<u64>,
+    /// Longest wait for one sample before retrying, ms.
+    pub sample_timeout_ms: u64,
+}
+
+impl Default for LearnerConfig {
+    fn default() -> Self {
+        Self {
+            replay: "http://127.0.0.1:50051".into(),
+            replay_token: None,
+            oac: OacConfig::oac_reference(),
+            obs_dim: 63,
+            act_dim: 14,
+            publish_every: 100,
+            prefetch: 2,
+            checkpoint_dir: None,
+            checkpoint_every: 5_000,
+            max_updates: None,
+            sample_timeout_ms: 2_000,
+        }
+    }
+}

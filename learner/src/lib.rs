@@ -1,0 +1,20 @@
+//! The learner role (paper §3.1 steps 6–7): it samples the replay server with prefetch, so the
+//! next batch is in flight while the current OAC update runs, publishes weights every
+//! `publish_every` updates into a [`ParameterStore`] (served over `capture.learner.v1`), and
+//! checkpoints its weights and counters so that a restart resumes at its step.
+//!
+//! - [`config`]: [`LearnerConfig`];
+//! - [`checkpoint`]: weights + counters on disk;
+//! - [`run`]: the loop.
+
+pub mod checkpoint;
+pub mod config;
+mod error;
+mod run;
+mod serve;
+
+pub use capture_replay::parameters::ParameterStore;
+pub use config::LearnerConfig;
+pub use error::LearnerError;
+pub use run::{LearnerStatus, run};
+pub use serve::serve_parameters;

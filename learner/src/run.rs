@@ -1,0 +1,210 @@
+//! The learner loop: a prefetch task samples the replay server while a dedicated thread runs
+//! the CPU-heavy OAC updates, so the next batch is in flight during the current update.
+
+use crate::checkpoint::{self, Counters};
+use crate::{LearnerConfig, LearnerError};
+use bytes::Bytes;
+use capture_agent::fused::FusedLearner;
+use capture_agent::{Batch, Dims};
+use capture_replay::batch::{BatchLimits, Transitions};
+use capture_replay::client::{ClientConfig, ReplayClient};
+use capture_replay::parameters::{ParameterStore, WeightsVersion};
+use std::future::Future;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use tokio::sync::{mpsc, watch};
+use tracing::{info, warn};
+
+/// What the learner reports while it runs.
+#[derive(Debug, Clone, Default)]
+pub struct LearnerStatus {
+    pub updates: u64,
+    /// Latest published weights version.
+    pub version: u64,
+    /// Updates per second over the last reporting window.
+    pub updates_per_s: f64,
+    /// Share of the update thread's time spent waiting for a batch.
+    pub wait_fraction: f64,
+    pub last: Option<capture_agent::update::UpdateMetrics>,
+}
+
+/// Runs until `shutdown` resolves or `max_updates` is reached; writes a final checkpoint.
+pub async fn run(
+    config: LearnerConfig,
+    store: Arc<ParameterStore>,
+    status: watch::Sender<LearnerStatus>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), LearnerError> {
+    let dims = Dims {
+        obs_dim: config.obs_dim,
+        act_dim: config.act_dim,
+    };
+    let mut learner = FusedLearner::new(&config.oac, dims)?;
+    let mut counters = Counters {
+        updates: 0,
+        version: 0,
+        seed: config.oac.seed,
+    };
+    if let Some(dir) = &config.checkpoint_dir
+        && let Some((weights, saved)) = checkpoint::load(dir)?
+    {
+        learner.load_bytes(&weights)?;
+        counters = saved;
+        info!(
+            updates = counters.updates,
+            version = counters.version,
+            "learner resumed from checkpoint"
+        );
+    }
+    counters.version += 1;
+    store.publish(WeightsVersion::new(
+        counters.version,
+        counters.updates,
+        Bytes::from(learner.actor_bytes()?),
+    ))?;
+
+    let mut client_config = ClientConfig::new(config.replay.clone());
+    if let Some(token) = &config.replay_token {
+        client_config = client_config.with_token(token.clone());
+    }
+    let client = ReplayClient::connect(client_config.clone()).await?;
+    let (batches, mut incoming) = mpsc::channel::<Batch>(config.prefetch.max(1));
+    let limits = BatchLimits::new(
+        dims.obs_dim as u32,
+        dims.act_dim as u32,
+        config.oac.batch_size as u32,
+    );
+    let batch_size = config.oac.batch_size as u32;
+    let timeout = Duration::from_millis(config.sample_timeout_ms);
+    let prefetch = tokio::spawn(async move {
+        let mut client = client;
+        let mut failures = 0u32;
+        loop {
+            match client.sample(batch_size, timeout).await {
+                Ok(response) => {
+                    failures = 0;
+                    let Some(wire) = response.batch else { continue };
+                    let decoded = match Transitions::from_proto(&wire, &limits) {
+                        Ok(decoded) => decoded,
+                        Err(error) => {
+                            warn!(%error, "replay returned a malformed batch");
+                            continue;
+                        }
+                    };
+                    let batch = Batch {
+                        obs: decoded.obs,
+                        action: decoded.action,
+                        reward: decoded.reward,
+                        next_obs: decoded.next_obs,
+                        terminated: decoded.terminated,
+                    };
+                    if batches.send(batch).await.is_err() {
+                        return;
+                    }
+                }
+                Err(error) => {
+                    failures += 1;
+                    if failures % 10 == 1 {
+                        warn!(%error, failures, "sampling failed; retrying");
+                    }
+                    tokio::time::sleep(Duration::from_millis(100 * u64::from(failures.min(20))))
+                        .await;
+                    if failures % 5 == 0
+                        && let Ok(fresh) = ReplayClient::connect(client_config.clone()).await
+                    {
+                        client = fresh;
+                    }
+                }
+            }
+        }
+    });
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let thread_stop = stop.clone();
+    let thread_config = config.clone();
+    let thread_store = store.clone();
+    let worker = std::thread::Builder::new()
+        .name("learner-update".into())
+        .spawn(move || -> Result<(), LearnerError> {
+            let mut window_start = Instant::now();
+            let mut window_updates = 0u64;
+            let mut waited = Duration::ZERO;
+            loop {
+                if thread_stop.load(Ordering::Relaxed)
+                    || thread_config
+                        .max_updates
+                        .is_some_and(|max| counters.updates >= max)
+                {
+                    break;
+                }
+                let wait_start = Instant::now();
+                let Some(batch) = incoming.blocking_recv() else {
+                    break;
+                };
+                waited += wait_start.elapsed();
+                let metrics = learner.update(&batch)?;
+                counters.updates += 1;
+                window_updates += 1;
+                if counters.updates % thread_config.publish_every.max(1) == 0 {
+                    counters.version += 1;
+                    thread_store.publish(WeightsVersion::new(
+                        counters.version,
+                        counters.updates,
+                        Bytes::from(learner.actor_bytes()?),
+                    ))?;
+                }
+                if let Some(dir) = &thread_config.checkpoint_dir
+                    && counters.updates % thread_config.checkpoint_every.max(1) == 0
+                {
+                    checkpoint::save(dir, &learner.to_bytes()?, &counters)?;
+                }
+                let elapsed = window_start.elapsed();
+                if elapsed >= Duration::from_secs(1) {
+                    status.send_replace(LearnerStatus {
+                        updates: counters.updates,
+                        version: counters.version,
+                        updates_per_s: window_updates as f64 / elapsed.as_secs_f64(),
+                        wait_fraction: waited.as_secs_f64() / elapsed.as_secs_f64(),
+                        last: Some(metrics),
+                    });
+                    window_start = Instant::now();
+                    window_updates = 0;
+                    waited = Duration::ZERO;
+                }
+            }
+            if let Some(dir) = &thread_config.checkpoint_dir {
+                checkpoint::save(dir, &learner.to_bytes()?, &counters)?;
+                info!(updates = counters.updates, "learner checkpoint written");
+            }
+            status.send_modify(|s| {
+                s.updates = counters.updates;
+                s.version = counters.version;
+            });
+            Ok(())
+        })
+        .map_err(|e| LearnerError::Thread(e.to_string()))?;
+
+    let finished = tokio::task::spawn_blocking({
+        let stop = stop.clone();
+        move || {
+            let result = worker.join();
+            stop.store(true, Ordering::Relaxed);
+            result
+        }
+    });
+    tokio::pin!(finished);
+    let early = tokio::select! {
+        _ = shutdown => None,
+        joined = &mut finished => Some(joined),
+    };
+    stop.store(true, Ordering::Relaxed);
+    // The update thread may be waiting for a batch: stop the prefetcher so it sees the end.
+    prefetch.abort();
+    let joined = match early {
+        Some(joined) => joined,
+        None => finished.await,
+    }
+    .map_err(|e| LearnerError::Thread(e.to_string()))?;
+    joined.map_err(|_| LearnerError::Thread("the update thread panicked".into()))?
+}

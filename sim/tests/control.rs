@@ -1,0 +1,146 @@
+//! The control tasks: determinism, finite observations, truncation vs termination.
+
+use capture_sim::control::reacher::{REACHER_ACT_DIM, REACHER_OBS_DIM};
+use capture_sim::control::{ApproachEnv, Environment, Reacher, ReacherConfig, Transition};
+use capture_sim::task::{TaskConfig, scenario};
+
+/// A fixed pseudo-random action sequence in [−1, 1].
+fn action(step: usize, dim: usize) -> Vec<f32> {
+    (0..dim)
+        .map(|k| (((step * 7 + k * 13) % 17) as f32 / 8.0) - 1.0)
+        .collect()
+}
+
+fn rollout(env: &mut dyn Environment, seed: u64, steps: usize) -> (Vec<f32>, Vec<Transition>) {
+    let first = env.reset(seed).expect("reset");
+    let mut out = Vec::new();
+    for step in 0..steps {
+        let t = env.step(&action(step, env.act_dim())).expect("step");
+        let done = t.done();
+        out.push(t);
+        if done {
+            break;
+        }
+    }
+    (first, out)
+}
+
+#[test]
+fn reacher_is_deterministic_for_a_seed() {
+    let mut a = Reacher::new(ReacherConfig::default()).expect("reacher");
+    let mut b = Reacher::new(ReacherConfig::default()).expect("reacher");
+    let (first_a, run_a) = rollout(&mut a, 7, 50);
+    let (first_b, run_b) = rollout(&mut b, 7, 50);
+    assert_eq!(first_a, first_b);
+    assert_eq!(run_a, run_b);
+    let (first_c, _) = rollout(&mut b, 8, 1);
+    assert_ne!(first_a, first_c, "another seed draws another target");
+}
+
+#[test]
+fn reacher_observations_are_finite_and_rewards_negative() {
+    let mut env = Reacher::new(ReacherConfig::default()).expect("reacher");
+    assert_eq!(env.obs_dim(), REACHER_OBS_DIM);
+    assert_eq!(env.act_dim(), REACHER_ACT_DIM);
+    for seed in 0..5 {
+        let (first, run) = rollout(&mut env, seed, 50);
+        assert_eq!(first.len(), REACHER_OBS_DIM);
+        let target = env.target();
+        assert!(target[0].hypot(target[1]) < 0.2);
+        for t in &run {
+            assert_eq!(t.observation.len(), REACHER_OBS_DIM);
+            assert!(t.observation.iter().all(|v| v.is_finite()));
+            assert!(t.reward < 0.0 && t.reward > -3.0, "reward {}", t.reward);
+        }
+    }
+}
+
+#[test]
+fn reacher_time_limit_truncates_and_never_terminates() {
+    let mut env = Reacher::new(ReacherConfig::default()).expect("reacher");
+    let (_, run) = rollout(&mut env, 3, 100);
+    assert_eq!(run.len(), 50, "50 control steps of 20 ms");
+    assert!(run.iter().all(|t| !t.terminated));
+    assert!(run[..49].iter().all(|t| !t.truncated));
+    assert!(run[49].truncated);
+    assert!(
+        env.step(&[0.0, 0.0]).is_err(),
+        "stepping a finished episode fails"
+    );
+    env.reset(4).expect("reset after the end");
+    assert!(env.step(&[0.0, 0.0]).is_ok());
+}
+
+#[test]
+fn reacher_rejects_bad_actions() {
+    let mut env = Reacher::new(ReacherConfig::default()).expect("reacher");
+    env.reset(0).expect("reset");
+    assert!(env.step(&[0.0]).is_err());
+    assert!(env.step(&[f32::NAN, 0.0]).is_err());
+}
+
+#[test]
+fn approach_stage_truncates_at_its_time_limit_and_is_deterministic() {
+    let config = TaskConfig {
+        time_limit_s: 1.0,
+        ..TaskConfig::default()
+    };
+    let spec = scenario::find("fig11", &[]).expect("fig11");
+    let mut a = ApproachEnv::new(config.clone(), spec.clone()).expect("env");
+    let mut b = ApproachEnv::new(config, spec).expect("env");
+    assert!(a.capture_env().config().approach_only);
+    let zero = |_: usize| vec![0.0f32; 14];
+    let run = |env: &mut ApproachEnv| {
+        let first = env.reset(1).expect("reset");
+        let steps: Vec<Transition> = (0..20).map(|k| env.step(&zero(k)).expect("step")).collect();
+        (first, steps)
+    };
+    let (first_a, run_a) = run(&mut a);
+    let (first_b, run_b) = run(&mut b);
+    assert_eq!(first_a, first_b);
+    assert_eq!(run_a, run_b);
+    assert!(
+        run_a
+            .iter()
+            .all(|t| t.observation.iter().all(|v| v.is_finite()))
+    );
+    assert!(run_a[..19].iter().all(|t| !t.done()));
+    let last = &run_a[19];
+    assert!(
+        last.truncated && !last.terminated,
+        "the time limit is not a termination"
+    );
+    assert_eq!(last.success, Some(false));
+    assert_eq!(a.success_bonus(20), 0.0);
+    assert!(a.success_bonus(0) > 0.0);
+}
+
+/// With `approach_only`, the scripted controller's approach ends in a success termination at
+/// the switch to enclosing, with the bonus for the steps it left unused.
+#[test]
+fn approach_only_terminates_with_success_at_the_switch() {
+    use capture_sim::task::scripted::{ScriptedController, ScriptedState};
+    let spec = scenario::find("fig11", &[]).expect("fig11");
+    let mut env = ApproachEnv::new(TaskConfig::default(), spec).expect("env");
+    env.reset(0).expect("reset");
+    let controller = ScriptedController::default();
+    let mut state = ScriptedState::default();
+    let mut steps = 0;
+    let last = loop {
+        let action = controller.act(env.capture_env(), &mut state);
+        let t = env.step(&action).expect("step");
+        steps += 1;
+        if t.done() {
+            break t;
+        }
+    };
+    assert!(last.terminated && !last.truncated);
+    assert_eq!(last.success, Some(true));
+    let bonus = env.success_bonus(steps);
+    assert!(
+        last.reward > bonus,
+        "reward {} bonus {bonus} steps {steps}",
+        last.reward
+    );
+    eprintln!("fig11 approach reached in {steps} control steps");
+}
