@@ -336,9 +336,9 @@ impl CaptureEnv {
             Some(EndReason::PalmContact)
         } else if outside || displaced {
             Some(EndReason::TargetLost)
-        } else if switched && config.approach_only {
-            Some(EndReason::Success)
-        } else if pose_ok && episode.hold_time + 1e-9 >= config.success.hold_s {
+        } else if (switched && config.approach_only)
+            || (pose_ok && episode.hold_time + 1e-9 >= config.success.hold_s)
+        {
             Some(EndReason::Success)
         } else if episode.steps >= config.max_steps() {
             Some(EndReason::TimeLimit)

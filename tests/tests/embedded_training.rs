@@ -1,0 +1,118 @@
+//! Replay server, learner (with its parameters server) and an actor, in one process over real
+//! gRPC on 127.0.0.1:0: the learner trains for a few hundred updates on transitions the actor
+//! streams, and an evaluator fetches a weights version newer than the first.
+
+use capture_actor::{ActorConfig, ActorStatus};
+use capture_agent::OacConfig;
+use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
+use capture_replay::config::ReplayConfig;
+use capture_sim::task::{ACT_DIM, OBS_DIM};
+use std::sync::Arc;
+use tokio::sync::watch;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn learner_trains_on_streamed_transitions_and_publishes_weights() {
+    let mut oac = OacConfig::oac_reference();
+    oac.warmup_steps = 512;
+    oac.batch_size = 64;
+    let mut replay = ReplayConfig {
+        obs_dim: OBS_DIM as u32,
+        act_dim: ACT_DIM as u32,
+        capacity: 50_000,
+        ..ReplayConfig::default()
+    };
+    replay.rate_limiter.min_size_to_sample = 512;
+    replay.rate_limiter.samples_per_insert = 16.0;
+    replay.rate_limiter.tolerance = 64_000.0;
+
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let stopped = move || {
+        let mut rx = stop_rx.clone();
+        async move {
+            let _ = rx.wait_for(|stop| *stop).await;
+        }
+    };
+    let replay_listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let replay_address = format!("http://{}", replay_listener.local_addr().expect("address"));
+    let replay_task = tokio::spawn(capture_replay::server::serve(
+        replay_listener,
+        replay,
+        stopped(),
+    ));
+
+    let store = Arc::new(ParameterStore::new());
+    let parameters_listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let parameters_address = format!(
+        "http://{}",
+        parameters_listener.local_addr().expect("address")
+    );
+    let parameters_task = tokio::spawn(capture_learner::serve_parameters(
+        parameters_listener,
+        store.clone(),
+        Default::default(),
+        stopped(),
+    ));
+
+    let learner_config = LearnerConfig {
+        replay: replay_address.clone(),
+        oac: oac.clone(),
+        obs_dim: OBS_DIM,
+        act_dim: ACT_DIM,
+        publish_every: 50,
+        max_updates: Some(300),
+        ..LearnerConfig::default()
+    };
+    let (learner_tx, mut learner_status) = watch::channel(LearnerStatus::default());
+    let learner_task = tokio::spawn(capture_learner::run(
+        learner_config,
+        store.clone(),
+        learner_tx,
+        stopped(),
+    ));
+
+    let actor_config = ActorConfig {
+        replay: replay_address,
+        parameters: parameters_address.clone(),
+        envs: 2,
+        threads: 1,
+        scenario: "fig11".into(),
+        oac,
+        insert_batch: 128,
+        ..ActorConfig::default()
+    };
+    let (actor_tx, _actor_status) = watch::channel(ActorStatus::default());
+    let actor_task = tokio::spawn(capture_actor::run(actor_config, actor_tx, stopped()));
+
+    // The learner stops by itself after 300 updates; wait for that, not for time.
+    learner_task
+        .await
+        .expect("learner task")
+        .expect("learner ran");
+    let status = learner_status.borrow_and_update().clone();
+    assert!(status.updates >= 300, "{status:?}");
+    let metrics = status.last.expect("metrics");
+    assert!(
+        metrics.critic_loss.is_finite()
+            && metrics.policy_loss.is_finite()
+            && metrics.alpha.is_finite()
+    );
+
+    let weights = capture_actor::weights::fetch(&parameters_address, None, Some(1))
+        .await
+        .expect("fetch")
+        .expect("a version newer than 1");
+    assert!(weights.version > 1, "version {}", weights.version);
+    assert!(weights.training_step >= 50);
+
+    stop_tx.send(true).expect("stop");
+    actor_task.await.expect("actor task").expect("actor ran");
+    replay_task.await.expect("replay task").expect("replay ran");
+    parameters_task
+        .await
+        .expect("parameters task")
+        .expect("parameters ran");
+}
