@@ -49,7 +49,7 @@ pub fn unpack_f32(bytes: &[u8]) -> Result<Vec<f32>, RaggedColumn> {
 
 /// Appends the little-endian `f32` values of `bytes` to `values`.
 pub fn unpack_f32_into(bytes: &[u8], values: &mut Vec<f32>) -> Result<(), RaggedColumn> {
-    if bytes.len() % F32_BYTES != 0 {
+    if !bytes.len().is_multiple_of(F32_BYTES) {
         return Err(RaggedColumn {
             byte_len: bytes.len(),
         });

@@ -236,10 +236,10 @@ pub async fn serve_table(
     if let Some(schedule) = schedule {
         schedule.stop().await;
     }
-    if config.checkpoint.on_shutdown {
-        if let Err(failure) = schedule::checkpoint_on_shutdown(&table).await {
-            error!(error = %failure, "shutdown checkpoint failed");
-        }
+    if config.checkpoint.on_shutdown
+        && let Err(failure) = schedule::checkpoint_on_shutdown(&table).await
+    {
+        error!(error = %failure, "shutdown checkpoint failed");
     }
     result?;
     info!("replay server stopped");

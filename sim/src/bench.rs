@@ -99,7 +99,8 @@ pub fn env(steps: usize, scenario_name: &str, threads: usize) -> Result<EnvRepor
             .collect()
     };
 
-    // Raw physics: the same scene and start, the same kind of torques, no wrapper.
+    // Raw physics and the wrapper are timed in alternating rounds, so that both see the same
+    // machine load; the report gives the medians.
     let mut env = CaptureEnv::new(config.clone())?;
     env.reset(0, &spec)?;
     let scenario = env
@@ -112,38 +113,47 @@ pub fn env(steps: usize, scenario_name: &str, threads: usize) -> Result<EnvRepor
     ))?;
     physics.reset_robot(&crate::ik::with_open_hand(&scenario.start_arm));
     let limits = crate::robot::torque_limits();
-    let physics_steps = steps * substeps;
-    let start = Instant::now();
-    for k in 0..physics_steps {
-        if k % substeps == 0 {
-            let tau: Vec<f64> = action()
-                .iter()
-                .zip(&limits)
-                .map(|(a, l)| f64::from(*a) * l)
-                .collect();
-            physics.set_torques(&tau)?;
-        }
-        if physics.step().is_err() {
-            physics.reset_robot(&crate::ik::with_open_hand(&scenario.start_arm));
-            physics.set_target_pose(&scenario.target_pose);
-        }
-    }
-    let physics_rate = physics_steps as f64 / start.elapsed().as_secs_f64();
-
-    // One environment; resets are excluded from the timing.
-    let mut elapsed = 0.0;
-    let mut done_steps = 0;
-    while done_steps < steps {
-        let a = action();
+    const ROUNDS: usize = 5;
+    let per_round = (steps / ROUNDS).max(1);
+    let mut raw_rates = Vec::with_capacity(ROUNDS);
+    let mut env_rates = Vec::with_capacity(ROUNDS);
+    for _ in 0..ROUNDS {
+        let physics_steps = per_round * substeps;
         let start = Instant::now();
-        let result = env.step(&a)?;
-        elapsed += start.elapsed().as_secs_f64();
-        done_steps += 1;
-        if result.terminated || result.truncated {
-            env.reset(done_steps as u64, &spec)?;
+        for k in 0..physics_steps {
+            if k % substeps == 0 {
+                let tau: Vec<f64> = action()
+                    .iter()
+                    .zip(&limits)
+                    .map(|(a, l)| f64::from(*a) * l)
+                    .collect();
+                physics.set_torques(&tau)?;
+            }
+            if physics.step().is_err() {
+                physics.reset_robot(&crate::ik::with_open_hand(&scenario.start_arm));
+                physics.set_target_pose(&scenario.target_pose);
+            }
         }
+        raw_rates.push(physics_steps as f64 / start.elapsed().as_secs_f64());
+        // The environment; resets are excluded from the timing.
+        let mut elapsed = 0.0;
+        for done_steps in 0..per_round {
+            let a = action();
+            let start = Instant::now();
+            let result = env.step(&a)?;
+            elapsed += start.elapsed().as_secs_f64();
+            if result.terminated || result.truncated {
+                env.reset(done_steps as u64, &spec)?;
+            }
+        }
+        env_rates.push(per_round as f64 / elapsed);
     }
-    let single = steps as f64 / elapsed;
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let physics_rate = median(raw_rates);
+    let single = median(env_rates);
     let resets = 20;
     let start = Instant::now();
     for seed in 0..resets {

@@ -397,6 +397,24 @@ impl Physics {
         (pick(&jacp), pick(&jacr))
     }
 
+    /// Whether an arm link or the base, and whether the palm, touch the target: the cheap
+    /// check run after every physics step of the approach (no contact forces computed).
+    pub fn arm_or_palm_contact(&self) -> (bool, bool) {
+        let (mut arm, mut palm) = (false, false);
+        for contact in self.data.contact() {
+            let a = self.index.geom_role[contact.geom[0] as usize];
+            let b = self.index.geom_role[contact.geom[1] as usize];
+            match (a, b) {
+                (GeomRole::Target, GeomRole::Arm) | (GeomRole::Arm, GeomRole::Target) => arm = true,
+                (GeomRole::Target, GeomRole::Palm) | (GeomRole::Palm, GeomRole::Target) => {
+                    palm = true
+                }
+                _ => {}
+            }
+        }
+        (arm, palm)
+    }
+
     /// Contacts between the robot and the target.
     pub fn target_contacts(&self) -> TargetContacts {
         let mut summary = TargetContacts::default();

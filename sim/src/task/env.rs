@@ -251,9 +251,9 @@ impl CaptureEnv {
                 break;
             }
             if approaching {
-                let contacts = physics.target_contacts();
-                arm_hit |= contacts.arm;
-                palm_hit |= contacts.palm;
+                let (arm, palm) = physics.arm_or_palm_contact();
+                arm_hit |= arm;
+                palm_hit |= palm;
             }
         }
         episode.steps += 1;

@@ -56,6 +56,7 @@ pub fn draw(path: &Path, task: &str, curves: &[Curve]) -> anyhow::Result<()> {
         .configure_mesh()
         .x_desc("environment steps")
         .y_desc("deterministic evaluation return")
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| plot_error(e.to_string()))?;
