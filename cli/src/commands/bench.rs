@@ -7,6 +7,8 @@ use clap::{Args, Subcommand};
 mod bench_env;
 #[path = "bench_learner.rs"]
 mod bench_learner;
+#[path = "bench_replay.rs"]
+mod bench_replay;
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
@@ -14,6 +16,8 @@ pub enum BenchCommand {
     Physics(PhysicsArgs),
     /// Environment steps/s: one instance and vectorised N = 1, 2, 4, 8, beside raw physics.
     Env(bench_env::EnvArgs),
+    /// Replay server insert transitions/s (1, 2, 4, 8 writers) and sample batches/s over loopback.
+    Replay(bench_replay::ReplayArgs),
     /// Full OAC learner updates per second (batch 256, obs 60, act 14, 256x256), beside the
     /// PyTorch reference when torch is importable.
     Learner(bench_learner::LearnerArgs),
@@ -38,6 +42,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Physics(args) => physics(args),
         BenchCommand::Env(args) => bench_env::env(args),
+        BenchCommand::Replay(args) => bench_replay::replay(args),
         BenchCommand::Learner(args) => bench_learner::learner(args),
         BenchCommand::Act(args) => bench_learner::act(args),
     }

@@ -4,6 +4,7 @@ mod bench;
 mod env;
 mod experiment;
 mod model;
+mod roles;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,14 @@ pub struct Cli {
 enum Command {
     /// Train on the embedded single-machine default (replay, learner, actors, evaluator).
     Train(train::TrainArgs),
+    /// Run the replay server (a separate process of the distributed setup).
+    Replay(roles::ReplayArgs),
+    /// Run the learner and its parameters service.
+    Learner(roles::LearnerArgs),
+    /// Run an actor: K environments streaming transitions to the replay server.
+    Actor(roles::ActorArgs),
+    /// Score a policy (checkpoint file, learner weights, or the scripted baseline) on held-out scenarios.
+    Evaluate(roles::EvaluateArgs),
     /// Inspect and export the MuJoCo model of the robot and its targets.
     #[command(subcommand)]
     Model(model::ModelCommand),
@@ -37,6 +46,10 @@ enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Train(args) => train::run(args),
+        Command::Replay(args) => roles::replay(args),
+        Command::Learner(args) => roles::learner(args),
+        Command::Actor(args) => roles::actor(args),
+        Command::Evaluate(args) => roles::evaluate(args),
         Command::Model(command) => model::run(command),
         Command::Env(command) => env::run(command),
         Command::Bench(command) => bench::run(command),

@@ -212,7 +212,7 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
     )?;
     let mut metrics = Metrics(File::create(dir.join("metrics.jsonl"))?);
     let mut learner = FusedLearner::new(&cfg, dims)?;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0F_AC7105);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0FAC_7105);
     let mut refreshes = 0u64;
     let mut actor = FusedActor::from_bytes(&learner.actor_bytes()?, &cfg, dims, seed)?;
     let mut replay = Replay::new(dims, cfg.buffer_capacity);
@@ -233,16 +233,9 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
     while env_steps < args.steps {
         if env_steps >= next_eval {
             let eval = evaluate(eval_env.as_mut(), &learner, &cfg, dims, eval_episodes)?;
-            metrics.write(json!({
-                "kind": "eval", "env_steps": env_steps, "updates": learner.updates(),
-                "eval_return": eval.mean_return, "eval_success_rate": eval.success_rate,
-                "eval_length": eval.mean_length,
-                "critic_loss": totals.mean(totals.critic_loss),
-                "policy_loss": totals.mean(totals.policy_loss),
-                "alpha": totals.mean(totals.alpha).unwrap_or(learner.alpha()),
-                "entropy": totals.mean(totals.entropy), "mean_q": totals.mean(totals.mean_q),
-                "wall_s": start.elapsed().as_secs_f64(),
-            }))?;
+            metrics.write(eval_line(
+                &eval, env_steps, &learner, &totals, &start, false,
+            ))?;
             totals = UpdateTotals::default();
             next_eval += eval_every;
         }
@@ -301,16 +294,7 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
         }
     }
     let eval = evaluate(eval_env.as_mut(), &learner, &cfg, dims, eval_episodes)?;
-    metrics.write(json!({
-        "kind": "eval", "env_steps": env_steps, "updates": learner.updates(),
-        "eval_return": eval.mean_return, "eval_success_rate": eval.success_rate,
-        "eval_length": eval.mean_length,
-        "critic_loss": totals.mean(totals.critic_loss),
-        "policy_loss": totals.mean(totals.policy_loss),
-        "alpha": totals.mean(totals.alpha).unwrap_or(learner.alpha()),
-        "entropy": totals.mean(totals.entropy), "mean_q": totals.mean(totals.mean_q),
-        "wall_s": start.elapsed().as_secs_f64(), "final": true,
-    }))?;
+    metrics.write(eval_line(&eval, env_steps, &learner, &totals, &start, true))?;
     learner.save(&dir.join("learner.safetensors"))?;
     tracing::info!(
         task = args.task.name(),
@@ -322,6 +306,27 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
         "seed finished"
     );
     Ok(())
+}
+
+/// The metrics line of an evaluation, with the update metrics averaged since the last one.
+fn eval_line(
+    eval: &Evaluation,
+    env_steps: usize,
+    learner: &FusedLearner,
+    totals: &UpdateTotals,
+    start: &Instant,
+    last: bool,
+) -> serde_json::Value {
+    json!({
+        "kind": "eval", "env_steps": env_steps, "updates": learner.updates(),
+        "eval_return": eval.mean_return, "eval_success_rate": eval.success_rate,
+        "eval_length": eval.mean_length,
+        "critic_loss": totals.mean(totals.critic_loss),
+        "policy_loss": totals.mean(totals.policy_loss),
+        "alpha": totals.mean(totals.alpha).unwrap_or(learner.alpha()),
+        "entropy": totals.mean(totals.entropy), "mean_q": totals.mean(totals.mean_q),
+        "wall_s": start.elapsed().as_secs_f64(), "final": last,
+    })
 }
 
 /// What one evaluation measured.

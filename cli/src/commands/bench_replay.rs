@@ -1,0 +1,40 @@
+//! `capture bench replay`: loopback gRPC insert and sample throughput of the replay server.
+
+use clap::Args;
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
+    let config = capture_replay::bench::BenchConfig::default();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    let report = runtime.block_on(capture_replay::bench::run(&config))?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+        return Ok(());
+    }
+    println!(
+        "insert over loopback gRPC (obs {}, act {}, batches of {})",
+        config.obs_dim, config.act_dim, config.insert_batch
+    );
+    for row in &report.inserts {
+        println!(
+            "  {} writers: {:>10.0} transitions/s ({:.0} MB/s)",
+            row.writers, row.transitions_per_second, row.megabytes_per_second
+        );
+    }
+    println!("sample batches of {}", config.sample_batch);
+    for row in &report.samples {
+        println!(
+            "  {} readers: {:>8.0} batches/s",
+            row.readers, row.batches_per_second
+        );
+    }
+    Ok(())
+}
