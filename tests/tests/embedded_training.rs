@@ -107,6 +107,19 @@ async fn learner_trains_on_streamed_transitions_and_publishes_weights() {
         .expect("a version newer than 1");
     assert!(weights.version > 1, "version {}", weights.version);
     assert!(weights.training_step >= 50);
+    eprintln!("weights blob {} bytes", weights.blob.len());
+    let actor = capture_agent::Actor::from_bytes(
+        weights.blob.to_vec(),
+        &OacConfig::oac_reference(),
+        capture_agent::Dims {
+            obs_dim: OBS_DIM,
+            act_dim: ACT_DIM,
+        },
+        &capture_agent::device::default_device().expect("device"),
+        0,
+    )
+    .expect("the published blob holds the policy and both critics");
+    assert!(actor.deterministic(&vec![0.0; OBS_DIM]).expect("act").len() == ACT_DIM);
 
     stop_tx.send(true).expect("stop");
     actor_task.await.expect("actor task").expect("actor ran");
