@@ -1,0 +1,200 @@
+//! Real `capture` processes on 127.0.0.1:0: replay, learner and actors. An actor is killed
+//! with SIGKILL and training goes on, a new actor joins, and a learner killed with SIGKILL
+//! resumes at its checkpointed step. Synchronisation waits on the weights stream, not on
+//! sleeps.
+
+use capture_replay::parameters::WeightsVersion;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+use tokio::sync::watch;
+
+/// The `capture` binary next to this test's target directory (built by `cargo test --workspace`).
+fn capture_binary() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable");
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target directory");
+    let binary = dir.join("capture");
+    assert!(
+        binary.exists(),
+        "{} is missing: run `cargo build -p capture` or `cargo test --workspace`",
+        binary.display()
+    );
+    binary
+}
+
+/// A child process killed when dropped.
+struct Process(Child);
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `capture <args>` and returns it with the address it printed (`… listening on ADDR`).
+fn start_server(args: &[&str], dir: &Path) -> (Process, String) {
+    let mut child = Command::new(capture_binary())
+        .args(args)
+        .current_dir(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn capture");
+    let stdout = child.stdout.take().expect("stdout");
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("read the listening line");
+    let address = line.trim().rsplit(' ').next().expect("address").to_string();
+    assert!(address.contains(':'), "unexpected first line `{line}`");
+    (Process(child), address)
+}
+
+fn start_actor(replay: &str, parameters: &str, seed: u64, dir: &Path) -> Process {
+    let child = Command::new(capture_binary())
+        .args([
+            "actor",
+            "--config",
+            "actor.toml",
+            "--replay",
+            replay,
+            "--parameters",
+            parameters,
+            "--seed",
+            &seed.to_string(),
+        ])
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn actor");
+    Process(child)
+}
+
+const OAC: &str = r#"[oac]
+hidden_sizes = [64, 64]
+policy_lr = 0.0003
+critic_lr = 0.0003
+alpha_lr = 0.0003
+gamma = 0.99
+tau = 0.005
+batch_size = 64
+buffer_capacity = 100000
+initial_alpha = 1.0
+beta_ub = 4.66
+delta = 23.53
+warmup_steps = 500
+episodes = 3500
+log_std_min = -20.0
+log_std_max = 2.0
+seed = 0
+"#;
+
+/// Waits, on the learner's weights stream, until a version at `min_step` or later arrives.
+async fn wait_for_step(
+    receiver: &mut watch::Receiver<Option<WeightsVersion>>,
+    min_step: u64,
+) -> WeightsVersion {
+    let wanted = tokio::time::timeout(
+        Duration::from_secs(300),
+        receiver.wait_for(|w| w.as_ref().is_some_and(|w| w.training_step >= min_step)),
+    )
+    .await
+    .unwrap_or_else(|_| panic!("no weights at step {min_step} within 300 s"))
+    .expect("weights stream");
+    wanted.clone().expect("weights")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn training_survives_killed_actors_and_a_killed_learner() {
+    let dir = std::env::temp_dir().join(format!("capture-processes-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    std::fs::write(dir.join("replay.toml"), "obs_dim = 63\nact_dim = 14\ncapacity = 100000\n[rate_limiter]\nmin_size_to_sample = 500\nsamples_per_insert = 16.0\ntolerance = 64000.0\n").expect("write");
+    std::fs::write(dir.join("learner.toml"), format!("obs_dim = 63\nact_dim = 14\npublish_every = 20\ncheckpoint_every = 40\ncheckpoint_dir = \"learner-ckpt\"\n{OAC}")).expect("write");
+    std::fs::write(
+        dir.join("actor.toml"),
+        format!("envs = 2\nthreads = 1\nscenario = \"fig11\"\ninsert_batch = 64\n{OAC}"),
+    )
+    .expect("write");
+
+    let (_replay, replay) = start_server(
+        &[
+            "replay",
+            "--config",
+            "replay.toml",
+            "--listen",
+            "127.0.0.1:0",
+        ],
+        &dir,
+    );
+    let (learner, parameters) = start_server(
+        &[
+            "learner",
+            "--config",
+            "learner.toml",
+            "--replay",
+            &replay,
+            "--listen",
+            "127.0.0.1:0",
+        ],
+        &dir,
+    );
+    let mut actor_a = start_actor(&replay, &parameters, 1, &dir);
+    let _actor_b = start_actor(&replay, &parameters, 2, &dir);
+
+    let (sender, mut weights) = watch::channel(None);
+    let watcher = tokio::spawn(capture_actor::weights::watch_versions(
+        format!("http://{parameters}"),
+        None,
+        sender,
+    ));
+    let first = wait_for_step(&mut weights, 100).await;
+
+    // SIGKILL one actor: training goes on with the other.
+    actor_a.0.kill().expect("kill actor");
+    let _ = actor_a.0.wait();
+    let later = wait_for_step(&mut weights, first.training_step + 100).await;
+    assert!(later.version > first.version);
+    // A new actor joins without restarting anything.
+    let _actor_c = start_actor(&replay, &parameters, 3, &dir);
+    let joined = wait_for_step(&mut weights, later.training_step + 60).await;
+    watcher.abort();
+
+    // SIGKILL the learner, restart it: it resumes at its checkpointed step.
+    drop(learner);
+    let saved: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.join("learner-ckpt/learner.json")).expect("checkpoint"),
+    )
+    .expect("json");
+    let checkpointed = saved["updates"].as_u64().expect("updates");
+    assert!(
+        checkpointed >= 40 && checkpointed <= joined.training_step + 40,
+        "checkpointed {checkpointed}"
+    );
+    let (_learner, parameters) = start_server(
+        &[
+            "learner",
+            "--config",
+            "learner.toml",
+            "--replay",
+            &replay,
+            "--listen",
+            "127.0.0.1:0",
+        ],
+        &dir,
+    );
+    let resumed = capture_actor::weights::fetch(&format!("http://{parameters}"), None, None)
+        .await
+        .expect("fetch")
+        .expect("weights");
+    assert_eq!(
+        resumed.training_step, checkpointed,
+        "the restarted learner publishes its checkpointed step first"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
