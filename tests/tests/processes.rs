@@ -188,13 +188,26 @@ async fn training_survives_killed_actors_and_a_killed_learner() {
         ],
         &dir,
     );
-    let resumed = capture_actor::weights::fetch(&format!("http://{parameters}"), None, None)
-        .await
-        .expect("fetch")
-        .expect("weights");
-    assert_eq!(
-        resumed.training_step, checkpointed,
-        "the restarted learner publishes its checkpointed step first"
+    // The restarted server may answer before its first publish: wait on the stream.
+    let (sender, mut weights) = watch::channel(None);
+    let watcher = tokio::spawn(capture_actor::weights::watch_versions(
+        format!("http://{parameters}"),
+        None,
+        sender,
+    ));
+    let resumed = wait_for_step(&mut weights, 0).await;
+    watcher.abort();
+    // It starts from the checkpoint, not from zero: its first version carries the checkpointed
+    // step, and a version published a moment later may already carry a few more updates.
+    assert!(
+        resumed.training_step >= checkpointed && resumed.training_step < checkpointed + 200,
+        "resumed at step {} from a checkpoint at {checkpointed}",
+        resumed.training_step
+    );
+    let saved_version = saved["version"].as_u64().expect("version");
+    assert!(
+        resumed.version > saved_version,
+        "versions continue after the checkpoint"
     );
     std::fs::remove_dir_all(&dir).ok();
 }
