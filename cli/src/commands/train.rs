@@ -358,10 +358,65 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     replay_task.await.context("replay task")??;
     parameters_task.await.context("parameters task")??;
     progress.finish_with_message("done");
+    match write_plots(&args.out, if args.sac { "sac" } else { "oac" }) {
+        Ok(()) => {}
+        Err(error) => eprintln!(
+            "capture train: no plots written ({error:#}); the metrics are in metrics.jsonl"
+        ),
+    }
     println!(
         "run directory: {} (config.json, metrics.jsonl, metrics.csv, checkpoints/, eval-*.json)",
         args.out.display()
     );
+    Ok(())
+}
+
+/// Plots training return and success rate against environment steps into `plots/`.
+fn write_plots(out: &std::path::Path, algo: &str) -> anyhow::Result<()> {
+    use super::experiment::{plot, report::Curve};
+    plot::load_font(std::path::Path::new(
+        "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    ))?;
+    let text = std::fs::read_to_string(out.join("metrics.jsonl"))?;
+    let records: Vec<serde_json::Value> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let series = |key: &str| -> Vec<(f64, f64, f64, f64, f64)> {
+        records
+            .iter()
+            .filter_map(|r| {
+                let x = r.get("env_steps")?.as_f64()?;
+                let y = r.get(key)?.as_f64()?;
+                Some((x, y, 0.0, y, y))
+            })
+            .collect()
+    };
+    std::fs::create_dir_all(out.join("plots"))?;
+    for (key, file, title, y) in [
+        (
+            "train_return",
+            "return.png",
+            "training episode return",
+            "mean return of finished episodes",
+        ),
+        (
+            "train_success_rate",
+            "success.png",
+            "training success rate",
+            "share of episodes captured",
+        ),
+    ] {
+        let curve = Curve {
+            algo: algo.into(),
+            seeds: vec!["run".into()],
+            points: series(key),
+            final_success_rate: None,
+        };
+        if !curve.points.is_empty() {
+            plot::draw_titled(&out.join("plots").join(file), title, y, &[curve])?;
+        }
+    }
     Ok(())
 }
 

@@ -6,9 +6,9 @@
 //!   PNG of evaluation return against environment steps, OAC beside SAC.
 
 mod learn;
-mod plot;
+pub(super) mod plot;
 mod replay;
-mod report;
+pub(super) mod report;
 
 use clap::{Subcommand, ValueEnum};
 

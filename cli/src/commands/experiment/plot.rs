@@ -26,8 +26,18 @@ fn colour(algo: &str) -> RGBColor {
     }
 }
 
-/// Draws `curves` of `task` into `path` (800 × 500 px).
+/// Draws the learning curves of `task` into `path` (800 × 500 px).
 pub fn draw(path: &Path, task: &str, curves: &[Curve]) -> anyhow::Result<()> {
+    draw_titled(
+        path,
+        &format!("{task}: evaluation return (mean ± std over seeds)"),
+        "deterministic evaluation return",
+        curves,
+    )
+}
+
+/// Draws `curves` under `title` with `y_desc` on the y axis into `path` (800 × 500 px).
+pub fn draw_titled(path: &Path, title: &str, y_desc: &str, curves: &[Curve]) -> anyhow::Result<()> {
     let points = curves.iter().flat_map(|c| c.points.iter());
     let (mut x_max, mut y_min, mut y_max) = (1.0f64, f64::INFINITY, f64::NEG_INFINITY);
     for &(x, mean, std, _, _) in points {
@@ -43,10 +53,7 @@ pub fn draw(path: &Path, task: &str, curves: &[Curve]) -> anyhow::Result<()> {
     let plot_error = |e: String| anyhow::anyhow!("plotting {}: {e}", path.display());
     root.fill(&WHITE).map_err(|e| plot_error(e.to_string()))?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!("{task}: evaluation return (mean ± std over seeds)"),
-            ("sans-serif", 22),
-        )
+        .caption(title, ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
@@ -55,7 +62,7 @@ pub fn draw(path: &Path, task: &str, curves: &[Curve]) -> anyhow::Result<()> {
     chart
         .configure_mesh()
         .x_desc("environment steps")
-        .y_desc("deterministic evaluation return")
+        .y_desc(y_desc)
         .x_label_formatter(&|x| format!("{x:.0}"))
         .label_style(("sans-serif", 14))
         .draw()
