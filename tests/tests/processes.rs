@@ -211,3 +211,94 @@ async fn training_survives_killed_actors_and_a_killed_learner() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_replay_server_restarts_from_its_checkpoint_and_everyone_reconnects() {
+    use capture_replay::client::{ClientConfig, ReplayClient};
+    let dir = std::env::temp_dir().join(format!("capture-replay-restart-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    std::fs::write(
+        dir.join("replay.toml"),
+        "obs_dim = 63\nact_dim = 14\ncapacity = 100000\n[rate_limiter]\nmin_size_to_sample = 500\nsamples_per_insert = 16.0\ntolerance = 64000.0\n[checkpoint]\ndir = \"replay-ckpt\"\ninterval_secs = 0\n",
+    )
+    .expect("write");
+    std::fs::write(
+        dir.join("learner.toml"),
+        format!("obs_dim = 63\nact_dim = 14\npublish_every = 20\n{OAC}"),
+    )
+    .expect("write");
+    std::fs::write(
+        dir.join("actor.toml"),
+        format!("envs = 2\nthreads = 1\nscenario = \"fig11\"\ninsert_batch = 64\n{OAC}"),
+    )
+    .expect("write");
+
+    let (replay_process, replay) = start_server(
+        &[
+            "replay",
+            "--config",
+            "replay.toml",
+            "--listen",
+            "127.0.0.1:0",
+        ],
+        &dir,
+    );
+    let (_learner, parameters) = start_server(
+        &[
+            "learner",
+            "--config",
+            "learner.toml",
+            "--replay",
+            &replay,
+            "--listen",
+            "127.0.0.1:0",
+        ],
+        &dir,
+    );
+    let _actor = start_actor(&replay, &parameters, 1, &dir);
+    let (sender, mut weights) = watch::channel(None);
+    let watcher = tokio::spawn(capture_actor::weights::watch_versions(
+        format!("http://{parameters}"),
+        None,
+        sender,
+    ));
+    let before = wait_for_step(&mut weights, 60).await;
+
+    // Checkpoint on request, then SIGKILL the server: nothing after the checkpoint survives.
+    let mut client = ReplayClient::connect(ClientConfig::new(format!("http://{replay}")))
+        .await
+        .expect("connect");
+    let checkpoint = client.checkpoint().await.expect("checkpoint");
+    assert!(
+        checkpoint.size >= 500,
+        "checkpointed {} transitions",
+        checkpoint.size
+    );
+    drop(replay_process);
+
+    // Restart on the same address; it restores, and the actor and learner reconnect.
+    let (_replay, again) = start_server(
+        &["replay", "--config", "replay.toml", "--listen", &replay],
+        &dir,
+    );
+    assert_eq!(again, replay);
+    let mut client = ReplayClient::connect(ClientConfig::new(format!("http://{replay}")))
+        .await
+        .expect("reconnect");
+    let restored = client.info().await.expect("info");
+    assert!(
+        restored.size >= checkpoint.size,
+        "restored {} < checkpointed {}",
+        restored.size,
+        checkpoint.size
+    );
+    let after = wait_for_step(&mut weights, before.training_step + 100).await;
+    assert!(after.version > before.version);
+    let grown = client.info().await.expect("info");
+    assert!(
+        grown.total_inserted > restored.total_inserted,
+        "the actor inserts again after the restart"
+    );
+    watcher.abort();
+    std::fs::remove_dir_all(&dir).ok();
+}
