@@ -153,6 +153,7 @@ pub async fn run(
                 }
                 env_steps += n as u64;
                 window.1 += n as u64;
+                metrics::counter!("capture_actor_env_steps_total").increment(n as u64);
                 if pending.count() >= config.insert_batch {
                     let full = std::mem::replace(
                         &mut pending,
@@ -162,6 +163,14 @@ pub async fn run(
                 }
                 if window.0.elapsed() >= Duration::from_secs(1) {
                     let finished = window.2.len();
+                    metrics::gauge!("capture_actor_env_steps_per_second")
+                        .set(window.1 as f64 / window.0.elapsed().as_secs_f64());
+                    if finished > 0 {
+                        metrics::gauge!("capture_actor_episode_return")
+                            .set(window.2.iter().sum::<f64>() / finished as f64);
+                        metrics::gauge!("capture_actor_success_rate")
+                            .set(window.3 as f64 / finished as f64);
+                    }
                     status.send_replace(ActorStatus {
                         env_steps,
                         episodes,

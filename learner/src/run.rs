@@ -145,6 +145,7 @@ pub async fn run(
                 waited += wait_start.elapsed();
                 let metrics = learner.update(&batch)?;
                 counters.updates += 1;
+                metrics::counter!("capture_learner_updates_total").increment(1);
                 window_updates += 1;
                 if counters.updates % thread_config.publish_every.max(1) == 0 {
                     counters.version += 1;
@@ -161,6 +162,13 @@ pub async fn run(
                 }
                 let elapsed = window_start.elapsed();
                 if elapsed >= Duration::from_secs(1) {
+                    metrics::gauge!("capture_learner_weights_version").set(counters.version as f64);
+                    metrics::gauge!("capture_learner_updates_per_second")
+                        .set(window_updates as f64 / elapsed.as_secs_f64());
+                    metrics::gauge!("capture_learner_wait_fraction")
+                        .set(waited.as_secs_f64() / elapsed.as_secs_f64());
+                    metrics::gauge!("capture_learner_critic_loss").set(metrics.critic_loss);
+                    metrics::gauge!("capture_learner_alpha").set(metrics.alpha);
                     status.send_replace(LearnerStatus {
                         updates: counters.updates,
                         version: counters.version,

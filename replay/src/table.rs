@@ -243,6 +243,10 @@ impl Table {
         .await?;
         self.insert_batches.fetch_add(1, Ordering::Relaxed);
         self.samples_ready.notify_waiters();
+        metrics::counter!("capture_replay_inserted_transitions_total").increment(count);
+        metrics::gauge!("capture_replay_size").set(inserted.size as f64);
+        metrics::gauge!("capture_replay_fill")
+            .set(inserted.size as f64 / self.config.capacity.max(1) as f64);
         Ok(inserted)
     }
 
@@ -292,6 +296,11 @@ impl Table {
         .await?;
         self.sample_requests.fetch_add(1, Ordering::Relaxed);
         self.inserts_ready.notify_waiters();
+        metrics::counter!("capture_replay_sampled_transitions_total").increment(count as u64);
+        let insert_waits = self.waits.totals(Side::Insert);
+        let sample_waits = self.waits.totals(Side::Sample);
+        metrics::gauge!("capture_replay_rate_limiter_insert_waits").set(insert_waits.waits as f64);
+        metrics::gauge!("capture_replay_rate_limiter_sample_waits").set(sample_waits.waits as f64);
         Ok(sampled)
     }
 

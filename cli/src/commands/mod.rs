@@ -4,7 +4,7 @@ mod bench;
 mod env;
 mod experiment;
 mod model;
-mod roles;
+pub(crate) mod roles;
 mod train;
 
 use clap::{Parser, Subcommand};

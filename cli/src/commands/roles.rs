@@ -39,6 +39,20 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .build()?)
 }
 
+/// Serves Prometheus `/metrics` on `listen` (host:port) when given. Call inside the runtime.
+pub fn install_metrics(listen: Option<&str>) -> anyhow::Result<()> {
+    let Some(listen) = listen else { return Ok(()) };
+    let address: std::net::SocketAddr = listen
+        .parse()
+        .with_context(|| format!("--metrics-listen `{listen}` is not host:port"))?;
+    metrics_exporter_prometheus::PrometheusBuilder::new()
+        .with_http_listener(address)
+        .install()
+        .with_context(|| format!("cannot serve metrics on {listen}"))?;
+    println!("metrics on http://{address}/metrics");
+    Ok(())
+}
+
 /// Resolves on Ctrl-C or SIGTERM.
 async fn terminated() {
     #[cfg(unix)]
@@ -67,6 +81,9 @@ pub struct ReplayArgs {
     /// Address to listen on, host:port (port 0 picks one and prints it).
     #[arg(long, env = "CAPTURE_LISTEN", default_value = "127.0.0.1:50051")]
     pub listen: String,
+    /// Serve Prometheus metrics on this host:port (`/metrics`).
+    #[arg(long, env = "CAPTURE_METRICS_LISTEN")]
+    pub metrics_listen: Option<String>,
 }
 
 pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
@@ -80,6 +97,7 @@ pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("cannot listen on {}", args.listen))?;
         println!("replay listening on {}", listener.local_addr()?);
+        install_metrics(args.metrics_listen.as_deref())?;
         capture_replay::server::serve(listener, config, terminated()).await?;
         Ok(())
     })
@@ -99,6 +117,9 @@ pub struct LearnerArgs {
     /// Token for sampling the replay.
     #[arg(long, env = "CAPTURE_REPLAY_READ_TOKEN")]
     pub replay_token: Option<String>,
+    /// Serve Prometheus metrics on this host:port (`/metrics`).
+    #[arg(long, env = "CAPTURE_METRICS_LISTEN")]
+    pub metrics_listen: Option<String>,
 }
 
 pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
@@ -114,6 +135,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("cannot listen on {}", args.listen))?;
         println!("learner parameters listening on {}", listener.local_addr()?);
+        install_metrics(args.metrics_listen.as_deref())?;
         let store = Arc::new(ParameterStore::new());
         let (stop_tx, stop_rx) = watch::channel(false);
         let stopped = move || {
@@ -154,6 +176,9 @@ pub struct ActorArgs {
     /// Base seed (give every actor its own).
     #[arg(long, env = "CAPTURE_ACTOR_SEED")]
     pub seed: Option<u64>,
+    /// Serve Prometheus metrics on this host:port (`/metrics`).
+    #[arg(long, env = "CAPTURE_METRICS_LISTEN")]
+    pub metrics_listen: Option<String>,
 }
 
 pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
@@ -171,6 +196,7 @@ pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
         config.seed = seed;
     }
     runtime()?.block_on(async move {
+        install_metrics(args.metrics_listen.as_deref())?;
         let (status_tx, _status) = watch::channel(ActorStatus::default());
         capture_actor::run(config, status_tx, terminated()).await?;
         Ok(())

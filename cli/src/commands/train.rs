@@ -51,6 +51,9 @@ pub struct TrainArgs {
     /// Base seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Serve Prometheus metrics of every role on this host:port (`/metrics`).
+    #[arg(long)]
+    pub metrics_listen: Option<String>,
 }
 
 /// The resolved configuration, written to `config.json` in the run directory.
