@@ -67,8 +67,12 @@ pub struct EnvReport {
     pub physics_bound_env_steps_per_s: f64,
     /// One `CaptureEnv`, env steps/s.
     pub single_env_steps_per_s: f64,
-    /// Share of the single environment's time spent outside MuJoCo's step.
+    /// Share of the single environment's `step` time spent outside the physics substeps,
+    /// measured inside the same steps (so both see the same states and load).
     pub wrapper_overhead: f64,
+    /// The same share estimated against the separate raw-physics rounds (state distribution and
+    /// machine load differ, so it is noisier).
+    pub wrapper_overhead_vs_raw: f64,
     /// Mean time of one `reset` (scenario draw with IK checks), ms.
     pub reset_ms: f64,
     pub vectorized: Vec<VecEnvRow>,
@@ -117,6 +121,7 @@ pub fn env(steps: usize, scenario_name: &str, threads: usize) -> Result<EnvRepor
     let per_round = (steps / ROUNDS).max(1);
     let mut raw_rates = Vec::with_capacity(ROUNDS);
     let mut env_rates = Vec::with_capacity(ROUNDS);
+    let mut total_env_seconds = 0.0;
     for _ in 0..ROUNDS {
         let physics_steps = per_round * substeps;
         let start = Instant::now();
@@ -147,6 +152,7 @@ pub fn env(steps: usize, scenario_name: &str, threads: usize) -> Result<EnvRepor
             }
         }
         env_rates.push(per_round as f64 / elapsed);
+        total_env_seconds += elapsed;
     }
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
@@ -189,7 +195,8 @@ pub fn env(steps: usize, scenario_name: &str, threads: usize) -> Result<EnvRepor
         physics_steps_per_s: physics_rate,
         physics_bound_env_steps_per_s: bound,
         single_env_steps_per_s: single,
-        wrapper_overhead: 1.0 - single / bound,
+        wrapper_overhead: 1.0 - env.physics_time().as_secs_f64() / total_env_seconds,
+        wrapper_overhead_vs_raw: 1.0 - single / bound,
         reset_ms,
         vectorized,
     })

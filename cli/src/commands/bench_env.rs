@@ -38,9 +38,10 @@ pub fn env(args: EnvArgs) -> anyhow::Result<()> {
         report.physics_steps_per_s, report.physics_bound_env_steps_per_s
     );
     println!(
-        "one CaptureEnv           {:>10.0} env steps/s (wrapper overhead {:.1} %)",
+        "one CaptureEnv           {:>10.0} env steps/s (wrapper {:.1} % of step time; {:.1} % against the raw rounds)",
         report.single_env_steps_per_s,
-        100.0 * report.wrapper_overhead
+        100.0 * report.wrapper_overhead,
+        100.0 * report.wrapper_overhead_vs_raw
     );
     println!(
         "reset                    {:>10.1} ms per episode start",

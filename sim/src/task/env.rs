@@ -6,7 +6,8 @@
 //!
 //! **Stages (§4.1).** The episode starts in *approach*. It switches, once and for good, to
 //! *enclose* at the first control step where d_p < `switch_distance_m`, o_p <
-//! `switch_angle_rad` and the grasp centre moves slower than `switch_speed_m_per_s`. The stage
+//! `switch_angle_rad` and the grasp centre moved slower than `switch_speed_m_per_s` on average
+//! over the control period. The stage
 //! is in the observation (index 58).
 //!
 //! **Termination** (the bootstrap is masked): success; the arm, base or palm touching the
@@ -112,6 +113,9 @@ pub struct CaptureEnv {
     config: TaskConfig,
     simulations: BTreeMap<TargetKind, Physics>,
     episode: Option<Episode>,
+    /// Time spent inside MuJoCo's step over the environment's life (for the wrapper-cost
+    /// benchmark: the rest of `step` is the wrapper).
+    physics_time: std::time::Duration,
 }
 
 #[derive(Debug, Clone)]
@@ -126,6 +130,8 @@ struct Episode {
     hold_time: f64,
     enclose_start_error: Option<[f64; 2]>,
     last_in_hand: Pose,
+    /// Grasp-centre position at the end of the previous control step.
+    last_ee_position: nalgebra::Vector3<f64>,
     last_observation: Vec<f32>,
     done: bool,
 }
@@ -142,6 +148,7 @@ impl CaptureEnv {
             config,
             simulations: BTreeMap::new(),
             episode: None,
+            physics_time: std::time::Duration::ZERO,
         })
     }
 
@@ -197,6 +204,7 @@ impl CaptureEnv {
             hold_time: 0.0,
             enclose_start_error: None,
             last_in_hand: in_hand,
+            last_ee_position: physics.grasp_center_pose().position,
             last_observation: vec![0.0; OBS_DIM],
             done: false,
         };
@@ -245,6 +253,7 @@ impl CaptureEnv {
         let mut arm_hit = false;
         let mut palm_hit = false;
         let mut diverged = false;
+        let physics_start = std::time::Instant::now();
         for _ in 0..config.substeps() {
             if physics.step().is_err() {
                 diverged = true;
@@ -256,6 +265,7 @@ impl CaptureEnv {
                 palm_hit |= palm;
             }
         }
+        self.physics_time += physics_start.elapsed();
         episode.steps += 1;
         let time = physics.time();
 
@@ -273,12 +283,11 @@ impl CaptureEnv {
         let relative_angular = in_hand.rotation.angle_to(&episode.last_in_hand.rotation) / dt;
         episode.last_in_hand = in_hand;
 
-        // Stage switch.
+        // Stage switch; the hand's speed is its mean over the control period.
+        let ee_speed = (ee.position - episode.last_ee_position).norm() / dt;
+        episode.last_ee_position = ee.position;
         let mut switched = false;
         if episode.stage == Stage::Approach && !diverged {
-            let (jacp, _) = physics.grasp_center_jacobian();
-            let qdot = nalgebra::DVector::from_column_slice(&physics.joint_velocities());
-            let ee_speed = (jacp * qdot).norm();
             let s = &config.stage;
             if d_p < s.switch_distance_m
                 && o_p < s.switch_angle_rad
@@ -392,6 +401,12 @@ impl CaptureEnv {
             truncated,
             info,
         })
+    }
+
+    /// Total time spent in the physics substeps (MuJoCo's step and the per-substep contact
+    /// check) since the environment was made.
+    pub fn physics_time(&self) -> std::time::Duration {
+        self.physics_time
     }
 
     /// The planned capture pose g of the current episode.
