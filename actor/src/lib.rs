@@ -9,10 +9,11 @@
 //! An evaluator fetches weights (the latest, or a given version) and scores the
 //! deterministic policy tanh(μ_T) on seeded held-out scenarios.
 //!
-//! - [`config`]: [`ActorConfig`];
-//! - [`weights`]: fetching and watching weight versions over gRPC;
-//! - [`policy`]: the agent's policy as a [`capture_sim::task::evaluate::Controller`];
-//! - [`run`]: the actor loop.
+//! - the [`config`] module holds [`ActorConfig`];
+//! - the [`weights`] module fetches and watches weight versions over gRPC;
+//! - the [`policy`] module wraps the agent's policy as a
+//!   [`capture_sim::task::evaluate::Controller`];
+//! - [`run`] is the actor loop.
 
 pub mod config;
 mod error;

@@ -3,9 +3,9 @@
 //! `publish_every` updates into a [`ParameterStore`] (served over `capture.learner.v1`), and
 //! checkpoints its weights and counters so that a restart resumes at its step.
 //!
-//! - [`config`]: [`LearnerConfig`];
-//! - [`checkpoint`]: weights + counters on disk;
-//! - [`run`]: the loop.
+//! - the [`config`] module holds [`LearnerConfig`];
+//! - the [`checkpoint`] module puts weights and counters on disk;
+//! - [`run`] is the loop and [`serve_parameters`] the weights server.
 
 pub mod checkpoint;
 pub mod config;

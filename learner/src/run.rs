@@ -110,7 +110,7 @@ pub async fn run(
                     }
                     tokio::time::sleep(Duration::from_millis(100 * u64::from(failures.min(20))))
                         .await;
-                    if failures % 5 == 0
+                    if failures.is_multiple_of(5)
                         && let Ok(fresh) = ReplayClient::connect(client_config.clone()).await
                     {
                         client = fresh;
@@ -147,7 +147,10 @@ pub async fn run(
                 counters.updates += 1;
                 metrics::counter!("capture_learner_updates_total").increment(1);
                 window_updates += 1;
-                if counters.updates % thread_config.publish_every.max(1) == 0 {
+                if counters
+                    .updates
+                    .is_multiple_of(thread_config.publish_every.max(1))
+                {
                     counters.version += 1;
                     thread_store.publish(WeightsVersion::new(
                         counters.version,
@@ -156,7 +159,9 @@ pub async fn run(
                     ))?;
                 }
                 if let Some(dir) = &thread_config.checkpoint_dir
-                    && counters.updates % thread_config.checkpoint_every.max(1) == 0
+                    && counters
+                        .updates
+                        .is_multiple_of(thread_config.checkpoint_every.max(1))
                 {
                     checkpoint::save(dir, &learner.to_bytes()?, &counters)?;
                 }

@@ -154,8 +154,8 @@ struct StepRecord<'a> {
 }
 
 enum Policy {
-    Random(rand_chacha::ChaCha8Rng),
-    Scripted(ScriptedController, ScriptedState),
+    Random(Box<rand_chacha::ChaCha8Rng>),
+    Scripted(Box<(ScriptedController, ScriptedState)>),
 }
 
 fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
@@ -163,8 +163,11 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     let spec = scenario::find(&args.scenario, &config.scenarios)?;
     let mut env = CaptureEnv::new(config.task.clone())?;
     let mut policy = match args.policy.as_str() {
-        "random" => Policy::Random(rand_chacha::ChaCha8Rng::seed_from_u64(args.seed)),
-        "scripted" => Policy::Scripted(ScriptedController::default(), ScriptedState::default()),
+        "random" => Policy::Random(Box::new(rand_chacha::ChaCha8Rng::seed_from_u64(args.seed))),
+        "scripted" => Policy::Scripted(Box::new((
+            ScriptedController::default(),
+            ScriptedState::default(),
+        ))),
         path => anyhow::bail!(
             "policy `{path}`: checkpoint policies are loaded by `capture evaluate`; here use `random` or `scripted`"
         ),
@@ -181,7 +184,10 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
             Policy::Random(rng) => (0..ACT_DIM)
                 .map(|_| rng.random_range(-1.0f32..1.0))
                 .collect(),
-            Policy::Scripted(controller, state) => controller.act(&env, state).to_vec(),
+            Policy::Scripted(scripted) => {
+                let (controller, state) = &mut **scripted;
+                controller.act(&env, state).to_vec()
+            }
         };
         let result = env.step(&action)?;
         steps += 1;

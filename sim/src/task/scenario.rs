@@ -172,7 +172,12 @@ impl ScenarioSpec {
                 bad("attitude must be finite".into())
             }
             AttitudeSpec::Ranges { min, max }
-                if min.iter().zip(max).any(|(lo, hi)| !(lo <= hi)) =>
+                if min.iter().zip(max).any(|(lo, hi)| {
+                    !matches!(
+                        lo.partial_cmp(hi),
+                        Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+                    )
+                }) =>
             {
                 bad("attitude ranges are empty or not finite".into())
             }
