@@ -61,6 +61,12 @@ pub fn solve(
         converged: false,
         iterations: 0,
     };
+    // Stuck in a local minimum (or at a joint limit) when the error has not improved by
+    // STALL_IMPROVEMENT over STALL_WINDOW iterations: stop early, the restarts do the rest.
+    const STALL_WINDOW: usize = 40;
+    const STALL_IMPROVEMENT: f64 = 1e-3;
+    let mut best_error = f64::INFINITY;
+    let mut best_at = 0;
     for iteration in 0..options.max_iterations {
         physics.reset_robot(&q);
         physics.forward();
@@ -74,6 +80,18 @@ pub fn solve(
             && (position_only || solution.orientation_error < options.orientation_tolerance);
         if done {
             solution.converged = true;
+            break;
+        }
+        let error = solution.position_error
+            + if position_only {
+                0.0
+            } else {
+                0.5 * solution.orientation_error
+            };
+        if error < best_error - STALL_IMPROVEMENT {
+            best_error = error;
+            best_at = iteration;
+        } else if iteration - best_at > STALL_WINDOW {
             break;
         }
         let (jacp, jacr) = physics.grasp_center_jacobian();
