@@ -2,7 +2,7 @@
 
 use crate::ActorError;
 use capture_proto::learner::v1::parameters_client::ParametersClient;
-use capture_proto::learner::v1::{GetWeightsRequest, WatchWeightsRequest};
+use capture_proto::learner::v1::{GetWeightsRequest, WatchWeightsRequest, WeightsChunk};
 use capture_replay::auth::BearerToken;
 use capture_replay::parameters::{ChunkAssembler, WeightsVersion};
 use std::time::Duration;
@@ -43,6 +43,13 @@ pub async fn fetch(
         .await
         .map_err(|e| ActorError::Parameters(e.to_string()))?
         .into_inner();
+    next_version(&mut stream).await
+}
+
+/// Reads chunks until one whole, verified version is assembled; `None` when the stream ends.
+async fn next_version(
+    stream: &mut tonic::Streaming<WeightsChunk>,
+) -> Result<Option<WeightsVersion>, ActorError> {
     let mut assembler = ChunkAssembler::default();
     while let Some(chunk) = stream
         .message()
@@ -70,7 +77,11 @@ pub async fn watch_versions(
         }
         let newer_than = sender.borrow().as_ref().map(|w| w.version);
         match watch_once(&endpoint, token.as_deref(), newer_than, &sender).await {
-            Ok(()) => delay = Duration::from_millis(100),
+            Ok(()) => {
+                // The server ended the stream (for example on shutdown): pause before asking again.
+                delay = Duration::from_millis(100);
+                tokio::time::sleep(delay).await;
+            }
             Err(error) => {
                 warn!(%error, delay_ms = delay.as_millis() as u64, "weights stream lost; reconnecting");
                 tokio::time::sleep(delay).await;
@@ -94,18 +105,10 @@ async fn watch_once(
         .await
         .map_err(|e| ActorError::Parameters(e.to_string()))?
         .into_inner();
-    let mut assembler = ChunkAssembler::default();
-    while let Some(chunk) = stream
-        .message()
-        .await
-        .map_err(|e| ActorError::Parameters(e.to_string()))?
-    {
-        if let Some(version) = assembler.push(chunk)? {
-            debug!(version = version.version, "received weights");
-            assembler = ChunkAssembler::default();
-            if sender.send(Some(version)).is_err() {
-                return Ok(());
-            }
+    while let Some(version) = next_version(&mut stream).await? {
+        debug!(version = version.version, "received weights");
+        if sender.send(Some(version)).is_err() {
+            return Ok(());
         }
     }
     Ok(())
