@@ -95,6 +95,52 @@ log_std_max = 2.0
 seed = 0
 "#;
 
+/// Writes `replay.toml`, `learner.toml` and `actor.toml` into a fresh test directory; the
+/// extra lines go to the top of the replay and learner files.
+fn stack_dir(name: &str, replay_extra: &str, learner_extra: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let replay = format!(
+        "obs_dim = 63\nact_dim = 14\ncapacity = 100000\n[rate_limiter]\nmin_size_to_sample = 500\nsamples_per_insert = 16.0\ntolerance = 64000.0\n{replay_extra}"
+    );
+    std::fs::write(dir.join("replay.toml"), replay).expect("write");
+    std::fs::write(
+        dir.join("learner.toml"),
+        format!("obs_dim = 63\nact_dim = 14\npublish_every = 20\n{learner_extra}{OAC}"),
+    )
+    .expect("write");
+    std::fs::write(
+        dir.join("actor.toml"),
+        format!("envs = 2\nthreads = 1\nscenario = \"fig11\"\ninsert_batch = 64\n{OAC}"),
+    )
+    .expect("write");
+    dir
+}
+
+/// Starts `capture replay` on 127.0.0.1:0 (or `listen`) with `replay.toml`.
+fn start_replay(dir: &Path, listen: &str) -> (Process, String) {
+    start_server(
+        &["replay", "--config", "replay.toml", "--listen", listen],
+        dir,
+    )
+}
+
+/// Starts `capture learner` against `replay` with `learner.toml`.
+fn start_learner(dir: &Path, replay: &str) -> (Process, String) {
+    start_server(
+        &[
+            "learner",
+            "--config",
+            "learner.toml",
+            "--replay",
+            replay,
+            "--listen",
+            "127.0.0.1:0",
+        ],
+        dir,
+    )
+}
+
 /// Waits, on the learner's weights stream, until a version at `min_step` or later arrives.
 async fn wait_for_step(
     receiver: &mut watch::Receiver<Option<WeightsVersion>>,
@@ -112,38 +158,13 @@ async fn wait_for_step(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn training_survives_killed_actors_and_a_killed_learner() {
-    let dir = std::env::temp_dir().join(format!("capture-processes-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
-    std::fs::write(dir.join("replay.toml"), "obs_dim = 63\nact_dim = 14\ncapacity = 100000\n[rate_limiter]\nmin_size_to_sample = 500\nsamples_per_insert = 16.0\ntolerance = 64000.0\n").expect("write");
-    std::fs::write(dir.join("learner.toml"), format!("obs_dim = 63\nact_dim = 14\npublish_every = 20\ncheckpoint_every = 40\ncheckpoint_dir = \"learner-ckpt\"\n{OAC}")).expect("write");
-    std::fs::write(
-        dir.join("actor.toml"),
-        format!("envs = 2\nthreads = 1\nscenario = \"fig11\"\ninsert_batch = 64\n{OAC}"),
-    )
-    .expect("write");
-
-    let (_replay, replay) = start_server(
-        &[
-            "replay",
-            "--config",
-            "replay.toml",
-            "--listen",
-            "127.0.0.1:0",
-        ],
-        &dir,
+    let dir = stack_dir(
+        "capture-processes",
+        "",
+        "checkpoint_every = 40\ncheckpoint_dir = \"learner-ckpt\"\n",
     );
-    let (learner, parameters) = start_server(
-        &[
-            "learner",
-            "--config",
-            "learner.toml",
-            "--replay",
-            &replay,
-            "--listen",
-            "127.0.0.1:0",
-        ],
-        &dir,
-    );
+    let (_replay, replay) = start_replay(&dir, "127.0.0.1:0");
+    let (learner, parameters) = start_learner(&dir, &replay);
     let mut actor_a = start_actor(&replay, &parameters, 1, &dir);
     let _actor_b = start_actor(&replay, &parameters, 2, &dir);
 
@@ -176,18 +197,7 @@ async fn training_survives_killed_actors_and_a_killed_learner() {
         checkpointed >= 40 && checkpointed <= joined.training_step + 40,
         "checkpointed {checkpointed}"
     );
-    let (_learner, parameters) = start_server(
-        &[
-            "learner",
-            "--config",
-            "learner.toml",
-            "--replay",
-            &replay,
-            "--listen",
-            "127.0.0.1:0",
-        ],
-        &dir,
-    );
+    let (_learner, parameters) = start_learner(&dir, &replay);
     // The restarted server may answer before its first publish: wait on the stream.
     let (sender, mut weights) = watch::channel(None);
     let watcher = tokio::spawn(capture_actor::weights::watch_versions(
@@ -215,46 +225,13 @@ async fn training_survives_killed_actors_and_a_killed_learner() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_killed_replay_server_restarts_from_its_checkpoint_and_everyone_reconnects() {
     use capture_replay::client::{ClientConfig, ReplayClient};
-    let dir = std::env::temp_dir().join(format!("capture-replay-restart-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
-    std::fs::write(
-        dir.join("replay.toml"),
-        "obs_dim = 63\nact_dim = 14\ncapacity = 100000\n[rate_limiter]\nmin_size_to_sample = 500\nsamples_per_insert = 16.0\ntolerance = 64000.0\n[checkpoint]\ndir = \"replay-ckpt\"\ninterval_secs = 0\n",
-    )
-    .expect("write");
-    std::fs::write(
-        dir.join("learner.toml"),
-        format!("obs_dim = 63\nact_dim = 14\npublish_every = 20\n{OAC}"),
-    )
-    .expect("write");
-    std::fs::write(
-        dir.join("actor.toml"),
-        format!("envs = 2\nthreads = 1\nscenario = \"fig11\"\ninsert_batch = 64\n{OAC}"),
-    )
-    .expect("write");
-
-    let (replay_process, replay) = start_server(
-        &[
-            "replay",
-            "--config",
-            "replay.toml",
-            "--listen",
-            "127.0.0.1:0",
-        ],
-        &dir,
+    let dir = stack_dir(
+        "capture-replay-restart",
+        "[checkpoint]\ndir = \"replay-ckpt\"\ninterval_secs = 0\n",
+        "",
     );
-    let (_learner, parameters) = start_server(
-        &[
-            "learner",
-            "--config",
-            "learner.toml",
-            "--replay",
-            &replay,
-            "--listen",
-            "127.0.0.1:0",
-        ],
-        &dir,
-    );
+    let (replay_process, replay) = start_replay(&dir, "127.0.0.1:0");
+    let (_learner, parameters) = start_learner(&dir, &replay);
     let _actor = start_actor(&replay, &parameters, 1, &dir);
     let (sender, mut weights) = watch::channel(None);
     let watcher = tokio::spawn(capture_actor::weights::watch_versions(
@@ -277,10 +254,7 @@ async fn a_killed_replay_server_restarts_from_its_checkpoint_and_everyone_reconn
     drop(replay_process);
 
     // Restart on the same address; it restores, and the actor and learner reconnect.
-    let (_replay, again) = start_server(
-        &["replay", "--config", "replay.toml", "--listen", &replay],
-        &dir,
-    );
+    let (_replay, again) = start_replay(&dir, &replay);
     assert_eq!(again, replay);
     let mut client = ReplayClient::connect(ClientConfig::new(format!("http://{replay}")))
         .await
