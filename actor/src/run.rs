@@ -193,6 +193,11 @@ pub async fn run(
             if pending.count() > 0 {
                 thread_outbox.push(pending, config.local_buffer);
             }
+            // The last window may be shorter than a second: report the final counters.
+            status.send_modify(|s| {
+                s.env_steps = env_steps;
+                s.episodes = episodes;
+            });
             Ok(())
         })
         .map_err(|e| ActorError::Thread(e.to_string()))?;

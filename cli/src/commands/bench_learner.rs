@@ -58,19 +58,6 @@ pub struct ActArgs {
     pub json: bool,
 }
 
-/// Candle reads its thread counts once, at first use, from the environment.
-fn set_threads(threads: usize) -> anyhow::Result<()> {
-    anyhow::ensure!(threads > 0, "--threads must be positive");
-    let value = threads.to_string();
-    // SAFETY: called from `main`'s thread before any other thread exists (the tracing
-    // subscriber starts none) and before candle first reads these variables.
-    unsafe {
-        std::env::set_var("RAYON_NUM_THREADS", &value);
-        std::env::set_var("CANDLE_NUM_THREADS", &value);
-    }
-    Ok(())
-}
-
 #[derive(Debug, Serialize)]
 struct LearnerOutput {
     #[serde(flatten)]
@@ -119,7 +106,7 @@ fn torch_updates_per_s(python: &str, threads: usize) -> anyhow::Result<Result<f6
 }
 
 pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
+    crate::commands::set_compute_threads(args.threads)?;
     let cfg = LearnerBenchConfig {
         implementation: args.implementation,
         batch: args.batch,
@@ -180,7 +167,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
 }
 
 pub fn act(args: ActArgs) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
+    crate::commands::set_compute_threads(args.threads)?;
     let cfg = ActBenchConfig {
         implementation: args.implementation,
         rounds: args.rounds,

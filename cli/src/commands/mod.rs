@@ -56,3 +56,16 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Experiment(command) => experiment::run(command),
     }
 }
+
+/// Sets the thread counts candle and gemm read once, at first use, from the environment.
+pub(crate) fn set_compute_threads(threads: usize) -> anyhow::Result<()> {
+    anyhow::ensure!(threads > 0, "--threads must be positive");
+    let value = threads.to_string();
+    // SAFETY: called from `main`'s thread before any other thread exists (the tracing
+    // subscriber starts none) and before candle first reads these variables.
+    unsafe {
+        std::env::set_var("RAYON_NUM_THREADS", &value);
+        std::env::set_var("CANDLE_NUM_THREADS", &value);
+    }
+    Ok(())
+}

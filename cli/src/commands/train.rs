@@ -299,26 +299,17 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
                 std::fs::write(path, serde_json::to_vec_pretty(&report)?)?;
             }
         }
-        let env_steps = previous_steps + actor.env_steps;
-        let record = Record {
-            wall_s: start.elapsed().as_secs_f64(),
-            env_steps,
-            episodes: actor.episodes,
-            updates: learner.updates,
-            updates_per_s: learner.updates_per_s,
-            env_steps_per_s: actor.env_steps_per_s,
-            learner_wait_fraction: learner.wait_fraction,
-            weights_version: learner.version,
-            replay_size: actor.replay_size,
-            train_return: last_return,
-            train_success_rate: last_success,
-            critic_loss: learner.last.as_ref().map(|m| m.critic_loss),
-            policy_loss: learner.last.as_ref().map(|m| m.policy_loss),
-            alpha: learner.last.as_ref().map(|m| m.alpha),
+        let record = Record::from_status(
+            start.elapsed().as_secs_f64(),
+            previous_steps,
+            &actor,
+            &learner,
+            last_return,
+            last_success,
             eval_success_rate,
-        };
+        );
         write_record(&mut jsonl, &mut csv, &record)?;
-        progress.set_position(env_steps.min(args.env_steps));
+        progress.set_position(record.env_steps.min(args.env_steps));
         progress.set_message(format!(
             "{:.0} upd/s  {:.0} steps/s  return {}  success {}",
             learner.updates_per_s,
@@ -339,23 +330,15 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     actor_result.context("actor task")??;
     let actor = actor_status.borrow().clone();
     let learner = learner_status.borrow().clone();
-    let final_record = Record {
-        wall_s: start.elapsed().as_secs_f64(),
-        env_steps: previous_steps + actor.env_steps,
-        episodes: actor.episodes,
-        updates: learner.updates,
-        updates_per_s: learner.updates_per_s,
-        env_steps_per_s: actor.env_steps_per_s,
-        learner_wait_fraction: learner.wait_fraction,
-        weights_version: learner.version,
-        replay_size: actor.replay_size,
-        train_return: actor.mean_return.or(last_return),
-        train_success_rate: actor.success_rate.or(last_success),
-        critic_loss: learner.last.as_ref().map(|m| m.critic_loss),
-        policy_loss: learner.last.as_ref().map(|m| m.policy_loss),
-        alpha: learner.last.as_ref().map(|m| m.alpha),
-        eval_success_rate: None,
-    };
+    let final_record = Record::from_status(
+        start.elapsed().as_secs_f64(),
+        previous_steps,
+        &actor,
+        &learner,
+        actor.mean_return.or(last_return),
+        actor.success_rate.or(last_success),
+        None,
+    );
     write_record(&mut jsonl, &mut csv, &final_record)?;
     learner_task.await.context("learner task")??;
     replay_task.await.context("replay task")??;
@@ -421,6 +404,37 @@ fn write_plots(out: &std::path::Path, algo: &str) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+impl Record {
+    /// A record of the roles' latest status.
+    fn from_status(
+        wall_s: f64,
+        previous_steps: u64,
+        actor: &ActorStatus,
+        learner: &LearnerStatus,
+        train_return: Option<f64>,
+        train_success_rate: Option<f64>,
+        eval_success_rate: Option<f64>,
+    ) -> Self {
+        Self {
+            wall_s,
+            env_steps: previous_steps + actor.env_steps,
+            episodes: actor.episodes,
+            updates: learner.updates,
+            updates_per_s: learner.updates_per_s,
+            env_steps_per_s: actor.env_steps_per_s,
+            learner_wait_fraction: learner.wait_fraction,
+            weights_version: learner.version,
+            replay_size: actor.replay_size,
+            train_return,
+            train_success_rate,
+            critic_loss: learner.last.as_ref().map(|m| m.critic_loss),
+            policy_loss: learner.last.as_ref().map(|m| m.policy_loss),
+            alpha: learner.last.as_ref().map(|m| m.alpha),
+            eval_success_rate,
+        }
+    }
 }
 
 /// Appends one record to the JSONL and CSV metrics.

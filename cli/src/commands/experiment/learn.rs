@@ -79,21 +79,8 @@ pub struct LearnArgs {
     pub approach_time_limit_s: f64,
 }
 
-/// Candle and gemm read their thread counts once, at first use, from the environment.
-fn set_threads(threads: usize) -> anyhow::Result<()> {
-    anyhow::ensure!(threads > 0, "--threads must be positive");
-    let value = threads.to_string();
-    // SAFETY: called from `main`'s thread before any other thread exists and before candle
-    // first reads these variables.
-    unsafe {
-        std::env::set_var("RAYON_NUM_THREADS", &value);
-        std::env::set_var("CANDLE_NUM_THREADS", &value);
-    }
-    Ok(())
-}
-
 pub fn run(args: LearnArgs) -> anyhow::Result<()> {
-    set_threads(args.threads)?;
+    crate::commands::set_compute_threads(args.threads)?;
     anyhow::ensure!(
         args.envs > 0 && args.steps > 0,
         "--envs and --steps must be positive"
