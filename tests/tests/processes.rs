@@ -7,23 +7,52 @@ use capture_replay::parameters::WeightsVersion;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::OnceLock;
 use std::time::Duration;
 use tokio::sync::watch;
 
-/// The `capture` binary next to this test's target directory (built by `cargo test --workspace`).
+/// The `capture` binary of this test's profile, built once per test run.
+///
+/// A package's integration tests only get its own binaries built, so this runs
+/// `cargo build -p capture` (cargo's own `$CARGO`, the same profile and target directory) before
+/// the first process starts. That also keeps a stale binary from being tested.
 fn capture_binary() -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable");
-    let dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("target directory");
-    let binary = dir.join("capture");
-    assert!(
-        binary.exists(),
-        "{} is missing: run `cargo build -p capture` or `cargo test --workspace`",
-        binary.display()
-    );
-    binary
+    static BINARY: OnceLock<PathBuf> = OnceLock::new();
+    BINARY
+        .get_or_init(|| {
+            let exe = std::env::current_exe().expect("test executable");
+            let profile_dir = exe
+                .parent()
+                .and_then(Path::parent)
+                .expect("target/<profile> directory");
+            let target_dir = profile_dir.parent().expect("target directory");
+            let release = profile_dir
+                .file_name()
+                .is_some_and(|name| name == "release");
+            let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+            let mut build = Command::new(cargo);
+            build
+                .args(["build", "--quiet", "-p", "capture", "--bin", "capture"])
+                .arg("--target-dir")
+                .arg(target_dir)
+                .current_dir(env!("CARGO_MANIFEST_DIR"));
+            if release {
+                build.arg("--release");
+            }
+            let status = build.status().expect("run cargo build -p capture");
+            assert!(
+                status.success(),
+                "`cargo build -p capture` failed: {status}"
+            );
+            let binary = profile_dir.join("capture");
+            assert!(
+                binary.exists(),
+                "{} is missing after the build",
+                binary.display()
+            );
+            binary
+        })
+        .clone()
 }
 
 /// A child process killed when dropped.
