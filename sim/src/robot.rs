@@ -180,8 +180,16 @@ pub const PALM_HALF_THICKNESS: f64 = 0.03;
 pub const GRASP_CENTER_OFFSET: f64 = 0.45;
 /// Finger angles of the open hand, rad: spread outward, distal phalanx straight.
 pub const OPEN_FINGER: [f64; 2] = [0.9, 0.0];
-/// Viscous damping of arm and finger joints, N·m·s/rad, and the rotor armature, kg·m².
-pub const ARM_DAMPING: f64 = 2.0;
+/// Arm joint speed at which a joint's viscous damping balances its full motor torque, rad/s.
+///
+/// Space-arm joints run through high-ratio harmonic drives whose output-side viscous friction is
+/// large. Each arm joint's damping is set to its torque limit divided by this speed, so a
+/// saturated motor settles near 0.3 rad/s: twice the 0.15 rad/s the paper's captures stay under,
+/// which leaves the controller headroom while no torque command can whip the arm into the target.
+/// (With a uniform 2 N·m·s/rad, random torques reached 3.8 rad/s and pushed the target away
+/// within 15 s: `capture env rollout --policy random --scenario fig11`.)
+pub const ARM_FREE_SPEED: f64 = 0.3;
+/// Viscous damping of the finger joints, N·m·s/rad, and the rotor armature, kg·m².
 pub const FINGER_DAMPING: f64 = 0.5;
 pub const ARM_ARMATURE: f64 = 0.1;
 pub const FINGER_ARMATURE: f64 = 0.01;
@@ -227,14 +235,17 @@ fn v4(v: [f64; 4]) -> String {
 /// Joint damping used by the model; zero for energy-conservation checks.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Damping {
-    pub arm: f64,
+    /// Per arm joint, N·m·s/rad.
+    pub arm: [f64; 6],
+    /// Every finger joint, N·m·s/rad.
     pub finger: f64,
 }
 
 impl Default for Damping {
+    /// Arm joint k: torque limit ÷ [`ARM_FREE_SPEED`]; fingers: [`FINGER_DAMPING`].
     fn default() -> Self {
         Self {
-            arm: ARM_DAMPING,
+            arm: std::array::from_fn(|k| ARM[k].torque_limit / ARM_FREE_SPEED),
             finger: FINGER_DAMPING,
         }
     }
@@ -250,7 +261,7 @@ pub fn defaults_xml(damping: Damping) -> String {
         r#"    <default class="robot">
       <geom contype="1" conaffinity="2" group="2" rgba="0.75 0.77 0.8 1" friction="0.8 0.01 0.0001"/>
       <default class="arm_joint">
-        <joint damping="{arm_d}" armature="{arm_a}" limited="true"/>
+        <joint armature="{arm_a}" limited="true"/>
       </default>
       <default class="finger_joint">
         <joint damping="{fin_d}" armature="{fin_a}" limited="true"/>
@@ -260,7 +271,6 @@ pub fn defaults_xml(damping: Damping) -> String {
       </default>
     </default>
 "#,
-        arm_d = damping.arm,
         arm_a = ARM_ARMATURE,
         fin_d = damping.finger,
         fin_a = FINGER_ARMATURE,
@@ -268,7 +278,7 @@ pub fn defaults_xml(damping: Damping) -> String {
 }
 
 /// The base and the arm, as children of `<worldbody>`.
-pub fn worldbody_xml() -> String {
+pub fn worldbody_xml(damping: Damping) -> String {
     let mut xml = String::new();
     let b = BASE_HALF_EXTENTS;
     xml.push_str(&format!(
@@ -278,12 +288,12 @@ pub fn worldbody_xml() -> String {
     ));
     let mut indent = String::from("    ");
     let mut offset = 0.0;
-    for link in ARM.iter() {
+    for (link, arm_d) in ARM.iter().zip(damping.arm) {
         let [lo, hi] = link.range_deg;
         xml.push_str(&format!(
             "{indent}<body name=\"{body}\" pos=\"0 0 {offset}\" childclass=\"robot\">\n\
              {indent}  <inertial pos=\"0 0 {half}\" quat=\"{iq}\" mass=\"{mass}\" diaginertia=\"{inertia}\"/>\n\
-             {indent}  <joint name=\"{joint}\" class=\"arm_joint\" type=\"hinge\" axis=\"{axis}\" range=\"{lo} {hi}\"/>\n\
+             {indent}  <joint name=\"{joint}\" class=\"arm_joint\" type=\"hinge\" damping=\"{arm_d}\" axis=\"{axis}\" range=\"{lo} {hi}\"/>\n\
              {indent}  <geom name=\"{body}\" type=\"capsule\" fromto=\"0 0 0 0 0 {len}\" size=\"{radius}\"/>\n",
             body = link.body,
             half = link.length / 2.0,

@@ -50,7 +50,7 @@ impl SceneOptions {
     /// No joint damping: the free motion conserves kinetic energy (used by the checks).
     pub fn without_damping(mut self) -> Self {
         self.damping = Damping {
-            arm: 0.0,
+            arm: [0.0; 6],
             finger: 0.0,
         };
         self
@@ -96,7 +96,7 @@ impl SceneOptions {
             timestep = self.timestep,
             integrator = self.integrator.mjcf(),
             defaults = robot::defaults_xml(self.damping),
-            worldbody = robot::worldbody_xml(),
+            worldbody = robot::worldbody_xml(self.damping),
             target_body = self.target.body_xml(&self.target_pose),
             contact = robot::contact_xml(),
             actuator = robot::actuator_xml(),
