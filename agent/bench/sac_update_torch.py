@@ -11,7 +11,7 @@ Same shapes and math as candle_sac/src/main.rs (Stable-Baselines3 order of opera
   5. actor loss mean(alpha*logp - min(Q1,Q2)(obs, a_pi)), backward, Adam step (actor only)
   6. Polyak soft update of both target critics, tau = 0.005 (SB3's polyak_update loop)
 
-obs_dim 60, act_dim 14, hidden 256x256, batch 256, Adam lr 3e-4, float32.
+obs_dim 66, act_dim 14, hidden 256x256, batch 256, Adam lr 3e-4, float32.
 A fixed random batch is reused every update (replay-buffer sampling is not timed).
 
 --fused: twin critics as one ensemble (weights [2, in, out], torch.baddbmm), the same
@@ -31,7 +31,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-OBS, ACT, HID, BATCH = 60, 14, 256, 256
+OBS, ACT, HID, BATCH = 66, 14, 256, 256
 GAMMA, TAU, LR = 0.99, 0.005, 3e-4
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 HALF_LN_2PI = 0.5 * math.log(2 * math.pi)

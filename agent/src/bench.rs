@@ -1,5 +1,5 @@
 //! Throughput of the learner (updates/s) and of the actor (exploration actions/s) at the capture
-//! task's sizes: obs 60, act 14, hidden 256×256, f32, CPU unless the `cuda` feature finds a GPU.
+//! task's sizes: obs 66, act 14, hidden 256×256, f32, CPU unless the `cuda` feature finds a GPU.
 //!
 //! Thread count: candle reads `RAYON_NUM_THREADS` (matmul) and `CANDLE_NUM_THREADS` (its
 //! element-wise pool) once, at first use; set them before the first tensor op (the CLI's
@@ -103,7 +103,7 @@ pub struct LearnerBenchReport {
     pub threads: usize,
     /// Transitions per update.
     pub batch: usize,
-    /// Observation size (60).
+    /// Observation size (66).
     pub obs_dim: usize,
     /// Action size (14).
     pub act_dim: usize,
@@ -181,7 +181,7 @@ pub struct ActBenchReport {
     pub device: String,
     /// Threads candle uses.
     pub threads: usize,
-    /// Observation size (60).
+    /// Observation size (66).
     pub obs_dim: usize,
     /// Action size (14).
     pub act_dim: usize,

@@ -11,15 +11,16 @@ use crate::error::{AgentError, Result};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Dims {
-    /// Observation length (60 for the capture task: joint angles/velocities and two poses).
+    /// Observation length (66 for the capture task, `capture_sim::task::OBS_DIM`).
     pub obs_dim: usize,
     /// Action length |A| (14 for the capture task: 6 arm joints and 8 finger joints).
     pub act_dim: usize,
 }
 
-/// The capture task's sizes: obs 60, act 14.
+/// The capture task's sizes: obs 66, act 14. The agent does not depend on capture-sim;
+/// `tests/tests/dims.rs` keeps the two equal.
 pub const CAPTURE_DIMS: Dims = Dims {
-    obs_dim: 60,
+    obs_dim: 66,
     act_dim: 14,
 };
 

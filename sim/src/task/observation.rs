@@ -15,9 +15,14 @@
 //! | 55..58 | P − end-effector position | m |
 //! | 58 | stage: 0 approach, 1 enclose | – |
 //! | 59..63 | finger i touches the target (0 or 1), i = 1…4 | – |
+//! | 63..66 | attitude error: rotation vector of R·R_bᵀ (world frame, norm = o_p) | rad |
 //!
 //! Attitudes go to the networks as two rotation-matrix columns (a continuous encoding; Euler
 //! angles jump at ±π). Euler angles as the paper writes Ω_b and Ω_o are in `StepInfo`.
+//!
+//! Entries 55..58 and 63..66 add nothing the state of §3.5 lacks: they are g minus Ω_b, written
+//! out so that the networks need not learn a subtraction of positions and a product of
+//! rotations before they can learn to move towards g.
 
 use crate::pose::Pose;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -35,9 +40,10 @@ pub const PLANNED_ROTATION: std::ops::Range<usize> = 49..55;
 pub const POSITION_ERROR: std::ops::Range<usize> = 55..58;
 pub const STAGE: usize = 58;
 pub const FINGER_CONTACT: std::ops::Range<usize> = 59..63;
+pub const ROTATION_ERROR: std::ops::Range<usize> = 63..66;
 
 /// Length of the observation vector.
-pub const OBS_DIM: usize = 63;
+pub const OBS_DIM: usize = 66;
 /// Length of the action vector: 14 normalised torques.
 pub const ACT_DIM: usize = 14;
 
@@ -71,6 +77,9 @@ pub fn bounds() -> Vec<[f64; 2]> {
     }
     for k in EE_ROTATION.chain(TARGET_ROTATION).chain(PLANNED_ROTATION) {
         b[k] = [-1.0 - 1e-6, 1.0 + 1e-6];
+    }
+    for k in ROTATION_ERROR {
+        b[k] = [-std::f64::consts::PI - 1e-6, std::f64::consts::PI + 1e-6];
     }
     b[STAGE] = [0.0, 1.0];
     for k in FINGER_CONTACT {
@@ -130,4 +139,6 @@ pub fn write(parts: &ObservationParts<'_>, out: &mut [f32]) {
         .map(|&c| if c { 1.0 } else { 0.0 })
         .collect();
     put(FINGER_CONTACT, &contacts);
+    let rotation_error = (parts.planned.rotation * parts.ee.rotation.inverse()).scaled_axis();
+    put(ROTATION_ERROR, rotation_error.as_slice());
 }
