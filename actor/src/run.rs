@@ -141,7 +141,9 @@ pub async fn run(
                     if result.terminated || result.truncated {
                         episodes += 1;
                         window.2.push(returns[i]);
-                        if result.info.end == Some(EndReason::Success) {
+                        if result.info.end == Some(EndReason::Success)
+                            || result.info.captured_at.is_some()
+                        {
                             window.3 += 1;
                         }
                         returns[i] = 0.0;

@@ -164,6 +164,55 @@ fn scripted_controller_captures_fig11_and_success_fires_exactly_then() {
     );
 }
 
+/// With `end_on_success` off (how `capture train` trains), the capture is recorded and the
+/// episode runs on to its time limit: a truncation, never a termination, while holding on.
+#[test]
+fn without_end_on_success_a_capture_is_recorded_and_the_episode_runs_to_the_time_limit() {
+    let config = TaskConfig {
+        end_on_success: false,
+        time_limit_s: 30.0,
+        ..TaskConfig::default()
+    };
+    let mut env = CaptureEnv::new(config.clone()).expect("env");
+    env.reset(0, &spec("fig11")).expect("reset");
+    let controller = ScriptedController::default();
+    let mut state = ScriptedState::default();
+    let mut captured_at = None;
+    let last = loop {
+        let action = controller.act(&env, &mut state);
+        let result = env.step(&action).expect("step");
+        if captured_at.is_none() {
+            captured_at = result.info.captured_at;
+        } else {
+            assert_eq!(
+                result.info.captured_at, captured_at,
+                "the first capture time stays"
+            );
+        }
+        assert_ne!(result.info.end, Some(EndReason::Success));
+        if result.terminated || result.truncated {
+            break result;
+        }
+    };
+    let t = captured_at.expect("the scripted controller captures fig11");
+    assert!(
+        t < last.info.time,
+        "captured at {t} s, ended at {} s",
+        last.info.time
+    );
+    assert_eq!(
+        last.info.end,
+        Some(EndReason::TimeLimit),
+        "{:?}",
+        last.info.end
+    );
+    assert!(last.truncated && !last.terminated);
+    assert!(
+        last.info.contacts.all_fingers(),
+        "still holding at the time limit"
+    );
+}
+
 #[test]
 fn truncation_and_termination_are_distinct() {
     // Time limit: truncated, never terminated.

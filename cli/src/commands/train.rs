@@ -33,6 +33,12 @@ pub struct TrainArgs {
     /// β_UB = δ = 0: plain SAC exploration.
     #[arg(long)]
     pub sac: bool,
+    /// Overrides the preset's β_UB (ignored with --sac).
+    #[arg(long)]
+    pub beta_ub: Option<f64>,
+    /// Overrides the preset's δ (ignored with --sac).
+    #[arg(long)]
+    pub delta: Option<f64>,
     /// Environments stepped by the embedded actor.
     #[arg(long, default_value_t = 4)]
     pub envs: usize,
@@ -54,6 +60,11 @@ pub struct TrainArgs {
     /// Serve Prometheus metrics of every role on this host:port (`/metrics`).
     #[arg(long)]
     pub metrics_listen: Option<String>,
+    /// Configuration file (TOML: `[task]` and extra `[[scenarios]]`); the defaults without it.
+    /// Training episodes always run with `task.end_on_success = false` (see `TaskConfig`);
+    /// the evaluations use the file's task as it is.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
 }
 
 /// The resolved configuration, written to `config.json` in the run directory.
@@ -67,7 +78,10 @@ struct RunConfig<'a> {
     updates_per_step: f64,
     seed: u64,
     oac: &'a OacConfig,
+    /// The task the evaluations score.
     task: &'a TaskConfig,
+    /// The task the actor trains on.
+    train_task: &'a TaskConfig,
     replay: &'a ReplayConfig,
 }
 
@@ -106,7 +120,11 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     if args.sac {
         oac.beta_ub = 0.0;
         oac.delta = 0.0;
+    } else {
+        oac.beta_ub = args.beta_ub.unwrap_or(oac.beta_ub);
+        oac.delta = args.delta.unwrap_or(oac.delta);
     }
+    oac.validate()?;
     if args.out.exists() && !args.resume && args.out.join("metrics.jsonl").exists() {
         anyhow::bail!(
             "{} already holds a run; pass --resume to continue it or choose another --out",
@@ -116,7 +134,11 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let checkpoints = args.out.join("checkpoints");
-    let task = TaskConfig::default();
+    let task = crate::config::CaptureConfig::load(args.config.as_deref())?.task;
+    let train_task = TaskConfig {
+        end_on_success: false,
+        ..task.clone()
+    };
     let mut replay = ReplayConfig {
         capacity: oac.buffer_capacity as u64,
         obs_dim: OBS_DIM as u32,
@@ -139,6 +161,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         oac: &oac,
         task: &task,
+        train_task: &train_task,
         replay: &replay,
     };
     std::fs::write(
@@ -198,7 +221,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         threads: 2,
         seed: args.seed.wrapping_add(previous_steps),
         scenario: args.scenario.clone(),
-        task: task.clone(),
+        task: train_task.clone(),
         oac: oac.clone(),
         max_env_steps: Some(args.env_steps.saturating_sub(previous_steps)),
         ..ActorConfig::default()

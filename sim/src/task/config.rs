@@ -94,7 +94,7 @@ pub struct CaptureRange {
     pub min: [f64; 3],
     /// Upper corner of the box, m.
     pub max: [f64; 3],
-    /// A target further than this from where it started has been pushed away, m.
+    /// An uncaptured target further than this from where it started has been pushed away, m.
     pub max_displacement_m: f64,
 }
 
@@ -125,6 +125,14 @@ pub struct TaskConfig {
     /// stage (the switch tolerances of `stage` define success). Off by default (the full
     /// two-stage task).
     pub approach_only: bool,
+    /// Whether a capture (the hold of `success`) ends the episode with `EndReason::Success`.
+    ///
+    /// On by default, for evaluation. Training turns it off: the paper's grasp term pays up
+    /// to k_g·Σ_i(θ_i2 − θ_i1) ≈ 5.6 per step while the fingers stay closed, so a terminal
+    /// capture would stop the best payments and teach the policy to avoid capturing. With it
+    /// off the episode runs on to the time limit (a truncation), the capture is recorded in
+    /// `StepInfo::captured_at`, and holding the target is what pays most.
+    pub end_on_success: bool,
 }
 
 impl Default for TaskConfig {
@@ -137,6 +145,7 @@ impl Default for TaskConfig {
             success: SuccessConfig::default(),
             capture_range: CaptureRange::default(),
             approach_only: false,
+            end_on_success: true,
         }
     }
 }

@@ -93,6 +93,9 @@ pub struct StepInfo {
     pub enclose_start_error: Option<[f64; 2]>,
     /// How long the current hold has lasted, s.
     pub hold_time: f64,
+    /// Episode time at which the target was first captured (the hold lasted
+    /// `success.hold_s` at a good enclose pose), s; with `end_on_success` the episode ends then.
+    pub captured_at: Option<f64>,
     pub end: Option<EndReason>,
 }
 
@@ -128,6 +131,8 @@ struct Episode {
     /// When each finger's present contact began, s.
     touching_since: [Option<f64>; 4],
     hold_time: f64,
+    /// When the hold first lasted `success.hold_s`, s.
+    captured_at: Option<f64>,
     enclose_start_error: Option<[f64; 2]>,
     last_in_hand: Pose,
     /// Grasp-centre position at the end of the previous control step.
@@ -202,6 +207,7 @@ impl CaptureEnv {
             steps: 0,
             touching_since: [None; 4],
             hold_time: 0.0,
+            captured_at: None,
             enclose_start_error: None,
             last_in_hand: in_hand,
             last_ee_position: physics.grasp_center_pose().position,
@@ -330,12 +336,18 @@ impl CaptureEnv {
         let pose_ok = episode.enclose_start_error.is_some_and(|[d, o]| {
             d <= config.stage.switch_distance_m && o <= config.stage.switch_angle_rad
         });
+        let captured = pose_ok && episode.hold_time + 1e-9 >= config.success.hold_s;
+        if captured && episode.captured_at.is_none() {
+            episode.captured_at = Some(time);
+        }
 
         let start = episode.scenario.target_pose.position;
         let range = &config.capture_range;
         let outside =
             (0..3).any(|k| target.position[k] < range.min[k] || target.position[k] > range.max[k]);
-        let displaced = (target.position - start).norm() > range.max_displacement_m;
+        // A captured target moves with the hand; only an uncaptured one can be pushed away.
+        let displaced = episode.captured_at.is_none()
+            && (target.position - start).norm() > range.max_displacement_m;
 
         let end = if diverged {
             Some(EndReason::Diverged)
@@ -345,9 +357,7 @@ impl CaptureEnv {
             Some(EndReason::PalmContact)
         } else if outside || displaced {
             Some(EndReason::TargetLost)
-        } else if (switched && config.approach_only)
-            || (pose_ok && episode.hold_time + 1e-9 >= config.success.hold_s)
-        {
+        } else if (switched && config.approach_only) || (captured && config.end_on_success) {
             Some(EndReason::Success)
         } else if episode.steps >= config.max_steps() {
             Some(EndReason::TimeLimit)
@@ -392,6 +402,7 @@ impl CaptureEnv {
             joint_velocities: physics.joint_velocities(),
             enclose_start_error: episode.enclose_start_error,
             hold_time: episode.hold_time,
+            captured_at: episode.captured_at,
             end,
         };
         Ok(StepResult {
