@@ -30,8 +30,9 @@ pub struct ActorConfig {
     pub insert_batch: usize,
     /// Insert batches in flight before the actor waits (backpressure).
     pub max_in_flight: usize,
-    /// Largest number of transitions kept locally while the replay is unreachable; the
-    /// oldest are dropped beyond it (and counted).
+    /// Largest number of transitions queued locally for the replay server. Beyond it the
+    /// environments wait: this is how the replay's rate limiter paces the actor, and how an
+    /// actor rides out a replay restart without losing a transition.
     pub local_buffer: usize,
     /// Stop after this many environment steps (none: run until shut down).
     pub max_env_steps: Option<u64>,
@@ -52,7 +53,7 @@ impl Default for ActorConfig {
             oac: OacConfig::oac_reference(),
             insert_batch: 256,
             max_in_flight: 4,
-            local_buffer: 100_000,
+            local_buffer: 4096,
             max_env_steps: None,
         }
     }

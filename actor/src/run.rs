@@ -14,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use std::collections::VecDeque;
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{Notify, watch};
 use tracing::{info, warn};
@@ -35,16 +35,22 @@ pub struct ActorStatus {
     pub inserted: u64,
     /// Replay size reported by the last acknowledgement.
     pub replay_size: u64,
-    /// Transitions dropped because the local buffer overflowed while disconnected.
-    pub dropped: u64,
+    /// Seconds the environments have waited for the replay server to take their transitions
+    /// (its rate limiter holding inserts back, or the server being down).
+    pub backpressure_s: f64,
 }
 
-/// The bounded queue between the environment thread and the sender.
+/// The bounded queue between the environment thread and the sender. When it is full the
+/// environment thread waits: the replay server's rate limiter (samples per insert) then paces
+/// the environments, and nothing collected is ever thrown away.
 #[derive(Debug, Default)]
 struct Outbox {
     queue: Mutex<VecDeque<Transitions>>,
     queued: AtomicU64,
-    dropped: AtomicU64,
+    /// Signalled whenever the sender takes a batch.
+    space: Condvar,
+    /// Total time `push` has waited for space, ns.
+    waited_ns: AtomicU64,
     ready: Notify,
 }
 
@@ -161,7 +167,7 @@ pub async fn run(
                         &mut pending,
                         Transitions::with_capacity(OBS_DIM, ACT_DIM, config.insert_batch),
                     );
-                    thread_outbox.push(full, config.local_buffer);
+                    thread_outbox.push(full, config.local_buffer, &thread_stop);
                 }
                 if window.0.elapsed() >= Duration::from_secs(1) {
                     let finished = window.2.len();
@@ -187,13 +193,14 @@ pub async fn run(
                         },
                         inserted: thread_inserted.load(Ordering::Relaxed),
                         replay_size: thread_size.load(Ordering::Relaxed),
-                        dropped: thread_outbox.dropped.load(Ordering::Relaxed),
+                        backpressure_s: thread_outbox.waited_ns.load(Ordering::Relaxed) as f64
+                            * 1e-9,
                     });
                     window = (Instant::now(), 0, Vec::new(), 0);
                 }
             }
             if pending.count() > 0 {
-                thread_outbox.push(pending, config.local_buffer);
+                thread_outbox.push(pending, config.local_buffer, &thread_stop);
             }
             // The last window may be shorter than a second: report the final counters.
             status.send_modify(|s| {
@@ -225,22 +232,31 @@ pub async fn run(
 }
 
 impl Outbox {
-    fn push(&self, batch: Transitions, limit: usize) {
+    /// Queues `batch`, first waiting while `limit` transitions are already queued (unless
+    /// the queue is empty, or `stop` is set).
+    fn push(&self, batch: Transitions, limit: usize, stop: &AtomicBool) {
         let mut queue = self
             .queue
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner());
+        let start = Instant::now();
+        while self.queued.load(Ordering::Relaxed) >= limit as u64
+            && !queue.is_empty()
+            && !stop.load(Ordering::Relaxed)
+        {
+            // Wake the sender in case it sleeps, then wait for it to take a batch.
+            self.ready.notify_one();
+            queue = self
+                .space
+                .wait_timeout(queue, Duration::from_millis(100))
+                .unwrap_or_else(|poisoned| poisoned.into_inner())
+                .0;
+        }
+        self.waited_ns
+            .fetch_add(start.elapsed().as_nanos() as u64, Ordering::Relaxed);
         self.queued
             .fetch_add(batch.count() as u64, Ordering::Relaxed);
         queue.push_back(batch);
-        while self.queued.load(Ordering::Relaxed) > limit as u64 && queue.len() > 1 {
-            if let Some(oldest) = queue.pop_front() {
-                self.queued
-                    .fetch_sub(oldest.count() as u64, Ordering::Relaxed);
-                self.dropped
-                    .fetch_add(oldest.count() as u64, Ordering::Relaxed);
-            }
-        }
         drop(queue);
         self.ready.notify_one();
     }
@@ -253,6 +269,7 @@ impl Outbox {
         let batch = queue.pop_front()?;
         self.queued
             .fetch_sub(batch.count() as u64, Ordering::Relaxed);
+        self.space.notify_all();
         Some(batch)
     }
 }
