@@ -3,12 +3,13 @@
 //! capture, per target type.
 
 use super::config::TaskConfig;
+use super::distribution::Distribution;
 use super::env::{CaptureEnv, EndReason};
 use super::scenario::{self, ScenarioSpec};
 use super::scripted::{ScriptedController, ScriptedState};
-use crate::Result;
 use crate::targets::TargetKind;
-use serde::Serialize;
+use crate::{Result, SimError};
+use serde::{Deserialize, Serialize};
 
 /// Anything that picks actions for a capture environment.
 pub trait Controller {
@@ -35,8 +36,11 @@ impl Controller for Scripted {
 }
 
 /// One evaluated episode.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EpisodeRecord {
+    /// The scenario the episode was drawn from.
+    #[serde(default)]
+    pub scenario: String,
     pub target: TargetKind,
     pub seed: u64,
     pub success: bool,
@@ -53,29 +57,44 @@ pub struct EpisodeRecord {
     pub time_to_capture_s: Option<f64>,
 }
 
-/// The summary for one target type.
-#[derive(Debug, Clone, Serialize)]
+/// The summary of one scenario and target type (units in the field names).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TargetSummary {
+    pub scenario: String,
     pub target: TargetKind,
     pub episodes: usize,
     pub successes: usize,
+    /// Episodes that reached the enclose stage (those with a pose error).
+    pub enclosed: usize,
     pub success_rate: f64,
     pub success_wilson95_low: f64,
     pub success_wilson95_high: f64,
-    pub mean_position_error_mm: Option<f64>,
-    pub mean_orientation_error_deg: Option<f64>,
-    pub max_arm_joint_speed_rad_per_s: f64,
-    pub peak_contact_force_n: f64,
-    pub mean_time_to_capture_s: Option<f64>,
+    /// Over the episodes that reached the enclose stage.
+    pub position_error_mm: Option<Distribution>,
+    pub orientation_error_deg: Option<Distribution>,
+    /// Over all episodes, each episode's maximum.
+    pub max_arm_joint_speed_rad_per_s: Distribution,
+    /// Over all episodes, each episode's peak normal force.
+    pub peak_contact_force_n: Distribution,
+    /// Over the successful episodes.
+    pub time_to_capture_s: Option<Distribution>,
     pub mean_return: f64,
 }
 
 /// An evaluation.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EvaluationReport {
     pub policy: String,
+    /// The command line that produced this evaluation, where a command did.
+    #[serde(default)]
+    pub command: Option<String>,
     pub seed: u64,
-    pub episodes_per_target: usize,
+    /// Episodes drawn from every scenario that is not fixed (a fixed one runs once: policy and
+    /// physics are deterministic).
+    pub episodes_per_scenario: usize,
+    /// The scenarios, in order.
+    #[serde(default)]
+    pub scenarios: Vec<String>,
     pub targets: Vec<TargetSummary>,
     pub episodes: Vec<EpisodeRecord>,
 }
@@ -97,7 +116,56 @@ pub fn wilson95(successes: usize, n: usize) -> (f64, f64) {
 /// Seeds of the held-out set: disjoint from the training seeds, which actors draw from
 /// `vec_env::episode_seed` (a different mixing), and chosen by `seed`.
 pub fn held_out_seed(seed: u64, target: TargetKind, episode: usize) -> u64 {
-    (seed ^ 0xC0FF_EE00_0000_0000).wrapping_add(((target.index() as u64) << 32) | episode as u64)
+    held_out_seed_in_group(seed, target.index() as u64, episode)
+}
+
+fn held_out_seed_in_group(seed: u64, group: u64, episode: usize) -> u64 {
+    (seed ^ 0xC0FF_EE00_0000_0000).wrapping_add(((group & 0xFFFF_FFFF) << 32) | episode as u64)
+}
+
+/// The held-out seed of `episode` of `spec`: `random-<target>` keeps the per-target seeds of
+/// [`held_out_seed`]; any other scenario is keyed by its name (FNV-1a), so adding scenarios to
+/// a set never changes the draws of the others.
+pub fn held_out_seed_for(seed: u64, spec: &ScenarioSpec, episode: usize) -> u64 {
+    let single = match spec.targets.as_slice() {
+        [target] if spec.name == format!("random-{target}") => Some(*target),
+        _ => None,
+    };
+    match single {
+        Some(target) => held_out_seed(seed, target, episode),
+        None => {
+            let hash = spec.name.bytes().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| {
+                (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+            });
+            held_out_seed_in_group(seed, 4 + (hash >> 32), episode)
+        }
+    }
+}
+
+/// The scenarios of a `--scenarios` set: `all` (held-out random poses of every target type),
+/// or a comma-separated list of target types (each meaning `random-<target>`) and scenario
+/// names (built-in or in `extra`).
+pub fn scenario_set(set: &str, extra: &[ScenarioSpec]) -> Result<Vec<ScenarioSpec>> {
+    let mut specs = Vec::new();
+    for item in set.split(',').map(str::trim) {
+        if item.is_empty() {
+            return Err(SimError::Config(format!(
+                "scenario set `{set}` has an empty entry"
+            )));
+        }
+        if item == "all" {
+            for target in TargetKind::ALL {
+                specs.push(scenario::find(&format!("random-{target}"), extra)?);
+            }
+        } else if let Ok(target) = item.parse::<TargetKind>() {
+            specs.push(scenario::find(&format!("random-{target}"), extra)?);
+        } else {
+            specs.push(scenario::find(item, extra)?);
+        }
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    specs.retain(|spec| seen.insert(spec.name.clone()));
+    Ok(specs)
 }
 
 /// Runs one episode of `spec` with `seed`.
@@ -114,6 +182,7 @@ pub fn run_episode(
         .map(|s| s.target)
         .unwrap_or(TargetKind::Satellite);
     let mut record = EpisodeRecord {
+        scenario: spec.name.clone(),
         target,
         seed,
         success: false,
@@ -159,34 +228,62 @@ fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
     (n > 0).then(|| sum / n as f64)
 }
 
-/// Summarises episodes per target type.
+/// Summarises episodes per scenario and target type, in order of first appearance.
 pub fn summarise(episodes: &[EpisodeRecord]) -> Vec<TargetSummary> {
-    let mut summaries = Vec::new();
-    for target in TargetKind::ALL {
-        let these: Vec<&EpisodeRecord> = episodes.iter().filter(|e| e.target == target).collect();
-        if these.is_empty() {
-            continue;
+    let mut groups: Vec<(String, TargetKind)> = Vec::new();
+    for e in episodes {
+        if !groups
+            .iter()
+            .any(|(s, t)| *s == e.scenario && *t == e.target)
+        {
+            groups.push((e.scenario.clone(), e.target));
         }
+    }
+    groups.sort_by_key(|(scenario, target)| {
+        (
+            episodes.iter().position(|e| e.scenario == *scenario),
+            *target,
+        )
+    });
+    let mut summaries = Vec::new();
+    for (scenario, target) in groups {
+        let these: Vec<&EpisodeRecord> = episodes
+            .iter()
+            .filter(|e| e.target == target && e.scenario == scenario)
+            .collect();
         let successes = these.iter().filter(|e| e.success).count();
         let (low, high) = wilson95(successes, these.len());
+        let empty = Distribution {
+            n: 0,
+            mean: 0.0,
+            median: 0.0,
+            p95: 0.0,
+            min: 0.0,
+            max: 0.0,
+        };
         summaries.push(TargetSummary {
+            scenario,
             target,
             episodes: these.len(),
             successes,
+            enclosed: these
+                .iter()
+                .filter(|e| e.position_error_mm.is_some())
+                .count(),
             success_rate: successes as f64 / these.len() as f64,
             success_wilson95_low: low,
             success_wilson95_high: high,
-            mean_position_error_mm: mean(these.iter().filter_map(|e| e.position_error_mm)),
-            mean_orientation_error_deg: mean(these.iter().filter_map(|e| e.orientation_error_deg)),
-            max_arm_joint_speed_rad_per_s: these
-                .iter()
-                .map(|e| e.max_arm_joint_speed_rad_per_s)
-                .fold(0.0, f64::max),
-            peak_contact_force_n: these
-                .iter()
-                .map(|e| e.peak_contact_force_n)
-                .fold(0.0, f64::max),
-            mean_time_to_capture_s: mean(these.iter().filter_map(|e| e.time_to_capture_s)),
+            position_error_mm: Distribution::of(these.iter().filter_map(|e| e.position_error_mm)),
+            orientation_error_deg: Distribution::of(
+                these.iter().filter_map(|e| e.orientation_error_deg),
+            ),
+            max_arm_joint_speed_rad_per_s: Distribution::of(
+                these.iter().map(|e| e.max_arm_joint_speed_rad_per_s),
+            )
+            .unwrap_or(empty),
+            peak_contact_force_n: Distribution::of(these.iter().map(|e| e.peak_contact_force_n))
+                .unwrap_or(empty),
+            time_to_capture_s: Distribution::of(these.iter().filter_map(|e| e.time_to_capture_s)),
             mean_return: mean(these.iter().map(|e| e.episode_return)).unwrap_or(0.0),
         });
     }
@@ -202,23 +299,47 @@ pub fn evaluate(
     episodes: usize,
     seed: u64,
 ) -> Result<EvaluationReport> {
+    let specs = targets
+        .iter()
+        .map(|target| scenario::find(&format!("random-{target}"), &[]))
+        .collect::<Result<Vec<_>>>()?;
+    evaluate_scenarios(controller, name, config, &specs, episodes, seed)
+}
+
+/// Evaluates `controller` on `episodes` held-out draws of each scenario in `specs` (a fixed
+/// scenario runs once).
+pub fn evaluate_scenarios(
+    controller: &mut dyn Controller,
+    name: &str,
+    config: &TaskConfig,
+    specs: &[ScenarioSpec],
+    episodes: usize,
+    seed: u64,
+) -> Result<EvaluationReport> {
+    if episodes == 0 {
+        return Err(SimError::Config(
+            "an evaluation needs at least one episode".into(),
+        ));
+    }
     let mut env = CaptureEnv::new(config.clone())?;
     let mut records = Vec::new();
-    for &target in targets {
-        let spec = scenario::find(&format!("random-{target}"), &[])?;
-        for episode in 0..episodes {
+    for spec in specs {
+        let runs = if spec.is_fixed() { 1 } else { episodes };
+        for episode in 0..runs {
             records.push(run_episode(
                 &mut env,
                 controller,
-                &spec,
-                held_out_seed(seed, target, episode),
+                spec,
+                held_out_seed_for(seed, spec, episode),
             )?);
         }
     }
     Ok(EvaluationReport {
         policy: name.to_string(),
+        command: None,
         seed,
-        episodes_per_target: episodes,
+        episodes_per_scenario: episodes,
+        scenarios: specs.iter().map(|s| s.name.clone()).collect(),
         targets: summarise(&records),
         episodes: records,
     })
@@ -226,7 +347,46 @@ pub fn evaluate(
 
 #[cfg(test)]
 mod tests {
-    use super::wilson95;
+    use super::*;
+
+    #[test]
+    fn scenario_sets_expand_targets_and_names() {
+        let names = |set: &str| -> Vec<String> {
+            scenario_set(set, &[])
+                .expect("a valid set")
+                .into_iter()
+                .map(|s| s.name)
+                .collect()
+        };
+        assert_eq!(
+            names("all"),
+            [
+                "random-satellite",
+                "random-plate",
+                "random-rod",
+                "random-irregular"
+            ]
+        );
+        assert_eq!(names("rod, fig11,random-rod"), ["random-rod", "fig11"]);
+        let error = scenario_set("fig11,nonsense", &[]).expect_err("unknown name");
+        assert!(error.to_string().contains("unknown scenario `nonsense`"));
+        assert!(scenario_set("fig11,,a1", &[]).is_err());
+    }
+
+    #[test]
+    fn held_out_seeds_keep_the_per_target_draws() {
+        let rod = scenario::find("random-rod", &[]).expect("built in");
+        assert_eq!(
+            held_out_seed_for(3, &rod, 7),
+            held_out_seed(3, TargetKind::Rod, 7)
+        );
+        let fig11 = scenario::find("fig11", &[]).expect("built in");
+        let random = scenario::find("random", &[]).expect("built in");
+        assert_ne!(
+            held_out_seed_for(3, &fig11, 0),
+            held_out_seed_for(3, &random, 0)
+        );
+    }
 
     #[test]
     fn wilson_interval_matches_known_values() {

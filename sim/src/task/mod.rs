@@ -7,15 +7,22 @@
 //! - [`reward`]: r = k_t r_t + k_p r_p + k_g r_g as a pure function;
 //! - [`env`]: `reset(seed, scenario)` and `step(action)`, two stages, termination vs truncation;
 //! - [`vec_env`]: N environments stepped together on worker threads;
-//! - [`scripted`]: a classical controller that solves the task without learning.
+//! - [`scripted`]: a classical controller that solves the task without learning;
+//! - [`evaluate`]: held-out scoring per scenario and target type ([`distribution`] holds the
+//!   statistics);
+//! - [`trajectory`]: one episode recorded step by step (Figs. 9–13), and [`strategy`]: the
+//!   measured Table 3 read from it.
 
 pub mod config;
+pub mod distribution;
 pub mod env;
 pub mod evaluate;
 pub mod observation;
 pub mod reward;
 pub mod scenario;
 pub mod scripted;
+pub mod strategy;
+pub mod trajectory;
 pub mod vec_env;
 
 pub use config::TaskConfig;

@@ -185,6 +185,13 @@ impl ScenarioSpec {
         }
     }
 
+    /// One target type in one fixed pose: every seed draws the same scenario.
+    pub fn is_fixed(&self) -> bool {
+        matches!(self.attitude, AttitudeSpec::Fixed(_))
+            && self.position_min == self.position_max
+            && self.targets.len() == 1
+    }
+
     /// Draws a concrete scenario for `seed`. `simulations` holds one simulation per target type
     /// (the environment's, created on demand); they are used for inverse kinematics and to
     /// reject draws whose capture pose is out of reach or whose target touches the robot.
@@ -230,10 +237,7 @@ impl ScenarioSpec {
                     start_arm,
                 });
             }
-            if matches!(self.attitude, AttitudeSpec::Fixed(_))
-                && self.position_min == self.position_max
-                && self.targets.len() == 1
-            {
+            if self.is_fixed() {
                 break;
             }
         }
