@@ -45,6 +45,9 @@ pub enum SimError {
     /// A configuration value cannot work.
     #[error("invalid config: {0}")]
     Config(String),
+    /// Rendering pictures is not possible here (no OpenGL through EGL, or it failed).
+    #[error("rendering unavailable: {0}")]
+    Render(String),
     /// Reading or writing a file failed.
     #[error("{path}: {source}")]
     Io {

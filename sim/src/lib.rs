@@ -9,7 +9,8 @@
 //! - [`physics`]: a compiled scene with named indices, a checked step and the dynamic model
 //!   τ = M(q)q̈ + C(q,q̇)q̇ taken from MuJoCo itself;
 //! - [`pose`]: poses and the paper's Euler-angle convention;
-//! - [`bench`]: raw physics throughput.
+//! - [`bench`]: raw physics throughput;
+//! - `render` (feature `render`): pictures from MuJoCo's own renderer, headless through EGL.
 //!
 //! Nothing here knows about networking; the actors and evaluators drive it.
 
@@ -19,6 +20,8 @@ pub mod error;
 pub mod ik;
 pub mod physics;
 pub mod pose;
+#[cfg(feature = "render")]
+pub mod render;
 pub mod robot;
 pub mod scene;
 pub mod targets;

@@ -211,6 +211,10 @@ impl Physics {
     pub fn data(&self) -> &MjData<Arc<MjModel>> {
         &self.data
     }
+    /// The compiled model, shared (for example with a renderer's copy of the data).
+    pub fn shared_model(&self) -> Arc<MjModel> {
+        self.model.clone()
+    }
 
     /// Sets the robot's joint angles (rad), zeroes all velocities and controls.
     pub fn reset_robot(&mut self, q: &[f64; NJ]) {

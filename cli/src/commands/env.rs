@@ -88,23 +88,7 @@ fn baseline(args: BaselineArgs) -> anyhow::Result<()> {
         "scripted baseline, {} held-out episodes per target, seed {}",
         args.episodes, args.seed
     );
-    println!(
-        "{:<10} {:>8} {:>17} {:>10} {:>10} {:>10} {:>10}",
-        "target", "success", "wilson95", "pos mm", "ori deg", "max q̇", "t_capture"
-    );
-    for row in &report.targets {
-        println!(
-            "{:<10} {:>7.1}% {:>7.1}%..{:>5.1}% {:>10.1} {:>10.2} {:>10.3} {:>10.1}",
-            row.target.name(),
-            100.0 * row.success_rate,
-            100.0 * row.success_wilson95_low,
-            100.0 * row.success_wilson95_high,
-            row.mean_position_error_mm.unwrap_or(f64::NAN),
-            row.mean_orientation_error_deg.unwrap_or(f64::NAN),
-            row.max_arm_joint_speed_rad_per_s,
-            row.mean_time_to_capture_s.unwrap_or(f64::NAN)
-        );
-    }
+    print!("{}", super::evaluation_table::text(&report));
     Ok(())
 }
 

@@ -2,8 +2,12 @@
 
 mod bench;
 mod env;
+mod evaluation_table;
 mod experiment;
 mod model;
+mod policy;
+mod render;
+mod report;
 pub(crate) mod roles;
 mod train;
 
@@ -41,6 +45,10 @@ enum Command {
     /// Learning-curve experiments (OAC vs SAC on the reacher and the approach stage).
     #[command(subcommand)]
     Experiment(experiment::ExperimentCommand),
+    /// The paper's figures, the measured Table 3 and docs/RESULTS.md from a run directory.
+    Report(report::ReportArgs),
+    /// Pictures of one capture with MuJoCo's renderer (headless): PNG filmstrip and GIF.
+    Render(render::RenderArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -54,7 +62,25 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Env(command) => env::run(command),
         Command::Bench(command) => bench::run(command),
         Command::Experiment(command) => experiment::run(command),
+        Command::Report(args) => report::run(args),
+        Command::Render(args) => render::run(args),
     }
+}
+
+/// The command line of this process, to be written next to what it produced.
+pub(crate) fn invocation() -> String {
+    let words: Vec<String> = std::env::args()
+        .enumerate()
+        .map(|(k, word)| if k == 0 { "capture".into() } else { word })
+        .map(|word| {
+            if word.is_empty() || word.contains(|c: char| c.is_whitespace() || c == '\'') {
+                format!("'{}'", word.replace('\'', "'\\''"))
+            } else {
+                word
+            }
+        })
+        .collect();
+    words.join(" ")
 }
 
 /// Sets the thread counts candle and gemm read once, at first use, from the environment.

@@ -8,7 +8,7 @@ use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::Dims;
 use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
 use capture_replay::config::ReplayConfig;
-use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
+use capture_sim::task::{ACT_DIM, OBS_DIM, evaluate};
 use clap::Args;
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
@@ -217,99 +217,86 @@ pub struct EvaluateArgs {
     /// `scripted` scores the classical baseline instead of a network.
     #[arg(long)]
     pub policy: Option<String>,
-    /// Held-out episodes per target type.
+    /// `all` (held-out random poses of every target type), or a comma-separated list of
+    /// target types (`rod` = `random-rod`) and scenario names (`fig11,a1`).
+    #[arg(long, default_value = "all")]
+    pub scenarios: String,
+    /// Held-out episodes per scenario (a fixed scenario such as `fig11` runs once).
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
     /// Picks the held-out set.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Config file (TOML): the task and extra scenarios.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Directory for `evaluation.json`.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Print the whole evaluation as one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
 }
 
 pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
-    let oac = capture_agent::OacConfig::oac_reference();
-    let dims = Dims {
-        obs_dim: OBS_DIM,
-        act_dim: ACT_DIM,
+    let config = crate::config::CaptureConfig::load(args.config.as_deref())?;
+    let specs = evaluate::scenario_set(&args.scenarios, &config.scenarios)?;
+    let mut chosen = match (
+        &args.parameters,
+        args.checkpoint.is_some() || args.policy.is_some(),
+    ) {
+        (Some(_), true) => {
+            anyhow::bail!("give one of --checkpoint, --parameters and --policy scripted")
+        }
+        (Some(address), false) => {
+            let weights = runtime()?
+                .block_on(capture_actor::weights::fetch(
+                    &url(address),
+                    None,
+                    args.newer_than,
+                ))?
+                .ok_or_else(|| {
+                    anyhow::anyhow!("{address} has no weights newer than {:?}", args.newer_than)
+                })?;
+            let dims = Dims {
+                obs_dim: OBS_DIM,
+                act_dim: ACT_DIM,
+            };
+            super::policy::Chosen {
+                label: format!("{address}@v{}", weights.version),
+                controller: Box::new(capture_actor::policy::DeterministicPolicy::from_bytes(
+                    weights.blob.to_vec(),
+                    &capture_agent::OacConfig::oac_reference(),
+                    dims,
+                )?),
+                scripted: false,
+            }
+        }
+        (None, _) => super::policy::choose(args.policy.as_deref(), args.checkpoint.as_ref())?,
     };
-    let task = TaskConfig::default();
-    let (name, mut controller): (String, Box<dyn evaluate::Controller>) =
-        match (&args.policy, &args.checkpoint, &args.parameters) {
-            (Some(policy), _, _) if policy == "scripted" => {
-                ("scripted".into(), Box::new(evaluate::Scripted::default()))
-            }
-            (Some(policy), _, _) => anyhow::bail!(
-                "unknown policy `{policy}`; use `scripted`, --checkpoint or --parameters"
-            ),
-            (None, Some(path), _) => {
-                let bytes = std::fs::read(path)
-                    .with_context(|| format!("cannot read checkpoint {}", path.display()))?;
-                (
-                    path.display().to_string(),
-                    Box::new(capture_actor::policy::DeterministicPolicy::from_bytes(
-                        bytes, &oac, dims,
-                    )?),
-                )
-            }
-            (None, None, Some(address)) => {
-                let weights = runtime()?
-                    .block_on(capture_actor::weights::fetch(
-                        &url(address),
-                        None,
-                        args.newer_than,
-                    ))?
-                    .ok_or_else(|| {
-                        anyhow::anyhow!("{address} has no weights newer than {:?}", args.newer_than)
-                    })?;
-                (
-                    format!("{address}@v{}", weights.version),
-                    Box::new(capture_actor::policy::DeterministicPolicy::from_bytes(
-                        weights.blob.to_vec(),
-                        &oac,
-                        dims,
-                    )?),
-                )
-            }
-            (None, None, None) => {
-                anyhow::bail!("give --checkpoint FILE, --parameters host:port or --policy scripted")
-            }
-        };
-    let report = evaluate::evaluate(
-        controller.as_mut(),
-        &name,
-        &task,
-        &capture_sim::TargetKind::ALL,
+    let mut report = evaluate::evaluate_scenarios(
+        chosen.controller.as_mut(),
+        &chosen.label,
+        &config.task,
+        &specs,
         args.episodes,
         args.seed,
     )?;
+    report.command = Some(super::invocation());
     if let Some(out) = &args.out {
-        std::fs::create_dir_all(out)?;
-        std::fs::write(
-            out.join("evaluation.json"),
-            serde_json::to_vec_pretty(&report)?,
-        )?;
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+        let path = out.join("evaluation.json");
+        std::fs::write(&path, serde_json::to_vec_pretty(&report)?)
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
         return Ok(());
     }
     println!(
-        "{name}: {} held-out episodes per target, seed {}",
-        args.episodes, args.seed
+        "{}: {} held-out episodes per scenario, seed {}",
+        chosen.label, args.episodes, args.seed
     );
-    for row in &report.targets {
-        println!(
-            "{:<10} success {:>5.1}% (Wilson 95% {:.1}..{:.1}%)  return {:.1}",
-            row.target.name(),
-            100.0 * row.success_rate,
-            100.0 * row.success_wilson95_low,
-            100.0 * row.success_wilson95_high,
-            row.mean_return
-        );
-    }
+    print!("{}", super::evaluation_table::text(&report));
     Ok(())
 }

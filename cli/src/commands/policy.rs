@@ -1,0 +1,83 @@
+//! Choosing who acts in an evaluation, a recording or a rendering: a checkpoint file (the
+//! deterministic policy tanh(μ_T)) or the scripted baseline.
+
+use anyhow::Context;
+use capture_agent::{Dims, OacConfig};
+use capture_sim::task::evaluate::{Controller, Scripted};
+use capture_sim::task::{ACT_DIM, OBS_DIM};
+use std::path::{Path, PathBuf};
+
+/// The controller and the label that names it in tables, titles and files.
+pub struct Chosen {
+    pub label: String,
+    pub controller: Box<dyn Controller>,
+    /// Whether this is the scripted baseline (pages say so).
+    pub scripted: bool,
+}
+
+impl std::fmt::Debug for Chosen {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Chosen")
+            .field("label", &self.label)
+            .finish()
+    }
+}
+
+/// The network sizes a checkpoint was trained with: the `oac` section of the `config.json`
+/// that `capture train` wrote into the run directory above the checkpoint, else the
+/// `oac-reference` preset.
+pub fn oac_config_for(checkpoint: &Path) -> anyhow::Result<OacConfig> {
+    for dir in checkpoint.ancestors().skip(1) {
+        let path = dir.join("config.json");
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            continue;
+        };
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not JSON", path.display()))?;
+        if let Some(oac) = value.get("oac") {
+            return serde_json::from_value(oac.clone())
+                .with_context(|| format!("the `oac` section of {} is invalid", path.display()));
+        }
+    }
+    Ok(OacConfig::oac_reference())
+}
+
+/// Loads the deterministic policy of a checkpoint file.
+pub fn checkpoint(path: &Path) -> anyhow::Result<Chosen> {
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("cannot read checkpoint {}", path.display()))?;
+    let oac = oac_config_for(path)?;
+    let dims = Dims {
+        obs_dim: OBS_DIM,
+        act_dim: ACT_DIM,
+    };
+    let policy = capture_actor::policy::DeterministicPolicy::from_bytes(bytes, &oac, dims)
+        .with_context(|| format!("{} is not a usable policy checkpoint", path.display()))?;
+    Ok(Chosen {
+        label: path.display().to_string(),
+        controller: Box::new(policy),
+        scripted: false,
+    })
+}
+
+/// The scripted baseline.
+pub fn scripted() -> Chosen {
+    Chosen {
+        label: "scripted".into(),
+        controller: Box::new(Scripted::default()),
+        scripted: true,
+    }
+}
+
+/// `--checkpoint FILE` or `--policy scripted` (exactly one).
+pub fn choose(policy: Option<&str>, checkpoint_path: Option<&PathBuf>) -> anyhow::Result<Chosen> {
+    match (policy, checkpoint_path) {
+        (Some("scripted"), None) => Ok(scripted()),
+        (Some(other), None) => {
+            anyhow::bail!("unknown policy `{other}`; use `--policy scripted` or --checkpoint FILE")
+        }
+        (None, Some(path)) => checkpoint(path),
+        (Some(_), Some(_)) => anyhow::bail!("give either --checkpoint or --policy, not both"),
+        (None, None) => anyhow::bail!("give --checkpoint FILE or --policy scripted"),
+    }
+}

@@ -1,0 +1,262 @@
+//! `capture render`: pictures of one capture (the paper's Fig. 14) drawn by MuJoCo's own
+//! renderer, headless on the CPU (EGL with Mesa's llvmpipe): a PNG filmstrip of evenly spaced
+//! moments with their times, an animated GIF, and the trajectory as CSV.
+//! Without libEGL the command says so and names `scripts/install-render-deps.sh`.
+
+use super::policy::{self, Chosen};
+use anyhow::Context;
+use capture_sim::render::{Frame, FrameRenderer, View};
+use capture_sim::task::trajectory::{self, Trajectory};
+use capture_sim::task::{CaptureEnv, ScenarioSpec, TaskConfig, scenario};
+use clap::Args;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// What to do when rendering is impossible here.
+pub const INSTALL_HINT: &str = "install Mesa's EGL with `scripts/install-render-deps.sh` (Debian/Ubuntu: libegl1, libegl-mesa0, libgl1-mesa-dri)";
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// A policy checkpoint (safetensors); or use --policy scripted.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// `scripted`: the classical baseline.
+    #[arg(long)]
+    pub policy: Option<String>,
+    /// Scenario name (`capture env scenarios` lists them).
+    #[arg(long, default_value = "fig11")]
+    pub scenario: String,
+    /// Seed of the scenario draw (matters for random scenarios).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub pictures: PictureOptions,
+    /// Config file (TOML): the task and extra scenarios.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// How the pictures are made.
+#[derive(Debug, Clone, Args)]
+pub struct PictureOptions {
+    /// Frame width, px (at most 1280).
+    #[arg(long, default_value_t = 320)]
+    pub width: u32,
+    /// Frame height, px (at most 960).
+    #[arg(long, default_value_t = 240)]
+    pub height: u32,
+    /// Moments in the filmstrip (evenly spaced, the last one included).
+    #[arg(long, default_value_t = 8)]
+    pub frames: usize,
+    /// Control steps (0.05 s each) between two GIF frames.
+    #[arg(long, default_value_t = 10)]
+    pub gif_every: usize,
+}
+
+/// What `render` wrote.
+#[derive(Debug)]
+pub struct Pictures {
+    pub filmstrip: PathBuf,
+    pub gif: PathBuf,
+    /// Simulated times of the filmstrip's frames, s.
+    pub filmstrip_times_s: Vec<f64>,
+    pub trajectory: Trajectory,
+}
+
+pub fn run(args: RenderArgs) -> anyhow::Result<()> {
+    let config = crate::config::CaptureConfig::load(args.config.as_deref())?;
+    let spec = scenario::find(&args.scenario, &config.scenarios)?;
+    let mut chosen = policy::choose(args.policy.as_deref(), args.checkpoint.as_ref())?;
+    let pictures = capture_pictures(
+        &mut chosen,
+        &spec,
+        args.seed,
+        &config.task,
+        &args.pictures,
+        &args.out,
+    )?;
+    let t = &pictures.trajectory;
+    println!(
+        "{} on {} (seed {}): {} after {:.2} s",
+        chosen.label,
+        spec.name,
+        args.seed,
+        t.end.map_or("unfinished".into(), |e| format!("{e:?}")),
+        t.steps.last().map_or(0.0, |s| s.time_s)
+    );
+    let csv = args.out.join(format!("{}.csv", spec.name));
+    t.write_csv(&csv)?;
+    for path in [&pictures.filmstrip, &pictures.gif, &csv] {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// Records one episode of `spec` and renders it into `out`: `<scenario>-filmstrip.png` and
+/// `<scenario>.gif`.
+pub fn capture_pictures(
+    chosen: &mut Chosen,
+    spec: &ScenarioSpec,
+    seed: u64,
+    task: &TaskConfig,
+    options: &PictureOptions,
+    out: &Path,
+) -> anyhow::Result<Pictures> {
+    anyhow::ensure!(options.frames > 0, "--frames must be positive");
+    anyhow::ensure!(options.gif_every > 0, "--gif-every must be positive");
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut env = CaptureEnv::new(task.clone())?;
+    let mut renderer: Option<FrameRenderer> = None;
+    let mut frames: Vec<(f64, Frame)> = Vec::new();
+    let mut last: Option<(f64, Frame)> = None;
+    let trajectory = trajectory::record(
+        &mut env,
+        chosen.controller.as_mut(),
+        &chosen.label,
+        spec,
+        seed,
+        |env, row| {
+            let Some(physics) = env.physics() else {
+                return Ok(());
+            };
+            let renderer = match &mut renderer {
+                Some(renderer) => renderer,
+                slot => slot.insert(FrameRenderer::new(
+                    physics,
+                    options.width,
+                    options.height,
+                    View::default(),
+                )?),
+            };
+            let frame = renderer.frame(physics)?;
+            if row.step % options.gif_every == 0 {
+                frames.push((row.time_s, frame));
+            } else {
+                last = Some((row.time_s, frame));
+            }
+            Ok(())
+        },
+    )
+    .map_err(|e| match e {
+        capture_sim::SimError::Render(why) => {
+            anyhow::anyhow!("cannot render here: {why}; {INSTALL_HINT}")
+        }
+        other => anyhow::Error::new(other),
+    })?;
+    // The final state belongs in both the GIF and the filmstrip.
+    if let Some(final_frame) = last.filter(|(t, _)| frames.last().is_none_or(|(t0, _)| t0 < t)) {
+        frames.push(final_frame);
+    }
+    let name = &spec.name;
+    let filmstrip = out.join(format!("{name}-filmstrip.png"));
+    let chosen_frames = evenly_spaced(frames.len(), options.frames);
+    let strip: Vec<&(f64, Frame)> = chosen_frames.iter().map(|&k| &frames[k]).collect();
+    write_filmstrip(&filmstrip, &strip)?;
+    let gif = out.join(format!("{name}.gif"));
+    write_gif(
+        &gif,
+        &frames,
+        options.gif_every as f64 * task.control_period_s,
+    )?;
+    Ok(Pictures {
+        filmstrip,
+        gif,
+        filmstrip_times_s: strip.iter().map(|(t, _)| *t).collect(),
+        trajectory,
+    })
+}
+
+/// `count` indices spread evenly over `0..len`, first and last included.
+fn evenly_spaced(len: usize, count: usize) -> Vec<usize> {
+    if len == 0 {
+        return Vec::new();
+    }
+    if count <= 1 || len == 1 {
+        return vec![len - 1];
+    }
+    let mut indices: Vec<usize> = (0..count)
+        .map(|k| ((k * (len - 1)) as f64 / (count - 1) as f64).round() as usize)
+        .collect();
+    indices.dedup();
+    indices
+}
+
+/// Tiles the frames in rows of four, each captioned with its simulated time when a font is
+/// registered (the plots' DejaVu Sans), into one PNG.
+fn write_filmstrip(path: &Path, frames: &[&(f64, Frame)]) -> anyhow::Result<()> {
+    let Some((_, first)) = frames.first() else {
+        anyhow::bail!("no frames to put in {}", path.display());
+    };
+    let (w, h) = (first.width, first.height);
+    let columns = frames.len().min(4) as u32;
+    let rows = frames.len().div_ceil(4) as u32;
+    let caption = 24;
+    let root = BitMapBackend::new(path, (columns * w, rows * (h + caption))).into_drawing_area();
+    let plot_error = |e: String| anyhow::anyhow!("drawing {}: {e}", path.display());
+    root.fill(&WHITE).map_err(|e| plot_error(e.to_string()))?;
+    let captions = super::report::plot::font_ready();
+    for (k, (time, frame)) in frames.iter().enumerate() {
+        let (x, y) = ((k as u32 % 4) * w, (k as u32 / 4) * (h + caption));
+        let element = BitMapElement::with_owned_buffer(
+            (x as i32, y as i32),
+            (frame.width, frame.height),
+            frame.rgb.clone(),
+        )
+        .ok_or_else(|| plot_error("a frame's buffer does not match its size".into()))?;
+        root.draw(&element).map_err(|e| plot_error(e.to_string()))?;
+        if captions {
+            root.draw_text(
+                &format!("t = {time:.1} s"),
+                &("sans-serif", 16).into_text_style(&root),
+                (x as i32 + 6, (y + h) as i32 + 4),
+            )
+            .map_err(|e| plot_error(e.to_string()))?;
+        }
+    }
+    root.present().map_err(|e| plot_error(e.to_string()))?;
+    Ok(())
+}
+
+/// An animated GIF of all frames, `interval_s` of simulated time apart, played at 4× speed.
+fn write_gif(path: &Path, frames: &[(f64, Frame)], interval_s: f64) -> anyhow::Result<()> {
+    let Some((_, first)) = frames.first() else {
+        anyhow::bail!("no frames for {}", path.display());
+    };
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut encoder = gif::Encoder::new(
+        std::io::BufWriter::new(file),
+        first.width as u16,
+        first.height as u16,
+        &[],
+    )
+    .with_context(|| format!("cannot write {}", path.display()))?;
+    encoder.set_repeat(gif::Repeat::Infinite)?;
+    // GIF delays are in hundredths of a second.
+    let delay = ((interval_s / 4.0) * 100.0).round().clamp(2.0, 500.0) as u16;
+    for (k, (_, frame)) in frames.iter().enumerate() {
+        let mut gif_frame =
+            gif::Frame::from_rgb_speed(frame.width as u16, frame.height as u16, &frame.rgb, 10);
+        gif_frame.delay = if k + 1 == frames.len() { 200 } else { delay };
+        encoder
+            .write_frame(&gif_frame)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::evenly_spaced;
+
+    #[test]
+    fn filmstrip_moments_include_both_ends() {
+        assert_eq!(evenly_spaced(10, 4), [0, 3, 6, 9]);
+        assert_eq!(evenly_spaced(3, 8), [0, 1, 2]);
+        assert_eq!(evenly_spaced(5, 1), [4]);
+        assert!(evenly_spaced(0, 4).is_empty());
+    }
+}

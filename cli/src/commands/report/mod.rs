@@ -1,0 +1,346 @@
+//! `capture report RUN_DIR`: the paper's figures from this project's own runs, the measured
+//! Table 3, the evaluation tables, pictures of captures, and the results page.
+//!
+//! It reads from RUN_DIR the training metrics (Fig. 8; layouts in [`curves`]), a policy
+//! checkpoint (`--checkpoint`, else `RUN_DIR/checkpoints/learner/learner.safetensors`, else
+//! the first `RUN_DIR/*/*/checkpoints/learner/learner.safetensors`; with none, or with
+//! `--policy scripted`, the scripted baseline acts, and every title and the page say so) and
+//! evaluations (`RUN_DIR/evaluations/<label>/evaluation.json` and `--evaluation
+//! LABEL=FILE`). It records the policy on the paper's named scenarios (Figs. 9–13 from
+//! `fig11`, Fig. 15 from `a1`–`a3`, Figs. 16–18 from `plate`, `rod`, `irregular`), renders
+//! them where OpenGL is available (Fig. 14), and writes into `--out` (default
+//! `RUN_DIR/report`): `figNN.png`/`.svg`, `trajectories/<scenario>.csv`, `frames/`,
+//! `table3.json`, `curves.json`, and the page (`--page`, default `OUT/RESULTS.md`).
+
+mod curves;
+mod figures;
+mod page;
+pub(super) mod plot;
+
+use super::policy::{self, Chosen};
+use super::render::{self, PictureOptions};
+use anyhow::Context;
+use capture_sim::task::evaluate::EvaluationReport;
+use capture_sim::task::strategy::{self, CaptureStrategy};
+use capture_sim::task::trajectory::{self, Trajectory};
+use capture_sim::task::{CaptureEnv, scenario};
+use clap::Args;
+use std::path::{Path, PathBuf};
+
+/// The paper's named scenarios, in the order of its figures.
+pub const PAPER_SCENARIOS: &str = "fig11,a1,a2,a3,plate,rod,irregular";
+
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The run directory (see `capture report --help` and docs/RESULTS.md for its layout).
+    pub run_dir: PathBuf,
+    /// The policy to record; default: the run's learner checkpoint.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// `scripted`: record the scripted baseline (labelled as such everywhere).
+    #[arg(long)]
+    pub policy: Option<String>,
+    /// Output directory for figures, trajectories and frames (default RUN_DIR/report).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The Markdown page to write (default OUT/RESULTS.md); links in it are relative to it.
+    #[arg(long)]
+    pub page: Option<PathBuf>,
+    /// An evaluation to tabulate, as LABEL=FILE (an `evaluation.json` of `capture evaluate`);
+    /// repeatable.
+    #[arg(long = "evaluation", value_name = "LABEL=FILE")]
+    pub evaluations: Vec<String>,
+    /// The named scenarios to record (comma-separated).
+    #[arg(long, default_value = PAPER_SCENARIOS)]
+    pub scenarios: String,
+    /// Seed of the scenario draws (the paper's scenarios are fixed poses).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Skip the pictures even where OpenGL is available.
+    #[arg(long)]
+    pub no_render: bool,
+    #[command(flatten)]
+    pub pictures: PictureOptions,
+    /// Config file (TOML): the task and extra scenarios.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// One recorded scenario and what was made of it.
+#[derive(Debug)]
+pub struct Recording {
+    pub trajectory: Trajectory,
+    pub strategy: CaptureStrategy,
+    pub csv: PathBuf,
+    /// Filmstrip, GIF and the filmstrip's times, when rendered.
+    pub pictures: Option<(PathBuf, PathBuf, Vec<f64>)>,
+}
+
+/// Everything the page shows.
+#[derive(Debug)]
+pub struct Report {
+    pub command: String,
+    pub run_dir: PathBuf,
+    pub policy_label: String,
+    pub scripted: bool,
+    /// Why the scripted baseline stands in, when it does without being asked for.
+    pub fallback_reason: Option<String>,
+    pub curves: Vec<curves::AlgoCurve>,
+    pub evaluations: Vec<(String, PathBuf, EvaluationReport)>,
+    pub recordings: Vec<Recording>,
+    /// Figure files by figure name (`fig09`, …).
+    pub figures: Vec<(String, Vec<PathBuf>)>,
+    /// Why there are no pictures, when there are none.
+    pub render_skipped: Option<String>,
+    /// Why there are no plots, when there are none.
+    pub plots_skipped: Option<String>,
+}
+
+fn find_checkpoint(run_dir: &Path) -> Option<PathBuf> {
+    let direct = run_dir.join("checkpoints/learner/learner.safetensors");
+    if direct.is_file() {
+        return Some(direct);
+    }
+    let mut nested: Vec<PathBuf> = std::fs::read_dir(run_dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .flat_map(|algo| {
+            std::fs::read_dir(&algo)
+                .into_iter()
+                .flatten()
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .collect::<Vec<_>>()
+        })
+        .map(|seed| seed.join("checkpoints/learner/learner.safetensors"))
+        .filter(|p| p.is_file())
+        .collect();
+    nested.sort();
+    nested.into_iter().next()
+}
+
+fn choose_policy(args: &ReportArgs) -> anyhow::Result<(Chosen, Option<String>)> {
+    if args.policy.is_some() || args.checkpoint.is_some() {
+        return Ok((
+            policy::choose(args.policy.as_deref(), args.checkpoint.as_ref())?,
+            None,
+        ));
+    }
+    match find_checkpoint(&args.run_dir) {
+        Some(path) => Ok((policy::checkpoint(&path)?, None)),
+        None => Ok((
+            policy::scripted(),
+            Some(format!(
+                "{} holds no learner checkpoint (checkpoints/learner/learner.safetensors)",
+                args.run_dir.display()
+            )),
+        )),
+    }
+}
+
+fn read_evaluation(path: &Path) -> anyhow::Result<EvaluationReport> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read evaluation {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{} is not an evaluation.json of capture evaluate",
+            path.display()
+        )
+    })
+}
+
+fn evaluations(args: &ReportArgs) -> anyhow::Result<Vec<(String, PathBuf, EvaluationReport)>> {
+    let mut out = Vec::new();
+    for item in &args.evaluations {
+        let (label, file) = item
+            .split_once('=')
+            .with_context(|| format!("--evaluation `{item}` is not LABEL=FILE"))?;
+        let path = PathBuf::from(file);
+        out.push((label.to_string(), path.clone(), read_evaluation(&path)?));
+    }
+    let dir = args.run_dir.join("evaluations");
+    if let Ok(entries) = std::fs::read_dir(&dir) {
+        let mut found: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path().join("evaluation.json")))
+            .filter(|p| p.is_file())
+            .collect();
+        found.sort();
+        for path in found {
+            let label = path
+                .parent()
+                .and_then(Path::file_name)
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            if !out.iter().any(|(l, _, _)| *l == label) {
+                out.push((label, path.clone(), read_evaluation(&path)?));
+            }
+        }
+    }
+    Ok(out)
+}
+
+pub fn run(args: ReportArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.run_dir.is_dir(),
+        "run directory {} does not exist (give a `capture train --out` directory, or one \
+         holding <algo>/<seed>/metrics.jsonl)",
+        args.run_dir.display()
+    );
+    let config = crate::config::CaptureConfig::load(args.config.as_deref())?;
+    let specs = args
+        .scenarios
+        .split(',')
+        .map(|name| scenario::find(name.trim(), &config.scenarios))
+        .collect::<Result<Vec<_>, _>>()?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| args.run_dir.join("report"));
+    let page_path = args.page.clone().unwrap_or_else(|| out.join("RESULTS.md"));
+    let trajectories_dir = out.join("trajectories");
+    let frames_dir = out.join("frames");
+    std::fs::create_dir_all(&trajectories_dir)
+        .with_context(|| format!("cannot create {}", trajectories_dir.display()))?;
+    let evaluations = evaluations(&args)?;
+    let (mut chosen, fallback_reason) = choose_policy(&args)?;
+    if let Some(reason) = &fallback_reason {
+        println!("{reason}: recording the scripted baseline instead");
+    }
+    let who = if chosen.scripted {
+        "scripted baseline".to_string()
+    } else {
+        format!("policy {}", chosen.label)
+    };
+
+    let mut render_skipped = args
+        .no_render
+        .then(|| "pictures skipped (--no-render)".to_string());
+    let mut recordings = Vec::new();
+    for spec in &specs {
+        let csv = trajectories_dir.join(format!("{}.csv", spec.name));
+        let mut pictures = None;
+        let trajectory = if render_skipped.is_none() {
+            match render::capture_pictures(
+                &mut chosen,
+                spec,
+                args.seed,
+                &config.task,
+                &args.pictures,
+                &frames_dir,
+            ) {
+                Ok(p) => {
+                    pictures = Some((p.filmstrip, p.gif, p.filmstrip_times_s));
+                    Some(p.trajectory)
+                }
+                Err(error) => {
+                    println!("no pictures: {error:#}");
+                    render_skipped = Some(format!("{error:#}"));
+                    None
+                }
+            }
+        } else {
+            None
+        };
+        let trajectory = match trajectory {
+            Some(t) => t,
+            None => {
+                let mut env = CaptureEnv::new(config.task.clone())?;
+                trajectory::record(
+                    &mut env,
+                    chosen.controller.as_mut(),
+                    &chosen.label,
+                    spec,
+                    args.seed,
+                    |_, _| Ok(()),
+                )?
+            }
+        };
+        trajectory.write_csv(&csv)?;
+        let measured = strategy::measure(&trajectory);
+        println!("{:<10} {}", spec.name, figures::outcome(&trajectory));
+        recordings.push(Recording {
+            trajectory,
+            strategy: measured,
+            csv,
+            pictures,
+        });
+    }
+    let table3: Vec<&CaptureStrategy> = recordings.iter().map(|r| &r.strategy).collect();
+    std::fs::write(out.join("table3.json"), serde_json::to_vec_pretty(&table3)?)?;
+
+    let runs = curves::discover(&args.run_dir)?;
+    let algo_curves = curves::aggregate(&runs);
+    std::fs::write(
+        out.join("curves.json"),
+        serde_json::to_vec_pretty(&algo_curves)?,
+    )?;
+
+    let mut figure_files = Vec::new();
+    let plots_skipped =
+        (!plot::font_ready()).then(|| format!("no plots: the font {} is missing", plot::FONT));
+    if plots_skipped.is_none() {
+        if !algo_curves.is_empty() {
+            let figure = plot::Figure {
+                title: "Fig. 8: training process".into(),
+                panels: vec![curves::panel(&algo_curves)],
+                columns: 1,
+                panel_size: (800, 480),
+            };
+            figure_files.push(("fig08".into(), plot::save(&figure, &out, "fig08")?));
+        }
+        let by_name = |name: &str| {
+            recordings
+                .iter()
+                .map(|r| &r.trajectory)
+                .find(|t| t.scenario == name)
+        };
+        if let Some(t) = by_name("fig11") {
+            for (name, figure) in [
+                ("fig09", figures::arm_angles(t, &who)),
+                ("fig10", figures::arm_speeds(t, &who)),
+                ("fig11", figures::positions(t, &who)),
+                ("fig12", figures::finger_angles(t, &who)),
+                ("fig13", figures::finger_speeds(t, &who)),
+            ] {
+                figure_files.push((name.into(), plot::save(&figure, &out, name)?));
+            }
+        }
+        let angles: Vec<&Trajectory> = ["a1", "a2", "a3"].into_iter().filter_map(by_name).collect();
+        if !angles.is_empty() {
+            let figure = figures::multi_angle(&angles, &who);
+            figure_files.push(("fig15".into(), plot::save(&figure, &out, "fig15")?));
+        }
+        for (number, name) in [(16, "plate"), (17, "rod"), (18, "irregular")] {
+            if let Some(t) = by_name(name) {
+                let stem = format!("fig{number}");
+                let figure = figures::target_capture(t, number, &who);
+                figure_files.push((stem.clone(), plot::save(&figure, &out, &stem)?));
+            }
+        }
+    }
+    let report = Report {
+        command: super::invocation(),
+        run_dir: args.run_dir.clone(),
+        policy_label: chosen.label.clone(),
+        scripted: chosen.scripted,
+        fallback_reason,
+        curves: algo_curves,
+        evaluations,
+        recordings,
+        figures: figure_files,
+        render_skipped,
+        plots_skipped,
+    };
+    if let Some(parent) = page_path.parent() {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+    let text = page::markdown(&report, &page_path);
+    std::fs::write(&page_path, text)
+        .with_context(|| format!("cannot write {}", page_path.display()))?;
+    println!(
+        "wrote {} and the files in {}",
+        page_path.display(),
+        out.display()
+    );
+    Ok(())
+}
