@@ -32,7 +32,10 @@ pub const PAPER_SCENARIOS: &str = "fig11,a1,a2,a3,plate,rod,irregular";
 
 #[derive(Debug, Args)]
 pub struct ReportArgs {
-    /// The run directory (see `capture report --help` and docs/RESULTS.md for its layout).
+    /// The run directory: a `capture train --out` directory, or one holding
+    /// `<algo>/metrics.jsonl` or `<algo>/<seed>/metrics.jsonl` (Fig. 8, OAC next to SAC), with
+    /// optional `checkpoints/learner/learner.safetensors` (the policy recorded) and
+    /// `evaluations/<label>/evaluation.json` (tables).
     pub run_dir: PathBuf,
     /// The policy to record; default: the run's learner checkpoint.
     #[arg(long)]
