@@ -111,7 +111,12 @@ pub fn capture_pictures(
     let mut env = CaptureEnv::new(task.clone())?;
     let mut renderer: Option<FrameRenderer> = None;
     let mut frames: Vec<(f64, Frame)> = Vec::new();
-    let mut last: Option<(f64, Frame)> = None;
+    let render_error = |e: capture_sim::SimError| match e {
+        capture_sim::SimError::Render(why) => {
+            anyhow::anyhow!("cannot render here: {why}; {INSTALL_HINT}")
+        }
+        other => anyhow::Error::new(other),
+    };
     let trajectory = trajectory::record(
         &mut env,
         chosen.controller.as_mut(),
@@ -122,6 +127,9 @@ pub fn capture_pictures(
             let Some(physics) = env.physics() else {
                 return Ok(());
             };
+            if row.step % options.gif_every != 0 {
+                return Ok(());
+            }
             let renderer = match &mut renderer {
                 Some(renderer) => renderer,
                 slot => slot.insert(FrameRenderer::new(
@@ -131,24 +139,17 @@ pub fn capture_pictures(
                     View::default(),
                 )?),
             };
-            let frame = renderer.frame(physics)?;
-            if row.step % options.gif_every == 0 {
-                frames.push((row.time_s, frame));
-            } else {
-                last = Some((row.time_s, frame));
-            }
+            frames.push((row.time_s, renderer.frame(physics)?));
             Ok(())
         },
     )
-    .map_err(|e| match e {
-        capture_sim::SimError::Render(why) => {
-            anyhow::anyhow!("cannot render here: {why}; {INSTALL_HINT}")
-        }
-        other => anyhow::Error::new(other),
-    })?;
-    // The final state belongs in both the GIF and the filmstrip.
-    if let Some(final_frame) = last.filter(|(t, _)| frames.last().is_none_or(|(t0, _)| t0 < t)) {
-        frames.push(final_frame);
+    .map_err(render_error)?;
+    // The final state (still in the environment) belongs in the GIF and the filmstrip.
+    let final_time = trajectory.steps.last().map_or(0.0, |s| s.time_s);
+    if let (Some(renderer), Some(physics)) = (&mut renderer, env.physics())
+        && frames.last().is_none_or(|(t, _)| *t < final_time)
+    {
+        frames.push((final_time, renderer.frame(physics).map_err(render_error)?));
     }
     let name = &spec.name;
     let filmstrip = out.join(format!("{name}-filmstrip.png"));
