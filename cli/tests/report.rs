@@ -90,6 +90,27 @@ fn write_run(dir: &Path, sac: bool, returns: &[f64]) {
     std::fs::write(dir.join("metrics.jsonl"), lines).expect("metrics");
 }
 
+/// `capture evaluate` of `who` (policy arguments) on `fig11`, written to `out`; must succeed.
+fn evaluate_fig11(who: &[&str], out: &Path) -> Output {
+    let mut args = vec!["evaluate"];
+    args.extend_from_slice(who);
+    let out = out.to_str().expect("utf-8");
+    args.extend_from_slice(&["--scenarios", "fig11", "--episodes", "1", "--out", out]);
+    let output = capture(&args);
+    assert!(output.status.success(), "{}", stderr(&output));
+    output
+}
+
+/// `capture report RUN --scenarios fig11 --no-render` with `extra` arguments; must succeed.
+fn report_fig11(run: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["report", run.to_str().expect("utf-8")];
+    args.extend_from_slice(&["--scenarios", "fig11", "--no-render"]);
+    args.extend_from_slice(extra);
+    let output = capture(&args);
+    assert!(output.status.success(), "{}", stderr(&output));
+    output
+}
+
 #[test]
 fn report_on_a_tiny_run_directory_writes_the_figures_and_the_page() {
     let dir = tempfile::tempdir().expect("temp dir");
@@ -98,36 +119,22 @@ fn report_on_a_tiny_run_directory_writes_the_figures_and_the_page() {
     write_run(&run.join("oac/seed1"), false, &[2.0, 4.0, 5.0]);
     write_run(&run.join("sac/seed0"), true, &[1.0, 2.0, 2.5]);
     let evaluation_dir = run.join("evaluations/scripted");
-    let output = capture(&[
-        "evaluate",
-        "--policy",
-        "scripted",
-        "--scenarios",
-        "fig11",
-        "--episodes",
-        "1",
-        "--out",
-        evaluation_dir.to_str().expect("utf-8"),
-    ]);
-    assert!(output.status.success(), "{}", stderr(&output));
+    let output = evaluate_fig11(&["--policy", "scripted"], &evaluation_dir);
     let table = String::from_utf8_lossy(&output.stdout);
     assert!(table.contains("fig11 (satellite)"), "{table}");
     assert!(table.contains("success (Wilson 95 %)"), "{table}");
 
     let out = dir.path().join("out");
     let page = dir.path().join("docs/RESULTS.md");
-    let output = capture(&[
-        "report",
-        run.to_str().expect("utf-8"),
-        "--scenarios",
-        "fig11",
-        "--no-render",
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--page",
-        page.to_str().expect("utf-8"),
-    ]);
-    assert!(output.status.success(), "{}", stderr(&output));
+    let output = report_fig11(
+        &run,
+        &[
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--page",
+            page.to_str().expect("utf-8"),
+        ],
+    );
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(stdout.contains("no learner checkpoint"), "{stdout}");
 
@@ -235,4 +242,42 @@ fn render_draws_a_filmstrip_and_an_animation() {
     }
     assert!(frames >= 2, "{frames} frames");
     assert!(out.join("fig11.csv").exists());
+}
+
+#[test]
+fn a_checkpoint_in_the_run_directory_is_what_report_records() {
+    // An untrained policy: the tools must take any checkpoint, trained or not.
+    let dims = capture_agent::Dims {
+        obs_dim: capture_sim::task::OBS_DIM,
+        act_dim: capture_sim::task::ACT_DIM,
+    };
+    let learner = capture_agent::Learner::new(
+        &capture_agent::OacConfig::oac_reference(),
+        dims,
+        &candle_core::Device::Cpu,
+    )
+    .expect("learner");
+    let dir = tempfile::tempdir().expect("temp dir");
+    let run = dir.path().join("run");
+    let checkpoint = run.join("checkpoints/learner/learner.safetensors");
+    std::fs::create_dir_all(checkpoint.parent().expect("parent")).expect("dirs");
+    std::fs::write(&checkpoint, learner.actor_bytes().expect("blob")).expect("write");
+    write_run(&run, false, &[0.0, 1.0]);
+
+    let evaluation = run.join("evaluations/oac");
+    evaluate_fig11(
+        &["--checkpoint", checkpoint.to_str().expect("utf-8")],
+        &evaluation,
+    );
+    let copy = format!(
+        "again={}",
+        evaluation.join("evaluation.json").to_str().expect("utf-8")
+    );
+    report_fig11(&run, &["--evaluation", &copy]);
+    let page = std::fs::read_to_string(run.join("report/RESULTS.md")).expect("page");
+    assert!(page.contains("learner.safetensors`"), "{page}");
+    assert!(!page.contains("Scripted baseline"), "{page}");
+    assert!(page.contains("### Side by side"), "{page}");
+    assert!(page.contains("| again: success (Wilson 95 %)"), "{page}");
+    assert!(run.join("report/fig09.png").exists());
 }
