@@ -2,9 +2,12 @@
 
 mod bench;
 mod env;
+mod evaluator;
 mod experiment;
+mod health;
 mod model;
 pub(crate) mod roles;
+mod status;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -29,6 +32,10 @@ enum Command {
     Actor(roles::ActorArgs),
     /// Score a policy (checkpoint file, learner weights, or the scripted baseline) on held-out scenarios.
     Evaluate(roles::EvaluateArgs),
+    /// Ask a server's gRPC health service (container healthchecks); exits 0 when SERVING.
+    Health(health::HealthArgs),
+    /// Print the replay server's counters and the learner's weights version as JSON.
+    Status(status::StatusArgs),
     /// Inspect and export the MuJoCo model of the robot and its targets.
     #[command(subcommand)]
     Model(model::ModelCommand),
@@ -50,6 +57,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Learner(args) => roles::learner(args),
         Command::Actor(args) => roles::actor(args),
         Command::Evaluate(args) => roles::evaluate(args),
+        Command::Health(args) => health::run(args),
+        Command::Status(args) => status::run(args),
         Command::Model(command) => model::run(command),
         Command::Env(command) => env::run(command),
         Command::Bench(command) => bench::run(command),

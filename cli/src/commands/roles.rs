@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use tokio::sync::watch;
 
-fn read_config<T: DeserializeOwned + Default>(path: Option<&Path>) -> anyhow::Result<T> {
+pub(crate) fn read_config<T: DeserializeOwned + Default>(path: Option<&Path>) -> anyhow::Result<T> {
     let Some(path) = path else {
         return Ok(T::default());
     };
@@ -25,7 +25,7 @@ fn read_config<T: DeserializeOwned + Default>(path: Option<&Path>) -> anyhow::Re
 }
 
 /// `host:port` → `http://host:port` (an explicit scheme is kept).
-fn url(address: &str) -> String {
+pub(crate) fn url(address: &str) -> String {
     if address.contains("://") {
         address.to_string()
     } else {
@@ -33,7 +33,37 @@ fn url(address: &str) -> String {
     }
 }
 
-fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+/// A token given inline (flag or variable) or as a file, as compose and Kubernetes mount
+/// secrets; a file's content counts without its trailing newline. Both at once is an error.
+pub(crate) fn token(inline: Option<String>, file: Option<&Path>) -> anyhow::Result<Option<String>> {
+    let Some(path) = file else {
+        return Ok(inline);
+    };
+    anyhow::ensure!(
+        inline.is_none(),
+        "give a token or a token file ({}), not both",
+        path.display()
+    );
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read token file {}", path.display()))?;
+    let token = text.trim_end_matches(['\n', '\r']);
+    anyhow::ensure!(!token.is_empty(), "token file {} is empty", path.display());
+    Ok(Some(token.to_string()))
+}
+
+/// Replaces `slot` with the token from [`token`], when one is given.
+fn set_token(
+    slot: &mut Option<String>,
+    inline: Option<String>,
+    file: Option<&Path>,
+) -> anyhow::Result<()> {
+    if let Some(token) = token(inline, file)? {
+        *slot = Some(token);
+    }
+    Ok(())
+}
+
+pub(crate) fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     Ok(tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?)
@@ -54,7 +84,7 @@ pub fn install_metrics(listen: Option<&str>) -> anyhow::Result<()> {
 }
 
 /// Resolves on Ctrl-C or SIGTERM.
-async fn terminated() {
+pub(crate) async fn terminated() {
     #[cfg(unix)]
     {
         let mut term =
@@ -81,6 +111,12 @@ pub struct ReplayArgs {
     /// Address to listen on, host:port (port 0 picks one and prints it).
     #[arg(long, env = "CAPTURE_LISTEN", default_value = "127.0.0.1:50051")]
     pub listen: String,
+    /// File holding the write token (a mounted secret); instead of CAPTURE_REPLAY_WRITE_TOKEN.
+    #[arg(long, env = "CAPTURE_REPLAY_WRITE_TOKEN_FILE")]
+    pub write_token_file: Option<PathBuf>,
+    /// File holding the read token; instead of CAPTURE_REPLAY_READ_TOKEN.
+    #[arg(long, env = "CAPTURE_REPLAY_READ_TOKEN_FILE")]
+    pub read_token_file: Option<PathBuf>,
     /// Serve Prometheus metrics on this host:port (`/metrics`).
     #[arg(long, env = "CAPTURE_METRICS_LISTEN")]
     pub metrics_listen: Option<String>,
@@ -88,7 +124,17 @@ pub struct ReplayArgs {
 
 pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
     let mut config: ReplayConfig = read_config(args.config.as_deref())?;
-    config = config.with_env_overrides();
+    let from_env = |name: &str| std::env::var(name).ok();
+    set_token(
+        &mut config.auth.write_token,
+        from_env(capture_replay::config::WRITE_TOKEN_ENV),
+        args.write_token_file.as_deref(),
+    )?;
+    set_token(
+        &mut config.auth.read_token,
+        from_env(capture_replay::config::READ_TOKEN_ENV),
+        args.read_token_file.as_deref(),
+    )?;
     if config.obs_dim == ReplayConfig::default().obs_dim && args.config.is_none() {
         config.obs_dim = OBS_DIM as u32;
     }
@@ -117,6 +163,9 @@ pub struct LearnerArgs {
     /// Token for sampling the replay.
     #[arg(long, env = "CAPTURE_REPLAY_READ_TOKEN")]
     pub replay_token: Option<String>,
+    /// File holding that token (a mounted secret).
+    #[arg(long, env = "CAPTURE_REPLAY_READ_TOKEN_FILE")]
+    pub replay_token_file: Option<PathBuf>,
     /// Serve Prometheus metrics on this host:port (`/metrics`).
     #[arg(long, env = "CAPTURE_METRICS_LISTEN")]
     pub metrics_listen: Option<String>,
@@ -127,9 +176,11 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     if let Some(replay) = &args.replay {
         config.replay = url(replay);
     }
-    if args.replay_token.is_some() {
-        config.replay_token = args.replay_token.clone();
-    }
+    set_token(
+        &mut config.replay_token,
+        args.replay_token.clone(),
+        args.replay_token_file.as_deref(),
+    )?;
     runtime()?.block_on(async move {
         let listener = tokio::net::TcpListener::bind(&args.listen)
             .await
@@ -173,12 +224,57 @@ pub struct ActorArgs {
     /// Write token for inserts.
     #[arg(long, env = "CAPTURE_REPLAY_WRITE_TOKEN")]
     pub replay_token: Option<String>,
-    /// Base seed (give every actor its own).
+    /// File holding that token (a mounted secret).
+    #[arg(long, env = "CAPTURE_REPLAY_WRITE_TOKEN_FILE")]
+    pub replay_token_file: Option<PathBuf>,
+    /// Base seed (give every actor its own): a number, or `hostname` for one derived from the
+    /// host name, which differs between the replicas of a compose service or a Deployment.
     #[arg(long, env = "CAPTURE_ACTOR_SEED")]
-    pub seed: Option<u64>,
+    pub seed: Option<ActorSeed>,
     /// Serve Prometheus metrics on this host:port (`/metrics`).
     #[arg(long, env = "CAPTURE_METRICS_LISTEN")]
     pub metrics_listen: Option<String>,
+}
+
+/// `--seed`: a number, or `hostname`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ActorSeed {
+    Fixed(u64),
+    /// The first 8 bytes of SHA-256 of the host name.
+    Hostname,
+}
+
+impl std::str::FromStr for ActorSeed {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        if text == "hostname" {
+            return Ok(Self::Hostname);
+        }
+        text.parse()
+            .map(Self::Fixed)
+            .map_err(|_| format!("`{text}` is neither a number nor `hostname`"))
+    }
+}
+
+impl ActorSeed {
+    fn resolve(&self) -> anyhow::Result<u64> {
+        match self {
+            Self::Fixed(seed) => Ok(*seed),
+            Self::Hostname => {
+                let name = std::env::var("HOSTNAME")
+                    .ok()
+                    .filter(|name| !name.is_empty())
+                    .map(Ok)
+                    .unwrap_or_else(|| std::fs::read_to_string("/proc/sys/kernel/hostname"))
+                    .context("--seed hostname: no HOSTNAME and no /proc/sys/kernel/hostname")?;
+                use sha2::Digest;
+                let digest = sha2::Sha256::digest(name.trim().as_bytes());
+                let mut first = [0u8; 8];
+                first.copy_from_slice(&digest[..8]);
+                Ok(u64::from_le_bytes(first))
+            }
+        }
+    }
 }
 
 pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
@@ -189,11 +285,14 @@ pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
     if let Some(parameters) = &args.parameters {
         config.parameters = url(parameters);
     }
-    if args.replay_token.is_some() {
-        config.replay_token = args.replay_token.clone();
-    }
-    if let Some(seed) = args.seed {
-        config.seed = seed;
+    set_token(
+        &mut config.replay_token,
+        args.replay_token.clone(),
+        args.replay_token_file.as_deref(),
+    )?;
+    if let Some(seed) = &args.seed {
+        config.seed = seed.resolve()?;
+        println!("actor seed {}", config.seed);
     }
     runtime()?.block_on(async move {
         install_metrics(args.metrics_listen.as_deref())?;
@@ -205,6 +304,10 @@ pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
 
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
+    /// ActorConfig TOML whose `oac` (network sizes) and `task` the policy is scored with;
+    /// without it, the reference OAC sizes and the default task.
+    #[arg(long, env = "CAPTURE_EVALUATOR_CONFIG")]
+    pub config: Option<PathBuf>,
     /// A weights file (learner or actor safetensors); or use --parameters.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
@@ -223,20 +326,44 @@ pub struct EvaluateArgs {
     /// Picks the held-out set.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Directory for `evaluation.json`.
-    #[arg(long)]
+    /// Directory for `evaluation.json` (with --watch: `evaluation-v<version>.json`).
+    #[arg(long, env = "CAPTURE_EVALUATOR_OUT")]
     pub out: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
+    /// With --parameters: keep running, and score every new version the learner publishes
+    /// (versions published during an evaluation are skipped, the newest is scored next).
+    #[arg(long, requires = "parameters")]
+    pub watch: bool,
+    /// Serve Prometheus metrics on this host:port (`/metrics`), with --watch.
+    #[arg(long, env = "CAPTURE_METRICS_LISTEN", requires = "watch")]
+    pub metrics_listen: Option<String>,
 }
 
-pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
-    let oac = capture_agent::OacConfig::oac_reference();
+/// The network sizes and the task an evaluation uses.
+pub(crate) fn evaluation_setup(
+    config: Option<&Path>,
+) -> anyhow::Result<(capture_agent::OacConfig, TaskConfig, Dims)> {
     let dims = Dims {
         obs_dim: OBS_DIM,
         act_dim: ACT_DIM,
     };
-    let task = TaskConfig::default();
+    let Some(path) = config else {
+        return Ok((
+            capture_agent::OacConfig::oac_reference(),
+            TaskConfig::default(),
+            dims,
+        ));
+    };
+    let actor: ActorConfig = read_config(Some(path))?;
+    Ok((actor.oac, actor.task, dims))
+}
+
+pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
+    if args.watch {
+        return super::evaluator::watch(args);
+    }
+    let (oac, task, dims) = evaluation_setup(args.config.as_deref())?;
     let (name, mut controller): (String, Box<dyn evaluate::Controller>) =
         match (&args.policy, &args.checkpoint, &args.parameters) {
             (Some(policy), _, _) if policy == "scripted" => {
@@ -312,4 +439,58 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file_with(name: &str, content: &str) -> PathBuf {
+        let path = std::env::temp_dir().join(format!("capture-{name}-{}", std::process::id()));
+        std::fs::write(&path, content).expect("write");
+        path
+    }
+
+    #[test]
+    fn a_token_file_counts_without_its_trailing_newline() -> anyhow::Result<()> {
+        let path = file_with("token", "s3cret\n");
+        assert_eq!(token(None, Some(&path))?.as_deref(), Some("s3cret"));
+        assert_eq!(
+            token(Some("inline".into()), None)?.as_deref(),
+            Some("inline")
+        );
+        assert_eq!(token(None, None)?, None);
+        std::fs::remove_file(path)?;
+        Ok(())
+    }
+
+    #[test]
+    fn a_token_and_a_token_file_an_empty_or_a_missing_file_are_refused() {
+        let path = file_with("token-both", "s3cret\n");
+        let both = token(Some("inline".into()), Some(&path)).expect_err("both");
+        assert!(both.to_string().contains("not both"), "{both}");
+        let empty = file_with("token-empty", "\n");
+        let error = token(None, Some(&empty)).expect_err("empty");
+        assert!(error.to_string().contains("is empty"), "{error}");
+        let missing = std::env::temp_dir().join("capture-no-such-token-file");
+        let error = token(None, Some(&missing)).expect_err("missing");
+        assert!(error.to_string().contains("cannot read"), "{error}");
+        let _ = std::fs::remove_file(path);
+        let _ = std::fs::remove_file(empty);
+    }
+
+    #[test]
+    fn actor_seeds_are_numbers_or_the_host_name() -> anyhow::Result<()> {
+        assert_eq!("7".parse::<ActorSeed>(), Ok(ActorSeed::Fixed(7)));
+        assert_eq!("hostname".parse::<ActorSeed>(), Ok(ActorSeed::Hostname));
+        assert!("-1".parse::<ActorSeed>().is_err());
+        assert!("host".parse::<ActorSeed>().is_err());
+        assert_eq!(ActorSeed::Fixed(7).resolve()?, 7);
+        // The same host name gives the same seed.
+        assert_eq!(
+            ActorSeed::Hostname.resolve()?,
+            ActorSeed::Hostname.resolve()?
+        );
+        Ok(())
+    }
 }

@@ -1,0 +1,99 @@
+//! `capture evaluate --parameters ADDR --watch`: the evaluator as a long-running service. It
+//! follows the learner's weights stream (reconnecting when the learner restarts), scores each
+//! new version on the held-out scenarios and writes `evaluation-v<version>.json`; versions
+//! published while an evaluation runs are skipped and the newest is scored next.
+
+use super::roles::{EvaluateArgs, evaluation_setup, install_metrics, runtime, terminated, url};
+use anyhow::Context;
+use capture_actor::policy::DeterministicPolicy;
+use capture_replay::parameters::WeightsVersion;
+use capture_sim::task::evaluate;
+use tokio::sync::watch;
+
+/// Runs until SIGTERM or Ctrl-C; fails when a published version cannot be scored (for
+/// example weights whose sizes do not match `--config`).
+pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
+    let (oac, task, dims) = evaluation_setup(args.config.as_deref())?;
+    let address = args
+        .parameters
+        .clone()
+        .context("--watch needs --parameters host:port")?;
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    }
+    runtime()?.block_on(async move {
+        install_metrics(args.metrics_listen.as_deref())?;
+        let (sender, mut receiver) = watch::channel::<Option<WeightsVersion>>(None);
+        let watcher = tokio::spawn(capture_actor::weights::watch_versions(
+            url(&address),
+            None,
+            sender,
+        ));
+        println!("evaluator following weights at {address}");
+        let stop = terminated();
+        tokio::pin!(stop);
+        let mut last_scored = args.newer_than;
+        loop {
+            tokio::select! {
+                _ = &mut stop => break,
+                changed = receiver.changed() => {
+                    changed.context("the weights watcher stopped")?;
+                }
+            }
+            let Some(weights) = receiver.borrow_and_update().clone() else {
+                continue;
+            };
+            if last_scored.is_some_and(|version| weights.version <= version) {
+                continue;
+            }
+            last_scored = Some(weights.version);
+            println!(
+                "fetched weights v{} (training step {}, {} bytes)",
+                weights.version,
+                weights.training_step,
+                weights.blob.len()
+            );
+            let name = format!("{address}@v{}", weights.version);
+            let (oac, task, episodes, seed) = (oac.clone(), task.clone(), args.episodes, args.seed);
+            let blob = weights.blob.to_vec();
+            let scoring = tokio::task::spawn_blocking(move || {
+                let mut policy = DeterministicPolicy::from_bytes(blob, &oac, dims)?;
+                anyhow::Ok(evaluate::evaluate(
+                    &mut policy,
+                    &name,
+                    &task,
+                    &capture_sim::TargetKind::ALL,
+                    episodes,
+                    seed,
+                )?)
+            });
+            let report = tokio::select! {
+                _ = &mut stop => break,
+                report = scoring => report??,
+            };
+            let episodes: usize = report.targets.iter().map(|row| row.episodes).sum();
+            let successes: usize = report.targets.iter().map(|row| row.successes).sum();
+            let success_rate = successes as f64 / episodes.max(1) as f64;
+            metrics::gauge!("capture_evaluator_weights_version").set(weights.version as f64);
+            metrics::gauge!("capture_evaluator_training_step").set(weights.training_step as f64);
+            metrics::gauge!("capture_evaluator_success_rate").set(success_rate);
+            let written = match &args.out {
+                Some(out) => {
+                    let path = out.join(format!("evaluation-v{:09}.json", weights.version));
+                    std::fs::write(&path, serde_json::to_vec_pretty(&report)?)
+                        .with_context(|| format!("cannot write {}", path.display()))?;
+                    format!(" -> {}", path.display())
+                }
+                None => String::new(),
+            };
+            println!(
+                "evaluated v{} (training step {}): success {:.1}% over {episodes} episodes{written}",
+                weights.version,
+                weights.training_step,
+                100.0 * success_rate
+            );
+        }
+        watcher.abort();
+        Ok(())
+    })
+}
