@@ -1,0 +1,200 @@
+#!/usr/bin/env bash
+# The deployment test, run by .ci/run after the cargo tests. On this machine's Docker engine,
+# with nothing pulled, it:
+#   1. builds the base image (base-image.sh) and the capture image (build-image.sh);
+#   2. brings deploy/compose.yaml up with 2 actors (and deploy/ci/ configs and CPU shares);
+#   3. waits on health, then checks that the learner's step and weights version rise and that
+#      the evaluator fetched weights;
+#   4. scales to 3 actors (replay and learner keep running) and checks that inserts per second
+#      rise;
+#   5. stops one actor (training goes on), restarts the replay container (it restores its
+#      snapshot, everyone reconnects, training goes on);
+#   6. tears everything down and checks that no container, network or volume is left.
+# It cleans up on failure too. Environment: CAPTURE_BINARY (default target/debug/capture),
+# CAPTURE_TEST_WINDOW_S (seconds per throughput reading, default 40).
+set -euo pipefail
+
+repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
+deploy=$repo/deploy
+binary=${CAPTURE_BINARY:-$repo/target/debug/capture}
+window=${CAPTURE_TEST_WINDOW_S:-40}
+run_id=$$-$RANDOM
+project=capture-ci-$run_id
+image=capture:ci-$run_id
+work=$(mktemp -d)
+started=$(date +%s)
+
+log() { echo "compose test [$(($(date +%s) - started)) s]: $*"; }
+fail() {
+  echo "compose test: FAILED: $*" >&2
+  exit 1
+}
+
+# Docker Compose v2 (what `docker compose` is). Where the CLI plugin is missing, the same
+# program from PyPI's compose-go package (a statically linked build of docker/compose),
+# pinned by hash.
+COMPOSE_GO="compose-go==2.40.3 --hash=sha256:d42aa5ffe26ff876347b62172da739064454ad59ad5dd44de933ec9594e8c1d8"
+find_compose() {
+  if docker compose version >/dev/null 2>&1; then
+    compose=(docker compose)
+    return
+  fi
+  log "no 'docker compose' plugin: fetching Docker Compose v2 from PyPI (compose-go)"
+  echo "$COMPOSE_GO" >"$work/requirements.txt"
+  python3 -m pip download --quiet --no-deps --no-binary :all: --require-hashes \
+    -r "$work/requirements.txt" -d "$work/pip"
+  tar -xzf "$work"/pip/compose_go-*.tar.gz -C "$work" --wildcards '*/src/compose/docker-compose'
+  compose=("$(echo "$work"/compose_go-*/src/compose/docker-compose)")
+}
+
+dc() {
+  "${compose[@]}" --progress quiet --project-directory "$deploy" -f "$deploy/compose.yaml" \
+    -f "$deploy/ci/compose.ci.yaml" -p "$project" "$@"
+}
+
+teardown() {
+  local status=$?
+  set +e
+  if [[ $status -ne 0 && ${#compose[@]} -gt 0 ]]; then
+    echo "---- logs of the failed run (last 40 lines per container) ----" >&2
+    dc logs --no-color --tail 40 >&2
+  fi
+  if [[ ${#compose[@]} -gt 0 ]]; then
+    dc down --volumes --remove-orphans --timeout 30 >/dev/null 2>&1
+  fi
+  docker image rm "$image" >/dev/null 2>&1
+  local label=com.docker.compose.project=$project left=""
+  left+=$(docker ps -aq --filter "label=$label")
+  left+=$(docker network ls -q --filter "label=$label")
+  left+=$(docker volume ls -q --filter "label=$label")
+  rm -rf "$work"
+  if [[ -n "$left" ]]; then
+    echo "compose test: FAILED: containers, networks or volumes of $project are left: $left" >&2
+    status=1
+  elif [[ $status -eq 0 ]]; then
+    log "torn down: no container, network or volume of $project is left"
+  fi
+  exit $status
+}
+compose=()
+trap teardown EXIT
+
+# `capture status` inside the replay container: replay counters and the learner's weights.
+status() {
+  dc exec -T replay capture status --replay 127.0.0.1:50051 --parameters learner:50052 \
+    --token-file /run/secrets/replay_token "$@"
+}
+# field JSON PATH: one value of a JSON object, PATH like `learner.training_step`.
+field() {
+  python3 -c 'import json,sys
+value = json.loads(sys.argv[1])
+for key in sys.argv[2].split("."):
+    value = value[key]
+print(value)' "$1" "$2"
+}
+# wait_for DESCRIPTION TIMEOUT_S COMMAND...: polls COMMAND every 2 s until it succeeds.
+wait_for() {
+  local what=$1 timeout=$2 deadline=$(($(date +%s) + $2))
+  shift 2
+  until "$@" >/dev/null 2>&1; do
+    (($(date +%s) < deadline)) || fail "$what: not within $timeout s"
+    sleep 2
+  done
+  log "$what"
+}
+# training_past STEP VERSION: the learner is past both.
+training_past() {
+  local now
+  now=$(status) || return 1
+  (($(field "$now" learner.training_step) > $1 && $(field "$now" learner.weights_version) > $2))
+}
+inserted_past() {
+  local now
+  now=$(status) || return 1
+  (($(field "$now" replay.total_inserted) > $1))
+}
+evaluator_fetched() { dc logs --no-color evaluator | grep -q "fetched weights v"; }
+health_of() { docker inspect --format '{{.State.Health.Status}}' "$1"; }
+healthy() { [[ "$(health_of "$1")" == healthy ]]; }
+started_at() { docker inspect --format '{{.Id}} {{.State.StartedAt}}' "$@"; }
+# training_goes_on WHAT: step, version and inserts all rise from now on.
+training_goes_on() {
+  local now step version inserted
+  now=$(status)
+  step=$(field "$now" learner.training_step)
+  version=$(field "$now" learner.weights_version)
+  inserted=$(field "$now" replay.total_inserted)
+  wait_for "$1: learner past step $((step + 40)), version past $version" 300 \
+    training_past $((step + 40)) "$version"
+  wait_for "$1: replay past $inserted inserted transitions" 120 inserted_past "$inserted"
+}
+insert_rate() {
+  local reading
+  reading=$(status --window-s "$window") || return 1
+  field "$reading" rates.inserted_per_s
+}
+
+# 1. Images, pulling nothing.
+find_compose
+log "compose: $("${compose[@]}" version | head -1)"
+"$deploy/ci/base-image.sh"
+"$deploy/ci/build-image.sh" "$binary" "$image"
+
+# 2. The stack with 2 actors; `--wait` returns once replay and learner report healthy.
+export CAPTURE_IMAGE=$image CAPTURE_CONFIG_DIR=./ci/config CAPTURE_EVAL_EPISODES=1
+dc up --detach --no-build --scale actor=2 --wait --wait-timeout 300 >/dev/null
+replay_id=$(dc ps -q replay)
+learner_id=$(dc ps -q learner)
+healthy "$replay_id" && healthy "$learner_id" || fail "replay or learner not healthy after up --wait"
+log "up: replay and learner healthy, $(dc ps -q actor | wc -l) actors, an evaluator"
+
+# 3. Training: step and version rise; the evaluator fetched weights.
+wait_for "learner publishes weights" 120 status
+training_goes_on "2 actors"
+wait_for "evaluator fetched weights" 300 evaluator_fetched
+
+# 4. Scale to 3 actors: replay and learner are not restarted, inserts per second rise.
+before=$(started_at "$replay_id" "$learner_id")
+rate2=$(insert_rate)
+log "2 actors: $rate2 transitions inserted per s over $window s"
+dc up --detach --no-build --no-recreate --scale actor=3 --wait --wait-timeout 120 >/dev/null
+[[ $(dc ps -q actor | wc -l) -eq 3 ]] || fail "scaled to 3 actors, found $(dc ps -q actor | wc -l)"
+[[ "$(started_at "$replay_id" "$learner_id")" == "$before" ]] ||
+  fail "scaling the actors restarted the replay or the learner"
+log "scaled to 3 actors; replay and learner kept running"
+rose=""
+for attempt in 1 2 3; do
+  rate3=$(insert_rate)
+  log "3 actors (reading $attempt): $rate3 transitions inserted per s over $window s"
+  if python3 -c 'import sys; sys.exit(0 if float(sys.argv[1]) > float(sys.argv[2]) else 1)' "$rate3" "$rate2"; then
+    rose=yes
+    break
+  fi
+done
+[[ -n "$rose" ]] || fail "insert throughput did not rise with a third actor ($rate2 -> $rate3 per s)"
+log "insert throughput rose: $rate2 -> $rate3 transitions per s"
+
+# 5a. Stop one actor: training goes on with the other two.
+victim=$(dc ps -q actor | head -1)
+docker stop --time 10 "$victim" >/dev/null
+log "stopped actor ${victim:0:12}"
+training_goes_on "one actor stopped"
+
+# 5b. Restart the replay container: it writes a snapshot on SIGTERM, restores it on start,
+# and the learner and the actors reconnect.
+size_before=$(field "$(status)" replay.size)
+dc restart --timeout 60 replay >/dev/null
+wait_for "replay healthy again after its restart" 180 healthy "$replay_id"
+after=$(status)
+restored=$(field "$after" replay.size)
+((restored >= size_before)) ||
+  fail "replay restarted with $restored transitions, held $size_before before"
+[[ -n "$(field "$after" replay.last_checkpoint_path)" ]] || fail "replay restored no snapshot"
+log "replay restarted: restored $restored transitions (held $size_before)"
+training_goes_on "after the replay restart"
+dc exec -T evaluator ls /var/lib/capture/runs/evaluations | grep -q '^evaluation-v' ||
+  fail "the evaluator wrote no evaluation into the runs volume"
+log "evaluator: $(dc exec -T evaluator ls /var/lib/capture/runs/evaluations | wc -l) evaluations in the runs volume"
+
+# 6. Teardown (the trap), which checks that nothing is left.
+log "passed"

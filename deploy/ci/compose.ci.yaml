@@ -1,0 +1,14 @@
+# Overrides for the compose test (deploy/ci/compose-test.sh), on top of ../compose.yaml:
+# every actor gets the same fixed share of a CPU, as it would on a machine of its own, so
+# that the test can see insert throughput rise when actors are added on a 2-core machine.
+services:
+  actor:
+    deploy:
+      resources:
+        limits:
+          cpus: "${CAPTURE_ACTOR_CPUS:-0.4}"
+  learner:
+    deploy:
+      resources:
+        limits:
+          cpus: "${CAPTURE_LEARNER_CPUS:-0.4}"
