@@ -44,6 +44,9 @@ services:
       start_period: 120s
     stop_grace_period: 60s
     deploy:
+      # Swarm: clients resolve the task itself. gRPC holds long-lived HTTP/2 connections, so
+      # a virtual IP would balance nothing, and it needs IPVS, which some hosts lack.
+      endpoint_mode: dnsrr
       placement:
         # The snapshots volume lives on one node.
         constraints: ["node.labels.capture.replay == true"]
@@ -62,9 +65,7 @@ services:
         target: /etc/capture/learner.toml
     volumes:
       - learner-checkpoints:/var/lib/capture/checkpoints
-    depends_on:
-      replay:
-        condition: service_healthy
+    depends_on: [replay]
     healthcheck:
       test: ["CMD", "capture", "health", "127.0.0.1:50052", "--service", "capture.learner.v1.Parameters"]
       interval: 5s
@@ -73,6 +74,7 @@ services:
       start_period: 60s
     stop_grace_period: 60s
     deploy:
+      endpoint_mode: dnsrr
       placement:
         # The learner runs where the GPU is (label that node; see README "Scaling out").
         constraints: ["node.labels.capture.gpu == true"]
@@ -91,11 +93,7 @@ services:
     configs:
       - source: actor
         target: /etc/capture/actor.toml
-    depends_on:
-      replay:
-        condition: service_healthy
-      learner:
-        condition: service_healthy
+    depends_on: [replay, learner]
     deploy:
       replicas: ${CAPTURE_ACTORS:-2}
       placement:
@@ -114,9 +112,7 @@ services:
         target: /etc/capture/actor.toml
     volumes:
       - runs:/var/lib/capture/runs
-    depends_on:
-      learner:
-        condition: service_healthy
+    depends_on: [learner]
 
 volumes:
   replay-snapshots:

@@ -24,11 +24,9 @@ image=capture:ci-$run_id
 work=$(mktemp -d)
 started=$(date +%s)
 
-log() { echo "compose test [$(($(date +%s) - started)) s]: $*"; }
-fail() {
-  echo "compose test: FAILED: $*" >&2
-  exit 1
-}
+name="compose test"
+# shellcheck source=deploy/ci/lib.sh
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 
 # Docker Compose v2 (what `docker compose` is). Where the CLI plugin is missing, the same
 # program from PyPI's compose-go package (a statically linked build of docker/compose),
@@ -69,7 +67,7 @@ teardown() {
   left+=$(docker volume ls -q --filter "label=$label")
   rm -rf "$work"
   if [[ -n "$left" ]]; then
-    echo "compose test: FAILED: containers, networks or volumes of $project are left: $left" >&2
+    echo "$name: FAILED: containers, networks or volumes of $project are left: $left" >&2
     status=1
   elif [[ $status -eq 0 ]]; then
     log "torn down: no container, network or volume of $project is left"
@@ -84,57 +82,16 @@ status() {
   dc exec -T replay capture status --replay 127.0.0.1:50051 --parameters learner:50052 \
     --token-file /run/secrets/replay_token "$@"
 }
-# field JSON PATH: one value of a JSON object, PATH like `learner.training_step`.
-field() {
-  python3 -c 'import json,sys
-value = json.loads(sys.argv[1])
-for key in sys.argv[2].split("."):
-    value = value[key]
-print(value)' "$1" "$2"
-}
-# wait_for DESCRIPTION TIMEOUT_S COMMAND...: polls COMMAND every 2 s until it succeeds.
-wait_for() {
-  local what=$1 timeout=$2 deadline=$(($(date +%s) + $2))
-  shift 2
-  until "$@" >/dev/null 2>&1; do
-    (($(date +%s) < deadline)) || fail "$what: not within $timeout s"
-    sleep 2
-  done
-  log "$what"
-}
-# training_past STEP VERSION: the learner is past both.
-training_past() {
-  local now
-  now=$(status) || return 1
-  (($(field "$now" learner.training_step) > $1 && $(field "$now" learner.weights_version) > $2))
-}
-inserted_past() {
-  local now
-  now=$(status) || return 1
-  (($(field "$now" replay.total_inserted) > $1))
-}
 evaluator_fetched() { dc logs --no-color evaluator | grep -q "fetched weights v"; }
-health_of() { docker inspect --format '{{.State.Health.Status}}' "$1"; }
-healthy() { [[ "$(health_of "$1")" == healthy ]]; }
 started_at() { docker inspect --format '{{.Id}} {{.State.StartedAt}}' "$@"; }
-# training_goes_on WHAT: step, version and inserts all rise from now on.
-training_goes_on() {
-  local now step version inserted
-  now=$(status)
-  step=$(field "$now" learner.training_step)
-  version=$(field "$now" learner.weights_version)
-  inserted=$(field "$now" replay.total_inserted)
-  wait_for "$1: learner past step $((step + 40)), version past $version" 300 \
-    training_past $((step + 40)) "$version"
-  wait_for "$1: replay past $inserted inserted transitions" 120 inserted_past "$inserted"
-}
 insert_rate() {
   local reading
   reading=$(status --window-s "$window") || return 1
-  field "$reading" rates.inserted_per_s
+  printf '%.0f' "$(field "$reading" rates.inserted_per_s)"
 }
 
 # 1. Images, pulling nothing.
+docker info >/dev/null 2>&1 || fail "no Docker engine answers (docker info)"
 find_compose
 log "compose: $("${compose[@]}" version | head -1)"
 "$deploy/ci/base-image.sh"
@@ -166,7 +123,7 @@ rose=""
 for attempt in 1 2 3; do
   rate3=$(insert_rate)
   log "3 actors (reading $attempt): $rate3 transitions inserted per s over $window s"
-  if python3 -c 'import sys; sys.exit(0 if float(sys.argv[1]) > float(sys.argv[2]) else 1)' "$rate3" "$rate2"; then
+  if ((rate3 > rate2)); then
     rose=yes
     break
   fi

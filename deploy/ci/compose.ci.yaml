@@ -1,6 +1,7 @@
-# Overrides for the compose test (deploy/ci/compose-test.sh), on top of ../compose.yaml:
-# every actor gets the same fixed share of a CPU, as it would on a machine of its own, so
-# that the test can see insert throughput rise when actors are added on a 2-core machine.
+# Overrides for the compose and swarm tests (deploy/ci/), on top of ../compose.yaml: every
+# actor gets the same fixed share of a CPU, as it would on a machine of its own, and the
+# learner and the evaluator get theirs, so that the test can see insert throughput rise when
+# actors are added on a 2-core machine.
 services:
   actor:
     deploy:
@@ -12,3 +13,8 @@ services:
       resources:
         limits:
           cpus: "${CAPTURE_LEARNER_CPUS:-0.4}"
+  evaluator:
+    deploy:
+      resources:
+        limits:
+          cpus: "${CAPTURE_EVALUATOR_CPUS:-0.3}"
