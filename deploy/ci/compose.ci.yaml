@@ -7,14 +7,14 @@ services:
     deploy:
       resources:
         limits:
-          cpus: "${CAPTURE_ACTOR_CPUS:-0.4}"
+          cpus: "${CAPTURE_ACTOR_CPUS:-0.3}"
   learner:
     deploy:
       resources:
         limits:
-          cpus: "${CAPTURE_LEARNER_CPUS:-0.4}"
+          cpus: "${CAPTURE_LEARNER_CPUS:-0.3}"
   evaluator:
     deploy:
       resources:
         limits:
-          cpus: "${CAPTURE_EVALUATOR_CPUS:-0.3}"
+          cpus: "${CAPTURE_EVALUATOR_CPUS:-0.2}"
