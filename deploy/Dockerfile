@@ -13,9 +13,11 @@ RUN apt-get update \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
+# The release profile keeps line tables (108 MB); the image keeps symbols, not debug info.
 RUN cargo build --release --locked -p capture \
  && mkdir -p /out \
- && cp target/release/capture third_party/mujoco/lib/libmujoco.so.3.17.0 /out/
+ && objcopy --strip-debug target/release/capture /out/capture \
+ && cp third_party/mujoco/lib/libmujoco.so.3.17.0 /out/
 
 # Everything below is the runtime image; the test in deploy/ci/ builds this stage verbatim.
 FROM debian:bookworm-slim AS runtime

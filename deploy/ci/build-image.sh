@@ -21,7 +21,7 @@ grep -q '^FROM debian:bookworm-slim AS runtime$' "$repo/deploy/Dockerfile" || {
 context=$(mktemp -d)
 trap 'rm -rf "$context"' EXIT
 mkdir "$context/out"
-# Debug information is of no use in the image: leave it out (objcopy keeps the rest as is).
+# As the build stage of deploy/Dockerfile does: no debug information, symbols kept.
 objcopy --strip-debug "$binary" "$context/out/capture"
 cp "$lib" "$context/out/"
 {
