@@ -276,3 +276,144 @@ async fn a_killed_replay_server_restarts_from_its_checkpoint_and_everyone_reconn
     watcher.abort();
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Runs `capture <args>` in `dir` to completion.
+fn capture(args: &[&str], dir: &Path) -> std::process::Output {
+    Command::new(capture_binary())
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("run capture")
+}
+
+/// The commands containers and operators use against a running stack: `capture health`
+/// (healthchecks), `capture status` (counters as JSON) and `capture evaluate --watch`
+/// (the evaluator service).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn health_status_and_the_watching_evaluator_work_against_real_servers() {
+    let dir = stack_dir("capture-operator-commands", "", "");
+    let (_replay, replay) = start_replay(&dir, "127.0.0.1:0");
+    let (_learner, parameters) = start_learner(&dir, &replay);
+
+    let serving = capture(
+        &["health", &replay, "--service", "capture.replay.v1.Replay"],
+        &dir,
+    );
+    assert!(
+        serving.status.success(),
+        "{}",
+        String::from_utf8_lossy(&serving.stderr)
+    );
+    let serving = capture(
+        &[
+            "health",
+            &parameters,
+            "--service",
+            "capture.learner.v1.Parameters",
+        ],
+        &dir,
+    );
+    assert!(serving.status.success());
+    // The learner serves no replay service: the check fails, and says which.
+    let wrong = capture(
+        &[
+            "health",
+            &parameters,
+            "--service",
+            "capture.replay.v1.Replay",
+        ],
+        &dir,
+    );
+    assert!(!wrong.status.success());
+    let message = String::from_utf8_lossy(&wrong.stderr);
+    assert!(message.contains("capture.replay.v1.Replay"), "{message}");
+
+    let _actor = start_actor(&replay, &parameters, 1, &dir);
+    let (sender, mut weights) = watch::channel(None);
+    let watcher = tokio::spawn(capture_actor::weights::watch_versions(
+        format!("http://{parameters}"),
+        None,
+        sender,
+    ));
+    let trained = wait_for_step(&mut weights, 20).await;
+    watcher.abort();
+
+    let status = capture(
+        &[
+            "status",
+            "--replay",
+            &replay,
+            "--parameters",
+            &parameters,
+            "--window-s",
+            "1",
+        ],
+        &dir,
+    );
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&status.stdout).expect("status JSON");
+    assert!(
+        report["replay"]["total_inserted"]
+            .as_u64()
+            .expect("inserted")
+            >= 500
+    );
+    assert!(report["learner"]["training_step"].as_u64().expect("step") >= trained.training_step);
+    assert!(
+        report["learner"]["weights_version"]
+            .as_u64()
+            .expect("version")
+            >= trained.version
+    );
+    assert!(report["rates"]["inserted_per_s"].as_f64().expect("rate") > 0.0);
+
+    // The evaluator follows the weights stream and scores what it receives.
+    let mut evaluator = Command::new(capture_binary())
+        .args([
+            "evaluate",
+            "--parameters",
+            &parameters,
+            "--watch",
+            "--config",
+            "actor.toml",
+            "--episodes",
+            "1",
+            "--out",
+            "evaluations",
+        ])
+        .current_dir(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn evaluator");
+    let stdout = evaluator.stdout.take().expect("stdout");
+    let evaluator = Process(evaluator);
+    let line = tokio::time::timeout(
+        Duration::from_secs(300),
+        tokio::task::spawn_blocking(move || {
+            BufReader::new(stdout)
+                .lines()
+                .map_while(Result::ok)
+                .find(|line| line.starts_with("evaluated v"))
+        }),
+    )
+    .await
+    .expect("an evaluation within 300 s")
+    .expect("reader")
+    .expect("an `evaluated v…` line");
+    drop(evaluator);
+    let version: u64 = line["evaluated v".len()..]
+        .split(' ')
+        .next()
+        .and_then(|number| number.parse().ok())
+        .unwrap_or_else(|| panic!("no version in `{line}`"));
+    let report = dir.join(format!("evaluations/evaluation-v{version:09}.json"));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&report).expect("evaluation file")).expect("json");
+    assert_eq!(report["targets"].as_array().map(Vec::len), Some(4));
+    std::fs::remove_dir_all(&dir).ok();
+}
