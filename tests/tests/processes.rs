@@ -141,6 +141,22 @@ fn start_learner(dir: &Path, replay: &str) -> (Process, String) {
     )
 }
 
+/// Follows the learner's weights stream at `parameters` (host:port).
+fn watch_weights(
+    parameters: &str,
+) -> (
+    tokio::task::JoinHandle<()>,
+    watch::Receiver<Option<WeightsVersion>>,
+) {
+    let (sender, receiver) = watch::channel(None);
+    let watcher = tokio::spawn(capture_actor::weights::watch_versions(
+        format!("http://{parameters}"),
+        None,
+        sender,
+    ));
+    (watcher, receiver)
+}
+
 /// Waits, on the learner's weights stream, until a version at `min_step` or later arrives.
 async fn wait_for_step(
     receiver: &mut watch::Receiver<Option<WeightsVersion>>,
@@ -168,12 +184,7 @@ async fn training_survives_killed_actors_and_a_killed_learner() {
     let mut actor_a = start_actor(&replay, &parameters, 1, &dir);
     let _actor_b = start_actor(&replay, &parameters, 2, &dir);
 
-    let (sender, mut weights) = watch::channel(None);
-    let watcher = tokio::spawn(capture_actor::weights::watch_versions(
-        format!("http://{parameters}"),
-        None,
-        sender,
-    ));
+    let (watcher, mut weights) = watch_weights(&parameters);
     let first = wait_for_step(&mut weights, 100).await;
 
     // SIGKILL one actor: training goes on with the other.
@@ -199,12 +210,7 @@ async fn training_survives_killed_actors_and_a_killed_learner() {
     );
     let (_learner, parameters) = start_learner(&dir, &replay);
     // The restarted server may answer before its first publish: wait on the stream.
-    let (sender, mut weights) = watch::channel(None);
-    let watcher = tokio::spawn(capture_actor::weights::watch_versions(
-        format!("http://{parameters}"),
-        None,
-        sender,
-    ));
+    let (watcher, mut weights) = watch_weights(&parameters);
     let resumed = wait_for_step(&mut weights, 0).await;
     watcher.abort();
     // It starts from the checkpoint, not from zero: its first version carries the checkpointed
@@ -233,12 +239,7 @@ async fn a_killed_replay_server_restarts_from_its_checkpoint_and_everyone_reconn
     let (replay_process, replay) = start_replay(&dir, "127.0.0.1:0");
     let (_learner, parameters) = start_learner(&dir, &replay);
     let _actor = start_actor(&replay, &parameters, 1, &dir);
-    let (sender, mut weights) = watch::channel(None);
-    let watcher = tokio::spawn(capture_actor::weights::watch_versions(
-        format!("http://{parameters}"),
-        None,
-        sender,
-    ));
+    let (watcher, mut weights) = watch_weights(&parameters);
     let before = wait_for_step(&mut weights, 60).await;
 
     // Checkpoint on request, then SIGKILL the server: nothing after the checkpoint survives.
@@ -329,12 +330,7 @@ async fn health_status_and_the_watching_evaluator_work_against_real_servers() {
     assert!(message.contains("capture.replay.v1.Replay"), "{message}");
 
     let _actor = start_actor(&replay, &parameters, 1, &dir);
-    let (sender, mut weights) = watch::channel(None);
-    let watcher = tokio::spawn(capture_actor::weights::watch_versions(
-        format!("http://{parameters}"),
-        None,
-        sender,
-    ));
+    let (watcher, mut weights) = watch_weights(&parameters);
     let trained = wait_for_step(&mut weights, 20).await;
     watcher.abort();
 
