@@ -6,18 +6,18 @@
 #   3. waits on health, then checks that the learner's step and weights version rise and that
 #      the evaluator fetched weights;
 #   4. scales to 3 actors (replay and learner keep running) and checks that inserts per second
-#      rise;
+#      rise (back-to-back readings with 2 and 3 actors, up to 3 rounds);
 #   5. stops one actor (training goes on), restarts the replay container (it restores its
 #      snapshot, everyone reconnects, training goes on);
 #   6. tears everything down and checks that no container, network or volume is left.
 # It cleans up on failure too. Environment: CAPTURE_BINARY (default target/debug/capture),
-# CAPTURE_TEST_WINDOW_S (seconds per throughput reading, default 40).
+# CAPTURE_TEST_WINDOW_S (seconds per throughput reading, default 30).
 set -euo pipefail
 
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 deploy=$repo/deploy
 binary=${CAPTURE_BINARY:-$repo/target/debug/capture}
-window=${CAPTURE_TEST_WINDOW_S:-40}
+window=${CAPTURE_TEST_WINDOW_S:-30}
 run_id=$$-$RANDOM
 project=capture-ci-$run_id
 image=capture:ci-$run_id
@@ -82,8 +82,13 @@ status() {
   dc exec -T replay capture status --replay 127.0.0.1:50051 --parameters learner:50052 \
     --token-file /run/secrets/replay_token "$@"
 }
-evaluator_fetched() { dc logs --no-color evaluator | grep -q "fetched weights v"; }
+evaluator_fetched() { dc logs --no-color evaluator | grep "fetched weights v" >/dev/null; }
 started_at() { docker inspect --format '{{.Id}} {{.State.StartedAt}}' "$@"; }
+# scale_actors N: N actor containers, the others left as they are.
+scale_actors() {
+  dc up --detach --no-build --no-recreate --scale "actor=$1" --wait --wait-timeout 120 >/dev/null
+  [[ $(dc ps -q actor | wc -l) -eq $1 ]] || fail "scaled to $1 actors, found $(dc ps -q actor | wc -l)"
+}
 insert_rate() {
   local reading
   reading=$(status --window-s "$window") || return 1
@@ -93,7 +98,7 @@ insert_rate() {
 # 1. Images, pulling nothing.
 docker info >/dev/null 2>&1 || fail "no Docker engine answers (docker info)"
 find_compose
-log "compose: $("${compose[@]}" version | head -1)"
+log "compose: $("${compose[@]}" version | sed -n 1p)"
 "$deploy/ci/base-image.sh"
 "$deploy/ci/build-image.sh" "$binary" "$image"
 
@@ -110,29 +115,31 @@ wait_for "learner publishes weights" 120 status
 training_goes_on "2 actors"
 wait_for "evaluator fetched weights" 300 evaluator_fetched
 
-# 4. Scale to 3 actors: replay and learner are not restarted, inserts per second rise.
+# 4. Scale between 2 and 3 actors: the replay and the learner keep running, and with 3 actors
+# the replay takes in more transitions per second than with 2. The machine's load drifts
+# (other jobs share its 2 cores), so each round compares two back-to-back readings, and one
+# of up to 3 rounds must show the rise.
 before=$(started_at "$replay_id" "$learner_id")
-rate2=$(insert_rate)
-log "2 actors: $rate2 transitions inserted per s over $window s"
-dc up --detach --no-build --no-recreate --scale actor=3 --wait --wait-timeout 120 >/dev/null
-[[ $(dc ps -q actor | wc -l) -eq 3 ]] || fail "scaled to 3 actors, found $(dc ps -q actor | wc -l)"
-[[ "$(started_at "$replay_id" "$learner_id")" == "$before" ]] ||
-  fail "scaling the actors restarted the replay or the learner"
-log "scaled to 3 actors; replay and learner kept running"
 rose=""
-for attempt in 1 2 3; do
+for round in 1 2 3; do
+  ((round == 1)) || scale_actors 2
+  rate2=$(insert_rate)
+  scale_actors 3
   rate3=$(insert_rate)
-  log "3 actors (reading $attempt): $rate3 transitions inserted per s over $window s"
+  log "round $round: 2 actors insert $rate2, 3 actors $rate3 transitions per s ($window s each)"
   if ((rate3 > rate2)); then
     rose=yes
     break
   fi
 done
-[[ -n "$rose" ]] || fail "insert throughput did not rise with a third actor ($rate2 -> $rate3 per s)"
+[[ "$(started_at "$replay_id" "$learner_id")" == "$before" ]] ||
+  fail "scaling the actors restarted the replay or the learner"
+log "replay and learner kept running while the actors were scaled"
+[[ -n "$rose" ]] || fail "insert throughput did not rise with a third actor in 3 rounds"
 log "insert throughput rose: $rate2 -> $rate3 transitions per s"
 
 # 5a. Stop one actor: training goes on with the other two.
-victim=$(dc ps -q actor | head -1)
+victim=$(dc ps -q actor | sed -n 1p)
 docker stop --time 10 "$victim" >/dev/null
 log "stopped actor ${victim:0:12}"
 training_goes_on "one actor stopped"
@@ -149,7 +156,7 @@ restored=$(field "$after" replay.size)
 [[ -n "$(field "$after" replay.last_checkpoint_path)" ]] || fail "replay restored no snapshot"
 log "replay restarted: restored $restored transitions (held $size_before)"
 training_goes_on "after the replay restart"
-dc exec -T evaluator ls /var/lib/capture/runs/evaluations | grep -q '^evaluation-v' ||
+dc exec -T evaluator ls /var/lib/capture/runs/evaluations | grep '^evaluation-v' >/dev/null ||
   fail "the evaluator wrote no evaluation into the runs volume"
 log "evaluator: $(dc exec -T evaluator ls /var/lib/capture/runs/evaluations | wc -l) evaluations in the runs volume"
 

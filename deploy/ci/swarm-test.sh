@@ -62,16 +62,16 @@ trap teardown EXIT
 
 task_of() { docker ps -q --filter "label=com.docker.swarm.service.name=${stack}_$1" --filter status=running; }
 status() {
-  docker exec "$(task_of replay | head -1)" capture status --replay 127.0.0.1:50051 \
+  docker exec "$(task_of replay | sed -n 1p)" capture status --replay 127.0.0.1:50051 \
     --parameters learner:50052 --token-file /run/secrets/replay_token "$@"
 }
 running_tasks() { [[ $(task_of "$1" | wc -l) -eq $2 ]]; }
 service_healthy() {
   local task
-  task=$(task_of "$1" | head -1)
+  task=$(task_of "$1" | sed -n 1p)
   [[ -n "$task" ]] && healthy "$task"
 }
-evaluator_fetched() { docker service logs --raw "${stack}_evaluator" 2>&1 | grep -q "fetched weights v"; }
+evaluator_fetched() { docker service logs --raw "${stack}_evaluator" 2>&1 | grep "fetched weights v" >/dev/null; }
 
 "$deploy/ci/base-image.sh"
 "$deploy/ci/build-image.sh" "$binary" "$image"
