@@ -139,6 +139,7 @@ impl TrajectoryStep {
             joint_velocities: physics.joint_velocities(),
             enclose_start_error: None,
             hold_time: 0.0,
+            captured_at: None,
             end: None,
         };
         Ok(Self::from_info(&info, 0.0, &[]))
