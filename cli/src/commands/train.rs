@@ -110,7 +110,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .worker_threads(2)
         .enable_all()
         .build()?;
-    runtime.block_on(train(args))
+    let result = runtime.block_on(train(args));
+    // An evaluation still running on a blocking thread is not waited for.
+    runtime.shutdown_background();
+    result
 }
 
 async fn train(args: TrainArgs) -> anyhow::Result<()> {
@@ -264,6 +267,10 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let mut last_success = None;
     let mut interrupted = false;
     let mut actor_result = None;
+    let mut pending_eval: Option<(
+        u64,
+        tokio::task::JoinHandle<anyhow::Result<evaluate::EvaluationReport>>,
+    )> = None;
     loop {
         tokio::select! {
             _ = tick.tick() => {}
@@ -284,7 +291,21 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         last_return = actor.mean_return.or(last_return);
         last_success = actor.success_rate.or(last_success);
         let mut eval_success_rate = None;
-        if last_eval.elapsed() >= Duration::from_secs(args.eval_every_s) {
+        // Evaluations run beside the loop, so metrics keep flowing while one is under way.
+        if pending_eval
+            .as_ref()
+            .is_some_and(|(_, handle)| handle.is_finished())
+        {
+            let (steps, handle) = pending_eval.take().expect("checked above");
+            let report = handle.await??;
+            let successes: usize = report.targets.iter().map(|t| t.successes).sum();
+            let total: usize = report.targets.iter().map(|t| t.episodes).sum();
+            eval_success_rate = Some(successes as f64 / total.max(1) as f64);
+            let path = args.out.join(format!("eval-{steps:09}.json"));
+            std::fs::write(&path, serde_json::to_vec_pretty(&report)?)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        if pending_eval.is_none() && last_eval.elapsed() >= Duration::from_secs(args.eval_every_s) {
             last_eval = Instant::now();
             if let Some(weights) = store.latest() {
                 let blob = weights.blob.to_vec();
@@ -292,7 +313,8 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
                 let task = task.clone();
                 let episodes = args.eval_episodes;
                 let seed = args.seed;
-                let report = tokio::task::spawn_blocking(
+                let label = if args.sac { "sac" } else { "oac" };
+                let handle = tokio::task::spawn_blocking(
                     move || -> anyhow::Result<evaluate::EvaluationReport> {
                         let mut policy = capture_actor::policy::DeterministicPolicy::from_bytes(
                             blob,
@@ -304,22 +326,15 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
                         )?;
                         Ok(evaluate::evaluate(
                             &mut policy,
-                            "oac",
+                            label,
                             &task,
                             &capture_sim::TargetKind::ALL,
                             episodes,
                             seed,
                         )?)
                     },
-                )
-                .await??;
-                let successes: usize = report.targets.iter().map(|t| t.successes).sum();
-                let total: usize = report.targets.iter().map(|t| t.episodes).sum();
-                eval_success_rate = Some(successes as f64 / total.max(1) as f64);
-                let path = args
-                    .out
-                    .join(format!("eval-{:09}.json", actor.env_steps + previous_steps));
-                std::fs::write(path, serde_json::to_vec_pretty(&report)?)?;
+                );
+                pending_eval = Some((actor.env_steps + previous_steps, handle));
             }
         }
         let record = Record::from_status(
