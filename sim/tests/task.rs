@@ -213,6 +213,44 @@ fn without_end_on_success_a_capture_is_recorded_and_the_episode_runs_to_the_time
     );
 }
 
+/// During the approach the hand stays open whatever the finger actions say (§4.1), and with
+/// the hold switched off the same actions close it.
+#[test]
+fn the_hand_stays_open_during_the_approach() {
+    let finger_angles = |hold: bool| {
+        let mut config = TaskConfig::default();
+        config.stage.hold_fingers_open_in_approach = hold;
+        let mut env = CaptureEnv::new(config).expect("env");
+        env.reset(0, &spec("fig11")).expect("reset");
+        let mut action = vec![0.0f32; ACT_DIM];
+        for a in &mut action[6..] {
+            *a = -1.0;
+        }
+        let mut last = None;
+        for _ in 0..40 {
+            let result = env.step(&action).expect("step");
+            assert_eq!(result.info.stage, Stage::Approach);
+            last = Some(result.info.joint_positions);
+        }
+        last.expect("steps")
+    };
+    let held = finger_angles(true);
+    let free = finger_angles(false);
+    for k in 6..14 {
+        let open = capture_sim::robot::OPEN_FINGER[(k - 6) % 2];
+        assert!(
+            (held[k] - open).abs() < 0.05,
+            "joint {k} at {} (open {open})",
+            held[k]
+        );
+        assert!(
+            (free[k] - open).abs() > 0.15,
+            "joint {k} free at {} (open {open})",
+            free[k]
+        );
+    }
+}
+
 #[test]
 fn truncation_and_termination_are_distinct() {
     // Time limit: truncated, never terminated.

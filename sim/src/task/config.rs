@@ -52,6 +52,12 @@ pub struct StageConfig {
     pub switch_angle_rad: f64,
     /// Grasp-centre speed below which the approach counts as finished ("slowly"), m/s.
     pub switch_speed_m_per_s: f64,
+    /// Whether the hand stays open during the approach (§4.1: the arm approaches, then the
+    /// fingers enclose): the finger actions are then replaced by a joint-space hold of the
+    /// open pose, τ = k(θ_open − θ) − d·θ̇, and only the arm answers to the policy. The
+    /// fingers answer to the policy in the enclose stage. Off, a free finger flails into the
+    /// target and pushes it away long before the hand arrives.
+    pub hold_fingers_open_in_approach: bool,
 }
 
 impl Default for StageConfig {
@@ -60,6 +66,7 @@ impl Default for StageConfig {
             switch_distance_m: 0.08,
             switch_angle_rad: 0.15,
             switch_speed_m_per_s: 0.1,
+            hold_fingers_open_in_approach: true,
         }
     }
 }

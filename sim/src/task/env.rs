@@ -247,11 +247,14 @@ impl CaptureEnv {
             });
         }
         let limits = crate::robot::torque_limits();
-        let tau: Vec<f64> = action
+        let mut tau: Vec<f64> = action
             .iter()
             .zip(&limits)
             .map(|(a, limit)| f64::from(a.clamp(-1.0, 1.0)) * limit)
             .collect();
+        if episode.stage == Stage::Approach && self.config.stage.hold_fingers_open_in_approach {
+            open_hand_hold(physics, &limits, &mut tau);
+        }
         physics.set_torques(&tau)?;
 
         let config = &self.config;
@@ -463,4 +466,28 @@ fn observe(
         &mut out,
     );
     out
+}
+
+/// Gains of the open-hand hold during the approach (those of the scripted controller):
+/// desired finger acceleration k(θ_open − θ) − d·θ̇, in 1/s² and 1/s.
+const OPEN_HOLD_STIFFNESS: f64 = 20.0;
+const OPEN_HOLD_DAMPING: f64 = 8.0;
+
+/// Finger torques of a computed-torque hold of the open hand ([`crate::robot::OPEN_FINGER`]),
+/// τ_f = [M(q)·q̈_des + C(q, q̇)q̇ − τ_passive]_fingers with the arm's q̈_des = 0, so the
+/// arm's motion does not swing the fingers; within the torque limits, written over
+/// `tau[6..14]`.
+fn open_hand_hold(physics: &crate::physics::Physics, limits: &[f64], tau: &mut [f64]) {
+    use crate::physics::N_ARM;
+    let q = physics.joint_positions();
+    let qdot = physics.joint_velocities();
+    let mut qacc = nalgebra::DVector::zeros(crate::physics::NJ);
+    for k in N_ARM..crate::physics::NJ {
+        let open = crate::robot::OPEN_FINGER[(k - N_ARM) % 2];
+        qacc[k] = OPEN_HOLD_STIFFNESS * (open - q[k]) - OPEN_HOLD_DAMPING * qdot[k];
+    }
+    let hold = physics.mass_matrix() * qacc + physics.bias_forces() - physics.passive_forces();
+    for k in N_ARM..tau.len() {
+        tau[k] = hold[k].clamp(-limits[k], limits[k]);
+    }
 }
