@@ -1,6 +1,7 @@
 //! The actor's configuration.
 
 use capture_agent::OacConfig;
+use capture_planner::PlannerKind;
 use capture_sim::task::TaskConfig;
 use serde::{Deserialize, Serialize};
 
@@ -24,6 +25,10 @@ pub struct ActorConfig {
     /// Scenario to draw episodes from.
     pub scenario: String,
     pub task: TaskConfig,
+    /// Where the environments take the capture pose g from: `network` (§3.2) or `analytic`.
+    pub planner: PlannerKind,
+    /// Weights of the planning network (absent: the shipped `planner/planner.safetensors`).
+    pub planner_weights: Option<std::path::PathBuf>,
     /// OAC settings used for exploration (β_UB, δ) and the warm-up count.
     pub oac: OacConfig,
     /// Transitions per insert batch.
@@ -49,6 +54,8 @@ impl Default for ActorConfig {
             seed: 0,
             scenario: "random".into(),
             task: TaskConfig::default(),
+            planner: PlannerKind::default(),
+            planner_weights: None,
             oac: OacConfig::oac_reference(),
             insert_batch: 256,
             max_in_flight: 4,

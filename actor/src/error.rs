@@ -4,6 +4,8 @@
 pub enum ActorError {
     #[error("simulation: {0}")]
     Sim(#[from] capture_sim::SimError),
+    #[error("capture planner: {0}")]
+    Planner(#[from] capture_planner::PlannerError),
     #[error("agent: {0}")]
     Agent(#[from] capture_agent::error::AgentError),
     #[error("replay: {0}")]

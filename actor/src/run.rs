@@ -55,12 +55,14 @@ pub async fn run(
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ActorError> {
     let spec = scenario::find(&config.scenario, &[])?;
-    let mut env = VecEnv::new(
+    let planner = capture_planner::build(config.planner, config.planner_weights.as_deref())?;
+    let mut env = VecEnv::with_planner(
         config.envs,
         config.task.clone(),
         spec,
         config.seed,
         config.threads,
+        planner,
     )?;
     let dims = Dims {
         obs_dim: OBS_DIM,

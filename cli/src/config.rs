@@ -2,6 +2,7 @@
 //! typed and documented where it is defined, unknown keys refused.
 
 use anyhow::Context;
+use capture_planner::PlannerKind;
 use capture_sim::task::{ScenarioSpec, TaskConfig};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -17,6 +18,10 @@ pub struct CaptureConfig {
     pub version: u32,
     /// The capture task (`capture_sim::task::config`).
     pub task: TaskConfig,
+    /// Where the environment takes the capture pose g from: `network` (§3.2) or `analytic`.
+    pub planner: PlannerKind,
+    /// Weights of the planning network (absent: the shipped `planner/planner.safetensors`).
+    pub planner_weights: Option<std::path::PathBuf>,
     /// Extra scenarios, usable by name beside the built-in ones.
     pub scenarios: Vec<ScenarioSpec>,
 }
@@ -26,6 +31,8 @@ impl Default for CaptureConfig {
         Self {
             version: CONFIG_VERSION,
             task: TaskConfig::default(),
+            planner: PlannerKind::default(),
+            planner_weights: None,
             scenarios: Vec::new(),
         }
     }

@@ -2,8 +2,10 @@
 
 use crate::Result;
 use crate::physics::Physics;
+use crate::planner::CapturePlanner;
 use crate::targets::TargetKind;
 use serde::Serialize;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Steps per second of one target's scene.
@@ -76,6 +78,21 @@ pub struct EnvReport {
     /// Mean time of one `reset` (scenario draw with IK checks), ms.
     pub reset_ms: f64,
     pub vectorized: Vec<VecEnvRow>,
+    /// One `CaptureEnv` per capture planner, side by side.
+    pub planners: Vec<PlannerRow>,
+}
+
+/// The cost of one capture planner (g = f(p_t, r_t)), which the environment calls once per
+/// control step.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlannerRow {
+    pub planner: String,
+    /// One `plan` call on the target poses the episode went through, µs (median of rounds).
+    pub plan_us: f64,
+    /// One `CaptureEnv` taking g from this planner, env steps/s.
+    pub env_steps_per_s: f64,
+    /// `plan_us` as a share of one env step at `env_steps_per_s`.
+    pub plan_share_of_step: f64,
 }
 
 /// One vectorised configuration.
@@ -89,8 +106,14 @@ pub struct VecEnvRow {
     pub speedup: f64,
 }
 
-/// Measures `steps` control steps per configuration with seeded random actions.
-pub fn env(steps: usize, scenario_name: &str, threads: usize) -> Result<EnvReport> {
+/// Measures `steps` control steps per configuration with seeded random actions; then one
+/// environment per entry of `planners`.
+pub fn env(
+    steps: usize,
+    scenario_name: &str,
+    threads: usize,
+    planners: &[Arc<dyn CapturePlanner>],
+) -> Result<EnvReport> {
     use crate::task::{ACT_DIM, CaptureEnv, TaskConfig, VecEnv, scenario};
     use rand::{Rng, SeedableRng};
     let spec = scenario::find(scenario_name, &[])?;
@@ -187,6 +210,16 @@ pub fn env(steps: usize, scenario_name: &str, threads: usize) -> Result<EnvRepor
             speedup: rate / single,
         });
     }
+    let mut planner_rows = Vec::new();
+    for planner in planners {
+        planner_rows.push(planner_row(
+            planner.clone(),
+            &config,
+            &spec,
+            steps,
+            &mut action,
+        )?);
+    }
     let bound = physics_rate / substeps as f64;
     Ok(EnvReport {
         benchmark: "env",
@@ -199,5 +232,51 @@ pub fn env(steps: usize, scenario_name: &str, threads: usize) -> Result<EnvRepor
         wrapper_overhead_vs_raw: 1.0 - single / bound,
         reset_ms,
         vectorized,
+        planners: planner_rows,
+    })
+}
+
+/// Steps one environment that takes g from `planner`, recording the target poses it passes
+/// through, then times `plan` alone on those poses.
+fn planner_row(
+    planner: Arc<dyn CapturePlanner>,
+    config: &crate::task::TaskConfig,
+    spec: &crate::task::ScenarioSpec,
+    steps: usize,
+    action: &mut impl FnMut() -> Vec<f32>,
+) -> Result<PlannerRow> {
+    let mut env = crate::task::CaptureEnv::with_planner(config.clone(), planner.clone())?;
+    env.reset(0, spec)?;
+    let mut poses = Vec::with_capacity(steps);
+    let mut elapsed = 0.0;
+    for done_steps in 0..steps.max(1) {
+        let a = action();
+        let start = Instant::now();
+        let result = env.step(&a)?;
+        elapsed += start.elapsed().as_secs_f64();
+        if let Some(physics) = env.physics() {
+            poses.push((physics.options().target, physics.target_pose()));
+        }
+        if result.terminated || result.truncated {
+            env.reset(done_steps as u64, spec)?;
+        }
+    }
+    let env_steps_per_s = steps.max(1) as f64 / elapsed;
+    const ROUNDS: usize = 5;
+    let mut rounds = Vec::with_capacity(ROUNDS);
+    for _ in 0..ROUNDS {
+        let start = Instant::now();
+        for (kind, pose) in &poses {
+            std::hint::black_box(planner.plan(*kind, pose)?);
+        }
+        rounds.push(start.elapsed().as_secs_f64() * 1e6 / poses.len().max(1) as f64);
+    }
+    rounds.sort_by(f64::total_cmp);
+    let plan_us = rounds[ROUNDS / 2];
+    Ok(PlannerRow {
+        planner: planner.name().to_string(),
+        plan_us,
+        env_steps_per_s,
+        plan_share_of_step: plan_us * env_steps_per_s / 1e6,
     })
 }

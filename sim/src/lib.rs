@@ -9,6 +9,8 @@
 //! - [`physics`]: a compiled scene with named indices, a checked step and the dynamic model
 //!   τ = M(q)q̈ + C(q,q̇)q̇ taken from MuJoCo itself;
 //! - [`pose`]: poses and the paper's Euler-angle convention;
+//! - [`planner`]: where the capture pose g = f(p_t, r_t) comes from (analytic here, the
+//!   planning network in `capture-planner`);
 //! - [`bench`]: raw physics throughput.
 //!
 //! Nothing here knows about networking; the actors and evaluators drive it.
@@ -18,6 +20,7 @@ pub mod control;
 pub mod error;
 pub mod ik;
 pub mod physics;
+pub mod planner;
 pub mod pose;
 pub mod robot;
 pub mod scene;
@@ -27,6 +30,7 @@ mod version;
 
 pub use error::SimError;
 pub use physics::Physics;
+pub use planner::{AnalyticPlanner, CapturePlanner};
 pub use pose::Pose;
 pub use scene::SceneOptions;
 pub use targets::TargetKind;

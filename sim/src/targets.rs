@@ -200,7 +200,12 @@ impl GraspRegion {
 
     /// All equivalent capture poses (one per symmetry turn).
     pub fn equivalent_capture_poses(&self, target: &Pose) -> Vec<Pose> {
-        let base = self.capture_pose(target);
+        self.equivalents_of(&self.capture_pose(target))
+    }
+
+    /// The capture poses equivalent to `base` (itself first): `base` turned about its
+    /// approach axis by 2πk/n, k = 0…n−1.
+    pub fn equivalents_of(&self, base: &Pose) -> Vec<Pose> {
         (0..self.symmetry_turns.max(1))
             .map(|k| {
                 let turn = std::f64::consts::TAU * k as f64 / self.symmetry_turns.max(1) as f64;

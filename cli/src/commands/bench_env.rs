@@ -1,5 +1,6 @@
 //! `capture bench env`: environment steps per second beside the raw physics rate.
 
+use capture_planner::PlannerKind;
 use clap::Args;
 
 #[derive(Debug, Args)]
@@ -13,6 +14,9 @@ pub struct EnvArgs {
     /// Worker threads for the vectorised runs (default: the machine's cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Weights of the planning network to time (default: the shipped ones).
+    #[arg(long)]
+    pub planner_weights: Option<std::path::PathBuf>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -24,7 +28,11 @@ pub fn env(args: EnvArgs) -> anyhow::Result<()> {
             .map(|n| n.get())
             .unwrap_or(1)
     });
-    let report = capture_sim::bench::env(args.steps, &args.scenario, threads)?;
+    let planners = [
+        capture_planner::build(PlannerKind::Analytic, None)?,
+        capture_planner::build(PlannerKind::Network, args.planner_weights.as_deref())?,
+    ];
+    let report = capture_sim::bench::env(args.steps, &args.scenario, threads, &planners)?;
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
         return Ok(());
@@ -51,6 +59,15 @@ pub fn env(args: EnvArgs) -> anyhow::Result<()> {
         println!(
             "VecEnv N={:<2} threads={}   {:>10.0} env steps/s ({:.2}x one env)",
             row.envs, row.threads, row.env_steps_per_s, row.speedup
+        );
+    }
+    for row in &report.planners {
+        println!(
+            "planner {:<9}        {:>10.0} env steps/s; g costs {:>7.2} µs per step ({:.1} % of the step)",
+            row.planner,
+            row.env_steps_per_s,
+            row.plan_us,
+            100.0 * row.plan_share_of_step
         );
     }
     Ok(())

@@ -1,5 +1,6 @@
 //! `capture env …`: list scenarios and roll out a policy, one JSON record per step.
 
+use super::planner::PlannerArgs;
 use crate::config::CaptureConfig;
 use capture_sim::task::scenario;
 use capture_sim::task::scripted::{ScriptedController, ScriptedState};
@@ -30,6 +31,8 @@ pub struct BaselineArgs {
     pub seed: u64,
     #[arg(long)]
     pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub planner: PlannerArgs,
     /// One JSON object (summary and every episode).
     #[arg(long)]
     pub json: bool,
@@ -55,6 +58,8 @@ pub struct RolloutArgs {
     /// Config file (TOML).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub planner: PlannerArgs,
     /// One JSON record per step, then a summary record; otherwise a short table.
     #[arg(long)]
     pub json: bool,
@@ -71,11 +76,15 @@ pub fn run(command: EnvCommand) -> anyhow::Result<()> {
 fn baseline(args: BaselineArgs) -> anyhow::Result<()> {
     use capture_sim::task::evaluate::{self, Scripted};
     let config = CaptureConfig::load(args.config.as_deref())?;
+    let planner = args
+        .planner
+        .build(config.planner, config.planner_weights.clone())?;
     let mut controller = Scripted::default();
     let report = evaluate::evaluate(
         &mut controller,
         "scripted",
         &config.task,
+        planner,
         &capture_sim::TargetKind::ALL,
         args.episodes,
         args.seed,
@@ -161,7 +170,10 @@ enum Policy {
 fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     let config = CaptureConfig::load(args.config.as_deref())?;
     let spec = scenario::find(&args.scenario, &config.scenarios)?;
-    let mut env = CaptureEnv::new(config.task.clone())?;
+    let planner = args
+        .planner
+        .build(config.planner, config.planner_weights.clone())?;
+    let mut env = CaptureEnv::with_planner(config.task.clone(), planner)?;
     let mut policy = match args.policy.as_str() {
         "random" => Policy::Random(Box::new(rand_chacha::ChaCha8Rng::seed_from_u64(args.seed))),
         "scripted" => Policy::Scripted(Box::new((

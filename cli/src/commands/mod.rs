@@ -4,6 +4,7 @@ mod bench;
 mod env;
 mod experiment;
 mod model;
+pub(crate) mod planner;
 pub(crate) mod roles;
 mod train;
 
@@ -35,6 +36,9 @@ enum Command {
     /// The capture task: scenarios and rollouts.
     #[command(subcommand)]
     Env(env::EnvCommand),
+    /// Capture pose planning (§3.2): dataset, network training and accuracy.
+    #[command(subcommand)]
+    Planner(planner::PlannerCommand),
     /// Benchmarks; every one prints a report, or one JSON object with `--json`.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -52,6 +56,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Evaluate(args) => roles::evaluate(args),
         Command::Model(command) => model::run(command),
         Command::Env(command) => env::run(command),
+        Command::Planner(command) => planner::run(command),
         Command::Bench(command) => bench::run(command),
         Command::Experiment(command) => experiment::run(command),
     }

@@ -3,10 +3,12 @@
 //! refused); addresses (`host:port`) and tokens can be overridden by flags or environment
 //! variables, so one config file serves a whole deployment.
 
+use super::planner::PlannerArgs;
 use anyhow::Context;
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::Dims;
 use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
+use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
 use clap::Args;
@@ -179,6 +181,8 @@ pub struct ActorArgs {
     /// Serve Prometheus metrics on this host:port (`/metrics`).
     #[arg(long, env = "CAPTURE_METRICS_LISTEN")]
     pub metrics_listen: Option<String>,
+    #[command(flatten)]
+    pub planner: PlannerArgs,
 }
 
 pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
@@ -195,6 +199,9 @@ pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
     if let Some(seed) = args.seed {
         config.seed = seed;
     }
+    (config.planner, config.planner_weights) = args
+        .planner
+        .resolve(config.planner, config.planner_weights.take());
     runtime()?.block_on(async move {
         install_metrics(args.metrics_listen.as_deref())?;
         let (status_tx, _status) = watch::channel(ActorStatus::default());
@@ -226,6 +233,8 @@ pub struct EvaluateArgs {
     /// Directory for `evaluation.json`.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub planner: PlannerArgs,
     #[arg(long)]
     pub json: bool,
 }
@@ -278,10 +287,12 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
                 anyhow::bail!("give --checkpoint FILE, --parameters host:port or --policy scripted")
             }
         };
+    let planner = args.planner.build(PlannerKind::default(), None)?;
     let report = evaluate::evaluate(
         controller.as_mut(),
         &name,
         &task,
+        planner,
         &capture_sim::TargetKind::ALL,
         args.episodes,
         args.seed,

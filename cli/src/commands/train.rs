@@ -2,10 +2,12 @@
 //! evaluator run in one process on one machine, talking over real gRPC on 127.0.0.1 through
 //! the same service code the separate processes use.
 
+use super::planner::PlannerArgs;
 use anyhow::Context;
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::{Dims, OacConfig, Preset};
 use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
+use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
 use clap::Args;
@@ -54,6 +56,8 @@ pub struct TrainArgs {
     /// Serve Prometheus metrics of every role on this host:port (`/metrics`).
     #[arg(long)]
     pub metrics_listen: Option<String>,
+    #[command(flatten)]
+    pub planner: PlannerArgs,
 }
 
 /// The resolved configuration, written to `config.json` in the run directory.
@@ -68,6 +72,8 @@ struct RunConfig<'a> {
     seed: u64,
     oac: &'a OacConfig,
     task: &'a TaskConfig,
+    planner: PlannerKind,
+    planner_weights: Option<&'a std::path::Path>,
     replay: &'a ReplayConfig,
 }
 
@@ -117,6 +123,9 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let checkpoints = args.out.join("checkpoints");
     let task = TaskConfig::default();
+    let (planner_kind, planner_weights) = args.planner.resolve(PlannerKind::default(), None);
+    // Built once here so that a bad weights file fails before any service starts.
+    let planner = args.planner.build(PlannerKind::default(), None)?;
     let mut replay = ReplayConfig {
         capacity: oac.buffer_capacity as u64,
         obs_dim: OBS_DIM as u32,
@@ -139,6 +148,8 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         oac: &oac,
         task: &task,
+        planner: planner_kind,
+        planner_weights: planner_weights.as_deref(),
         replay: &replay,
     };
     std::fs::write(
@@ -199,6 +210,8 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed.wrapping_add(previous_steps),
         scenario: args.scenario.clone(),
         task: task.clone(),
+        planner: planner_kind,
+        planner_weights: planner_weights.clone(),
         oac: oac.clone(),
         max_env_steps: Some(args.env_steps.saturating_sub(previous_steps)),
         ..ActorConfig::default()
@@ -267,6 +280,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
                 let blob = weights.blob.to_vec();
                 let oac = oac.clone();
                 let task = task.clone();
+                let planner = planner.clone();
                 let episodes = args.eval_episodes;
                 let seed = args.seed;
                 let report = tokio::task::spawn_blocking(
@@ -283,6 +297,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
                             &mut policy,
                             "oac",
                             &task,
+                            planner,
                             &capture_sim::TargetKind::ALL,
                             episodes,
                             seed,

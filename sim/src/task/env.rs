@@ -28,11 +28,13 @@ use super::observation::{self, ACT_DIM, OBS_DIM, ObservationParts};
 use super::reward::{self, RewardInputs, RewardTerms};
 use super::scenario::{Scenario, ScenarioSpec, simulation};
 use crate::physics::{NJ, Physics, TargetContacts};
+use crate::planner::{AnalyticPlanner, CapturePlanner};
 use crate::pose::Pose;
 use crate::targets::TargetKind;
 use crate::{Result, SimError};
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 /// The two stages of §4.1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -111,6 +113,8 @@ pub struct StepResult {
 #[derive(Debug)]
 pub struct CaptureEnv {
     config: TaskConfig,
+    /// Where g = (P | R) comes from, each control step, for the target where it is then.
+    planner: Arc<dyn CapturePlanner>,
     simulations: BTreeMap<TargetKind, Physics>,
     episode: Option<Episode>,
     /// Time spent inside MuJoCo's step over the environment's life (for the wrapper-cost
@@ -123,6 +127,8 @@ struct Episode {
     scenario: Scenario,
     /// Which of the target's equivalent grasps this episode aims at.
     symmetry: usize,
+    /// g = (P | R) for the target where it is now (the equivalent grasp `symmetry`).
+    planned: Pose,
     stage: Stage,
     steps: usize,
     /// When each finger's present contact began, s.
@@ -137,7 +143,14 @@ struct Episode {
 }
 
 impl CaptureEnv {
+    /// An environment whose capture pose g comes from the target's grasp region
+    /// ([`AnalyticPlanner`]).
     pub fn new(config: TaskConfig) -> Result<Self> {
+        Self::with_planner(config, Arc::new(AnalyticPlanner))
+    }
+
+    /// An environment whose capture pose g comes from `planner`.
+    pub fn with_planner(config: TaskConfig, planner: Arc<dyn CapturePlanner>) -> Result<Self> {
         if !(config.control_period_s > 0.0 && config.time_limit_s >= config.control_period_s) {
             return Err(SimError::Config(format!(
                 "control_period_s ({}) must be positive and no longer than time_limit_s ({})",
@@ -146,6 +159,7 @@ impl CaptureEnv {
         }
         Ok(Self {
             config,
+            planner,
             simulations: BTreeMap::new(),
             episode: None,
             physics_time: std::time::Duration::ZERO,
@@ -154,6 +168,11 @@ impl CaptureEnv {
 
     pub fn config(&self) -> &TaskConfig {
         &self.config
+    }
+
+    /// The planner that gives g.
+    pub fn planner(&self) -> &Arc<dyn CapturePlanner> {
+        &self.planner
     }
 
     /// The drawn scenario of the current episode.
@@ -182,7 +201,8 @@ impl CaptureEnv {
         physics.forward();
         let region = scenario.target.grasp_region();
         let hand = physics.grasp_center_pose().rotation;
-        let candidates = region.equivalent_capture_poses(&scenario.target_pose);
+        let planned = self.planner.plan(scenario.target, &scenario.target_pose)?;
+        let candidates = region.equivalents_of(&planned);
         let symmetry = (0..candidates.len())
             .min_by(|&a, &b| {
                 candidates[a]
@@ -198,6 +218,7 @@ impl CaptureEnv {
         let mut episode = Episode {
             scenario,
             symmetry,
+            planned: candidates[symmetry],
             stage: Stage::Approach,
             steps: 0,
             touching_since: [None; 4],
@@ -209,9 +230,8 @@ impl CaptureEnv {
             done: false,
         };
         let physics = &*physics;
-        let planned = planned_pose(physics, episode.symmetry);
         let contacts = physics.target_contacts();
-        episode.last_observation = observe(physics, &planned, false, contacts.finger);
+        episode.last_observation = observe(physics, &episode.planned, false, contacts.finger);
         let observation = episode.last_observation.clone();
         self.episode = Some(episode);
         Ok(observation)
@@ -269,7 +289,14 @@ impl CaptureEnv {
         episode.steps += 1;
         let time = physics.time();
 
-        let planned = planned_pose(physics, episode.symmetry);
+        // A diverged step may leave a non-finite target pose: keep the last g then (the episode
+        // ends with `Diverged` below).
+        let planned = match planned_pose(physics, self.planner.as_ref(), episode.symmetry) {
+            Ok(planned) => planned,
+            Err(_) if diverged => episode.planned,
+            Err(error) => return Err(error),
+        };
+        episode.planned = planned;
         let ee = physics.grasp_center_pose();
         let target = physics.target_pose();
         let d_p = (ee.position - planned.position).norm();
@@ -409,10 +436,9 @@ impl CaptureEnv {
         self.physics_time
     }
 
-    /// The planned capture pose g of the current episode.
+    /// The planned capture pose g of the current episode, for the target where it is now.
     pub fn planned_pose(&self) -> Option<Pose> {
-        let episode = self.episode.as_ref()?;
-        Some(planned_pose(self.physics()?, episode.symmetry))
+        self.episode.as_ref().map(|e| e.planned)
     }
 
     /// The stage of the current episode.
@@ -421,11 +447,13 @@ impl CaptureEnv {
     }
 }
 
-/// g = (P, R) for the target where it is now (the analytic grasp region of the target).
-fn planned_pose(physics: &Physics, symmetry: usize) -> Pose {
-    let region = physics.options().target.grasp_region();
-    let candidates = region.equivalent_capture_poses(&physics.target_pose());
-    candidates[symmetry.min(candidates.len() - 1)]
+/// g = (P, R) for the target where it is now: the planner's grasp turned to the equivalent
+/// grasp `symmetry`.
+fn planned_pose(physics: &Physics, planner: &dyn CapturePlanner, symmetry: usize) -> Result<Pose> {
+    let kind = physics.options().target;
+    let planned = planner.plan(kind, &physics.target_pose())?;
+    let candidates = kind.grasp_region().equivalents_of(&planned);
+    Ok(candidates[symmetry.min(candidates.len() - 1)])
 }
 
 fn observe(

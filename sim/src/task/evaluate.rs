@@ -7,8 +7,10 @@ use super::env::{CaptureEnv, EndReason};
 use super::scenario::{self, ScenarioSpec};
 use super::scripted::{ScriptedController, ScriptedState};
 use crate::Result;
+use crate::planner::CapturePlanner;
 use crate::targets::TargetKind;
 use serde::Serialize;
+use std::sync::Arc;
 
 /// Anything that picks actions for a capture environment.
 pub trait Controller {
@@ -193,16 +195,18 @@ pub fn summarise(episodes: &[EpisodeRecord]) -> Vec<TargetSummary> {
     summaries
 }
 
-/// Evaluates `controller` on `episodes` held-out draws of `random-<target>` per target type.
+/// Evaluates `controller` on `episodes` held-out draws of `random-<target>` per target type,
+/// with g from `planner`.
 pub fn evaluate(
     controller: &mut dyn Controller,
     name: &str,
     config: &TaskConfig,
+    planner: Arc<dyn CapturePlanner>,
     targets: &[TargetKind],
     episodes: usize,
     seed: u64,
 ) -> Result<EvaluationReport> {
-    let mut env = CaptureEnv::new(config.clone())?;
+    let mut env = CaptureEnv::with_planner(config.clone(), planner)?;
     let mut records = Vec::new();
     for &target in targets {
         let spec = scenario::find(&format!("random-{target}"), &[])?;

@@ -30,6 +30,9 @@ use std::collections::BTreeMap;
 pub const FIG11_EE_START: [f64; 3] = [-0.852, 0.503, 0.293];
 /// Where the paper's targets sit, m.
 pub const PAPER_TARGET_POSITION: [f64; 3] = [-2.0, -1.0, 1.0];
+/// The box the `random` scenarios draw target positions from, m.
+pub const RANDOM_POSITION_MIN: [f64; 3] = [-2.3, -1.3, 0.7];
+pub const RANDOM_POSITION_MAX: [f64; 3] = [-1.7, -0.5, 1.3];
 
 /// How a target's attitude is drawn.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -84,8 +87,8 @@ fn random(name: &str, targets: Vec<TargetKind>) -> ScenarioSpec {
     ScenarioSpec {
         name: name.to_string(),
         targets,
-        position_min: [-2.3, -1.3, 0.7],
-        position_max: [-1.7, -0.5, 1.3],
+        position_min: RANDOM_POSITION_MIN,
+        position_max: RANDOM_POSITION_MAX,
         attitude: AttitudeSpec::Uniform,
         ee_start: Some(FIG11_EE_START),
     }
@@ -244,6 +247,19 @@ impl ScenarioSpec {
     }
 }
 
+/// The attitude of the hand at a scenario's `ee_start` point: {E} z horizontal, pointing at
+/// the target's position, {E} x up.
+pub fn start_attitude(start: &Vector3<f64>, target_position: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let mut away = start - target_position;
+    away.z = 0.0;
+    let away = if away.norm() > 1e-6 {
+        away.normalize()
+    } else {
+        Vector3::x()
+    };
+    crate::pose::rotation_from_x_z(Vector3::z(), -away)
+}
+
 /// The start configuration for a target at `target_pose`, or `None` when the capture pose is
 /// out of reach or the target overlaps the robot at the start.
 fn feasible_start(
@@ -281,14 +297,7 @@ fn feasible_start(
             // The hand starts at the given point pointing horizontally at the target (the draw
             // is rejected below if the open fingers would touch it).
             let start = Vector3::from(point);
-            let mut away = start - target_pose.position;
-            away.z = 0.0;
-            let away = if away.norm() > 1e-6 {
-                away.normalize()
-            } else {
-                Vector3::x()
-            };
-            let goal = Pose::new(start, crate::pose::rotation_from_x_z(Vector3::z(), -away));
+            let goal = Pose::new(start, start_attitude(&start, &target_pose.position));
             let start = ik::solve_with_restarts(physics, &goal, false, &IkOptions::default())?;
             if !start.converged {
                 tracing::debug!(

@@ -9,7 +9,9 @@ use super::config::TaskConfig;
 use super::env::{CaptureEnv, StepResult};
 use super::observation::{ACT_DIM, OBS_DIM};
 use super::scenario::ScenarioSpec;
+use crate::planner::{AnalyticPlanner, CapturePlanner};
 use crate::{Result, SimError};
+use std::sync::Arc;
 
 /// Vectorised capture environments.
 #[derive(Debug)]
@@ -36,7 +38,7 @@ pub fn episode_seed(base: u64, index: usize, episode: u64) -> u64 {
 }
 
 impl VecEnv {
-    /// `n` environments on `threads` worker threads (at most `n`).
+    /// `n` environments on `threads` worker threads (at most `n`), with the analytic planner.
     pub fn new(
         n: usize,
         config: TaskConfig,
@@ -44,13 +46,32 @@ impl VecEnv {
         base_seed: u64,
         threads: usize,
     ) -> Result<Self> {
+        Self::with_planner(
+            n,
+            config,
+            spec,
+            base_seed,
+            threads,
+            Arc::new(AnalyticPlanner),
+        )
+    }
+
+    /// As [`VecEnv::new`], every environment taking g from `planner`.
+    pub fn with_planner(
+        n: usize,
+        config: TaskConfig,
+        spec: ScenarioSpec,
+        base_seed: u64,
+        threads: usize,
+        planner: Arc<dyn CapturePlanner>,
+    ) -> Result<Self> {
         if n == 0 {
             return Err(SimError::Config(
                 "a vectorised environment needs at least one instance".into(),
             ));
         }
         let envs = (0..n)
-            .map(|_| CaptureEnv::new(config.clone()))
+            .map(|_| CaptureEnv::with_planner(config.clone(), planner.clone()))
             .collect::<Result<Vec<_>>>()?;
         let seeds = (0..n).map(|i| episode_seed(base_seed, i, 0)).collect();
         let threads = threads.clamp(1, n);
