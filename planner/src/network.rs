@@ -19,7 +19,7 @@ use candle_nn::{Linear, VarBuilder};
 use capture_sim::CapturePlanner;
 use capture_sim::pose::Pose;
 use capture_sim::targets::TargetKind;
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use std::collections::HashMap;
 
 /// Length of the input vector.
@@ -160,10 +160,54 @@ impl Module for PlannerNet {
     }
 }
 
+/// The same layers as nalgebra matrices, for one pose at a time: candle's per-operation
+/// overhead made a single-pose forward cost about a quarter of an environment step
+/// (`capture bench env`), while the env calls the planner every control step.
+#[derive(Debug, Clone)]
+struct DenseLayers {
+    /// (weight (out × in), bias (out)) per layer.
+    layers: Vec<(DMatrix<f32>, DVector<f32>)>,
+}
+
+impl DenseLayers {
+    fn from_net(net: &PlannerNet) -> Result<Self> {
+        let layers = net
+            .layers
+            .iter()
+            .map(|layer| {
+                let (out, inp) = layer.weight().dims2()?;
+                let weight: Vec<f32> = layer.weight().flatten_all()?.to_vec1()?;
+                let bias: Vec<f32> = match layer.bias() {
+                    Some(b) => b.to_vec1()?,
+                    None => vec![0.0; out],
+                };
+                Ok((
+                    DMatrix::from_row_slice(out, inp, &weight),
+                    DVector::from_vec(bias),
+                ))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self { layers })
+    }
+
+    /// (16) → (9), as [`PlannerNet::forward`] computes it.
+    fn forward(&self, input: &[f32; INPUT_DIM]) -> Vec<f32> {
+        let mut h = DVector::from_column_slice(input);
+        for (i, (weight, bias)) in self.layers.iter().enumerate() {
+            h = weight * h + bias;
+            if i + 1 < self.layers.len() {
+                h.apply(|v| *v = v.max(0.0));
+            }
+        }
+        h.as_slice().to_vec()
+    }
+}
+
 /// The planning network as the environment's [`CapturePlanner`].
 #[derive(Debug, Clone)]
 pub struct NetworkPlanner {
     net: PlannerNet,
+    dense: DenseLayers,
     normaliser: Normaliser,
     /// The weights file's tensors, kept for saving.
     tensors: HashMap<String, Tensor>,
@@ -230,6 +274,7 @@ impl NetworkPlanner {
         let net = PlannerNet::new(&hidden, vb)
             .map_err(|e| PlannerError::Weights(format!("layers do not fit: {e}")))?;
         Ok(Self {
+            dense: DenseLayers::from_net(&net)?,
             net,
             normaliser,
             tensors,
@@ -241,12 +286,13 @@ impl NetworkPlanner {
         net: PlannerNet,
         normaliser: Normaliser,
         tensors: HashMap<String, Tensor>,
-    ) -> Self {
-        Self {
+    ) -> Result<Self> {
+        Ok(Self {
+            dense: DenseLayers::from_net(&net)?,
             net,
             normaliser,
             tensors,
-        }
+        })
     }
 
     /// The hidden sizes.
@@ -269,7 +315,17 @@ impl NetworkPlanner {
             .map_err(|e| PlannerError::Weights(format!("cannot write {}: {e}", path.display())))
     }
 
-    /// g for several targets at once.
+    /// g for one target, from the same weights outside candle (what the environment calls
+    /// every control step; agrees with [`NetworkPlanner::plan_batch`] to float rounding).
+    pub fn plan_one(&self, kind: TargetKind, target: &Pose) -> Result<Pose> {
+        capture_sim::planner::check_finite(target)?;
+        let output = self
+            .dense
+            .forward(&features(kind, target, &self.normaliser));
+        decode(&output, &target.position)
+    }
+
+    /// g for several targets at once, through the candle network.
     pub fn plan_batch(&self, targets: &[(TargetKind, Pose)]) -> Result<Vec<Pose>> {
         if targets.is_empty() {
             return Ok(Vec::new());
@@ -295,14 +351,9 @@ impl CapturePlanner for NetworkPlanner {
     }
 
     fn plan(&self, kind: TargetKind, target: &Pose) -> capture_sim::Result<Pose> {
-        self.plan_batch(&[(kind, *target)])
-            .map_err(|e| match e {
-                PlannerError::Sim(sim) => sim,
-                other => capture_sim::SimError::InvalidPose(format!("planning network: {other}")),
-            })?
-            .pop()
-            .ok_or_else(|| {
-                capture_sim::SimError::InvalidPose("planning network gave no pose".into())
-            })
+        self.plan_one(kind, target).map_err(|e| match e {
+            PlannerError::Sim(sim) => sim,
+            other => capture_sim::SimError::InvalidPose(format!("planning network: {other}")),
+        })
     }
 }

@@ -221,5 +221,5 @@ pub fn train(
         .collect::<Result<HashMap<_, _>>>()?;
     let vb = VarBuilder::from_tensors(tensors.clone(), DType::F32, &Device::Cpu);
     let net = PlannerNet::new(&options.hidden, vb)?;
-    Ok(NetworkPlanner::from_parts(net, normaliser, tensors))
+    NetworkPlanner::from_parts(net, normaliser, tensors)
 }

@@ -60,6 +60,19 @@ fn a_short_training_run_beats_the_constant_predictor() {
     let a = network.plan(TargetKind::Rod, &pose).expect("plan");
     let b = loaded.plan(TargetKind::Rod, &pose).expect("plan");
     assert!((a.position - b.position).norm() < 1e-9 && a.rotation.angle_to(&b.rotation) < 1e-9);
+
+    // The per-step path outside candle computes what the candle network computes.
+    let targets: Vec<(TargetKind, Pose)> = held_out
+        .samples
+        .iter()
+        .map(|s| (s.target, s.target_pose().expect("pose")))
+        .collect();
+    let batch = network.plan_batch(&targets).expect("batch");
+    for ((kind, pose), candle) in targets.iter().zip(&batch) {
+        let one = network.plan_one(*kind, pose).expect("one");
+        assert!((one.position - candle.position).norm() < 1e-5, "{kind}");
+        assert!(one.rotation.angle_to(&candle.rotation) < 1e-4, "{kind}");
+    }
 }
 
 #[test]
