@@ -9,6 +9,8 @@
 //! - [`physics`]: a compiled scene with named indices, a checked step and the dynamic model
 //!   τ = M(q)q̈ + C(q,q̇)q̇ taken from MuJoCo itself;
 //! - [`pose`]: poses and the paper's Euler-angle convention;
+//! - [`planner`]: where the capture pose g = f(p_t, r_t) comes from (analytic here, the
+//!   planning network in `capture-planner`);
 //! - [`bench`]: raw physics throughput;
 //! - `render` (feature `render`): pictures from MuJoCo's own renderer, headless through EGL.
 //!
@@ -19,6 +21,7 @@ pub mod control;
 pub mod error;
 pub mod ik;
 pub mod physics;
+pub mod planner;
 pub mod pose;
 #[cfg(feature = "render")]
 pub mod render;
@@ -30,6 +33,7 @@ mod version;
 
 pub use error::SimError;
 pub use physics::Physics;
+pub use planner::{AnalyticPlanner, CapturePlanner};
 pub use pose::Pose;
 pub use scene::SceneOptions;
 pub use targets::TargetKind;

@@ -14,6 +14,9 @@ use tokio::sync::watch;
 /// example weights whose sizes do not match `--config`).
 pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
     let (oac, task, dims) = evaluation_setup(args.config.as_deref())?;
+    let planner = args
+        .planner
+        .build(capture_planner::PlannerKind::default(), None)?;
     let address = args
         .parameters
         .clone()
@@ -56,12 +59,14 @@ pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
             let name = format!("{address}@v{}", weights.version);
             let (oac, task, episodes, seed) = (oac.clone(), task.clone(), args.episodes, args.seed);
             let blob = weights.blob.to_vec();
+            let planner = planner.clone();
             let scoring = tokio::task::spawn_blocking(move || {
                 let mut policy = DeterministicPolicy::from_bytes(blob, &oac, dims)?;
                 anyhow::Ok(evaluate::evaluate(
                     &mut policy,
                     &name,
                     &task,
+                    planner,
                     &capture_sim::TargetKind::ALL,
                     episodes,
                     seed,

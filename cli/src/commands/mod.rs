@@ -7,6 +7,7 @@ mod evaluator;
 mod experiment;
 mod health;
 mod model;
+pub(crate) mod planner;
 mod policy;
 mod render;
 mod report;
@@ -46,6 +47,9 @@ enum Command {
     /// The capture task: scenarios and rollouts.
     #[command(subcommand)]
     Env(env::EnvCommand),
+    /// Capture pose planning (§3.2): dataset, network training and accuracy.
+    #[command(subcommand)]
+    Planner(planner::PlannerCommand),
     /// Benchmarks; every one prints a report, or one JSON object with `--json`.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -69,6 +73,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Status(args) => status::run(args),
         Command::Model(command) => model::run(command),
         Command::Env(command) => env::run(command),
+        Command::Planner(command) => planner::run(command),
         Command::Bench(command) => bench::run(command),
         Command::Experiment(command) => experiment::run(command),
         Command::Report(args) => report::run(args),

@@ -3,10 +3,12 @@
 //! refused); addresses (`host:port`) and tokens can be overridden by flags or environment
 //! variables, so one config file serves a whole deployment.
 
+use super::planner::PlannerArgs;
 use anyhow::Context;
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::Dims;
 use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
+use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
 use clap::Args;
@@ -234,6 +236,8 @@ pub struct ActorArgs {
     /// Serve Prometheus metrics on this host:port (`/metrics`).
     #[arg(long, env = "CAPTURE_METRICS_LISTEN")]
     pub metrics_listen: Option<String>,
+    #[command(flatten)]
+    pub planner: PlannerArgs,
 }
 
 /// `--seed`: a number, or `hostname`.
@@ -294,6 +298,9 @@ pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
         config.seed = seed.resolve()?;
         println!("actor seed {}", config.seed);
     }
+    (config.planner, config.planner_weights) = args
+        .planner
+        .resolve(config.planner, config.planner_weights.take());
     runtime()?.block_on(async move {
         install_metrics(args.metrics_listen.as_deref())?;
         let (status_tx, _status) = watch::channel(ActorStatus::default());
@@ -333,6 +340,8 @@ pub struct EvaluateArgs {
     /// Directory for `evaluation.json` (with --watch: `evaluation-v<version>.json`).
     #[arg(long, env = "CAPTURE_EVALUATOR_OUT")]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub planner: PlannerArgs,
     /// Print the whole evaluation as one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -399,10 +408,12 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
         }
         (None, _) => super::policy::choose(args.policy.as_deref(), args.checkpoint.as_ref())?,
     };
+    let planner = args.planner.build(PlannerKind::default(), None)?;
     let mut report = evaluate::evaluate_scenarios(
         chosen.controller.as_mut(),
         &chosen.label,
         &task,
+        planner,
         &specs,
         args.episodes,
         args.seed,

@@ -2,10 +2,12 @@
 //! evaluator run in one process on one machine, talking over real gRPC on 127.0.0.1 through
 //! the same service code the separate processes use.
 
+use super::planner::PlannerArgs;
 use anyhow::Context;
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::{Dims, OacConfig, Preset};
 use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
+use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
 use clap::Args;
@@ -60,6 +62,8 @@ pub struct TrainArgs {
     /// Serve Prometheus metrics of every role on this host:port (`/metrics`).
     #[arg(long)]
     pub metrics_listen: Option<String>,
+    #[command(flatten)]
+    pub planner: PlannerArgs,
     /// Configuration file (TOML: `[task]` and extra `[[scenarios]]`); the defaults without it.
     /// Training episodes always run with `task.end_on_success = false` (see `TaskConfig`);
     /// the evaluations use the file's task as it is.
@@ -82,6 +86,8 @@ struct RunConfig<'a> {
     task: &'a TaskConfig,
     /// The task the actor trains on.
     train_task: &'a TaskConfig,
+    planner: PlannerKind,
+    planner_weights: Option<&'a std::path::Path>,
     replay: &'a ReplayConfig,
 }
 
@@ -137,11 +143,21 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let checkpoints = args.out.join("checkpoints");
-    let task = crate::config::CaptureConfig::load(args.config.as_deref())?.task;
+    let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
+    let task = capture_config.task.clone();
     let train_task = TaskConfig {
         end_on_success: false,
         ..task.clone()
     };
+    let (planner_kind, planner_weights) = args.planner.resolve(
+        capture_config.planner,
+        capture_config.planner_weights.clone(),
+    );
+    // Built once here so that a bad weights file fails before any service starts.
+    let planner = args.planner.build(
+        capture_config.planner,
+        capture_config.planner_weights.clone(),
+    )?;
     let mut replay = ReplayConfig {
         capacity: oac.buffer_capacity as u64,
         obs_dim: OBS_DIM as u32,
@@ -165,6 +181,8 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         oac: &oac,
         task: &task,
         train_task: &train_task,
+        planner: planner_kind,
+        planner_weights: planner_weights.as_deref(),
         replay: &replay,
     };
     std::fs::write(
@@ -225,6 +243,8 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed.wrapping_add(previous_steps),
         scenario: args.scenario.clone(),
         task: train_task.clone(),
+        planner: planner_kind,
+        planner_weights: planner_weights.clone(),
         oac: oac.clone(),
         max_env_steps: Some(args.env_steps.saturating_sub(previous_steps)),
         ..ActorConfig::default()
@@ -311,6 +331,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
                 let blob = weights.blob.to_vec();
                 let oac = oac.clone();
                 let task = task.clone();
+                let planner = planner.clone();
                 let episodes = args.eval_episodes;
                 let seed = args.seed;
                 let label = if args.sac { "sac" } else { "oac" };
@@ -328,6 +349,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
                             &mut policy,
                             label,
                             &task,
+                            planner,
                             &capture_sim::TargetKind::ALL,
                             episodes,
                             seed,

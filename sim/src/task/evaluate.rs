@@ -7,9 +7,11 @@ use super::distribution::Distribution;
 use super::env::{CaptureEnv, EndReason};
 use super::scenario::{self, ScenarioSpec};
 use super::scripted::{ScriptedController, ScriptedState};
+use crate::planner::CapturePlanner;
 use crate::targets::TargetKind;
 use crate::{Result, SimError};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Anything that picks actions for a capture environment.
 pub trait Controller {
@@ -290,11 +292,13 @@ pub fn summarise(episodes: &[EpisodeRecord]) -> Vec<TargetSummary> {
     summaries
 }
 
-/// Evaluates `controller` on `episodes` held-out draws of `random-<target>` per target type.
+/// Evaluates `controller` on `episodes` held-out draws of `random-<target>` per target type,
+/// with g from `planner`.
 pub fn evaluate(
     controller: &mut dyn Controller,
     name: &str,
     config: &TaskConfig,
+    planner: Arc<dyn CapturePlanner>,
     targets: &[TargetKind],
     episodes: usize,
     seed: u64,
@@ -303,7 +307,7 @@ pub fn evaluate(
         .iter()
         .map(|target| scenario::find(&format!("random-{target}"), &[]))
         .collect::<Result<Vec<_>>>()?;
-    evaluate_scenarios(controller, name, config, &specs, episodes, seed)
+    evaluate_scenarios(controller, name, config, planner, &specs, episodes, seed)
 }
 
 /// Evaluates `controller` on `episodes` held-out draws of each scenario in `specs` (a fixed
@@ -312,6 +316,7 @@ pub fn evaluate_scenarios(
     controller: &mut dyn Controller,
     name: &str,
     config: &TaskConfig,
+    planner: Arc<dyn CapturePlanner>,
     specs: &[ScenarioSpec],
     episodes: usize,
     seed: u64,
@@ -321,7 +326,7 @@ pub fn evaluate_scenarios(
             "an evaluation needs at least one episode".into(),
         ));
     }
-    let mut env = CaptureEnv::new(config.clone())?;
+    let mut env = CaptureEnv::with_planner(config.clone(), planner)?;
     let mut records = Vec::new();
     for spec in specs {
         let runs = if spec.is_fixed() { 1 } else { episodes };
