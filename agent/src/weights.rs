@@ -138,13 +138,21 @@ impl View for &F32View {
 
 /// Serialises named tensors (any float dtype, stored as f32) to one safetensors blob.
 pub fn to_safetensors(tensors: &[(String, Tensor)]) -> Result<Vec<u8>> {
+    to_safetensors_with_metadata(tensors, None)
+}
+
+/// [`to_safetensors`] with a string map in the header's `__metadata__`.
+pub fn to_safetensors_with_metadata(
+    tensors: &[(String, Tensor)],
+    metadata: Option<HashMap<String, String>>,
+) -> Result<Vec<u8>> {
     let views = tensors
         .iter()
         .map(|(name, tensor)| Ok((name.as_str(), F32View::new(tensor)?)))
         .collect::<Result<Vec<_>>>()?;
     Ok(safetensors::serialize(
         views.iter().map(|(name, view)| (*name, view)),
-        None,
+        metadata,
     )?)
 }
 

@@ -1,7 +1,8 @@
 //! The learner role (paper §3.1 steps 6–7): it samples the replay server with prefetch, so the
 //! next batch is in flight while the current OAC update runs, publishes weights every
 //! `publish_every` updates into a [`ParameterStore`] (served over `capture.learner.v1`), and
-//! checkpoints its weights and counters so that a restart resumes at its step.
+//! checkpoints its weights, Adam moments, α, counters and noise RNG so that a restart resumes
+//! exactly where it stopped.
 //!
 //! - the [`config`] module holds [`LearnerConfig`];
 //! - the [`checkpoint`] module puts weights and counters on disk;

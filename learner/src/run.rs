@@ -47,9 +47,8 @@ pub async fn run(
         seed: config.oac.seed,
     };
     if let Some(dir) = &config.checkpoint_dir
-        && let Some((weights, saved)) = checkpoint::load(dir)?
+        && let Some(saved) = checkpoint::restore(dir, &mut learner)?
     {
-        learner.load_bytes(&weights)?;
         counters = saved;
         info!(
             updates = counters.updates,
@@ -163,7 +162,7 @@ pub async fn run(
                         .updates
                         .is_multiple_of(thread_config.checkpoint_every.max(1))
                 {
-                    checkpoint::save(dir, &learner.to_bytes()?, &counters)?;
+                    checkpoint::save(dir, &learner, &counters)?;
                 }
                 let elapsed = window_start.elapsed();
                 if elapsed >= Duration::from_secs(1) {
@@ -187,7 +186,7 @@ pub async fn run(
                 }
             }
             if let Some(dir) = &thread_config.checkpoint_dir {
-                checkpoint::save(dir, &learner.to_bytes()?, &counters)?;
+                checkpoint::save(dir, &learner, &counters)?;
                 info!(updates = counters.updates, "learner checkpoint written");
             }
             status.send_modify(|s| {

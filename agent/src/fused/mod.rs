@@ -8,9 +8,11 @@
 
 mod actor;
 mod dense;
+mod state;
 mod step;
 
 pub use actor::FusedActor;
+pub use state::{AGENT_STATE_KEY, checkpoint_metadata};
 
 use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;
@@ -42,58 +44,86 @@ impl Net {
 
     /// Loads `{prefix}.fcN.weight` `[out, in]` / `.bias` from named tensors (transposing).
     fn load(&mut self, prefix: &str, tensors: &[(String, Tensor)]) -> Result<()> {
-        let find = |name: String, dims: &[usize]| -> Result<Vec<f32>> {
-            let tensor = tensors
-                .iter()
-                .find(|(n, _)| *n == name)
-                .map(|(_, t)| t)
-                .ok_or_else(|| AgentError::Weights(format!("missing tensor {name}")))?;
-            if tensor.dims() != dims {
-                return Err(AgentError::Weights(format!(
-                    "tensor {name} has shape {:?}, expected {dims:?}",
-                    tensor.dims()
-                )));
-            }
-            Ok(tensor.flatten_all()?.to_vec1::<f32>()?)
-        };
-        for (index, layer) in self.layout.layers.iter().enumerate() {
-            let name = format!("{prefix}.fc{}", index + 1);
-            let weight = find(format!("{name}.weight"), &[layer.out_dim, layer.in_dim])?;
-            let bias = find(format!("{name}.bias"), &[layer.out_dim])?;
-            for o in 0..layer.out_dim {
-                for i in 0..layer.in_dim {
-                    self.params[layer.w_off + i * layer.out_dim + o] = weight[o * layer.in_dim + i];
-                }
-            }
-            self.params[layer.b_off..layer.b_off + layer.out_dim].copy_from_slice(&bias);
-        }
-        Ok(())
+        load_flat(&self.layout, &mut self.params, prefix, "", tensors)
     }
 
     /// `{prefix}.fcN.weight` `[out, in]` and `.bias` `[out]` as CPU tensors.
     fn export(&self, prefix: &str) -> Result<Vec<(String, Tensor)>> {
-        let mut out = Vec::with_capacity(6);
-        for (index, layer) in self.layout.layers.iter().enumerate() {
-            let name = format!("{prefix}.fc{}", index + 1);
-            let mut weight = vec![0.0f32; layer.in_dim * layer.out_dim];
-            for o in 0..layer.out_dim {
-                for i in 0..layer.in_dim {
-                    weight[o * layer.in_dim + i] = self.params[layer.w_off + i * layer.out_dim + o];
-                }
-            }
-            let bias = self.params[layer.b_off..layer.b_off + layer.out_dim].to_vec();
-            let (o, i) = (layer.out_dim, layer.in_dim);
-            out.push((
-                format!("{name}.weight"),
-                Tensor::from_vec(weight, (o, i), &Device::Cpu)?,
-            ));
-            out.push((
-                format!("{name}.bias"),
-                Tensor::from_vec(bias, o, &Device::Cpu)?,
-            ));
-        }
-        Ok(out)
+        export_flat(&self.layout, &self.params, prefix, "")
     }
+}
+
+/// Fills `values` (a flat buffer in `layout`) from `{prefix}.fcN.{weight|bias}{suffix}`
+/// tensors, weights `[out, in]` (transposed into the flat `[in, out]`); a missing tensor or a
+/// wrong shape is [`AgentError::Weights`] and leaves `values` partly written, so callers load
+/// into a copy.
+fn load_flat(
+    layout: &Layout,
+    values: &mut [f32],
+    prefix: &str,
+    suffix: &str,
+    tensors: &[(String, Tensor)],
+) -> Result<()> {
+    let find = |name: String, dims: &[usize]| -> Result<Vec<f32>> {
+        let tensor = tensors
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, t)| t)
+            .ok_or_else(|| AgentError::Weights(format!("missing tensor {name}")))?;
+        if tensor.dims() != dims {
+            return Err(AgentError::Weights(format!(
+                "tensor {name} has shape {:?}, expected {dims:?}",
+                tensor.dims()
+            )));
+        }
+        Ok(tensor.flatten_all()?.to_vec1::<f32>()?)
+    };
+    for (index, layer) in layout.layers.iter().enumerate() {
+        let name = format!("{prefix}.fc{}", index + 1);
+        let weight = find(
+            format!("{name}.weight{suffix}"),
+            &[layer.out_dim, layer.in_dim],
+        )?;
+        let bias = find(format!("{name}.bias{suffix}"), &[layer.out_dim])?;
+        for o in 0..layer.out_dim {
+            for i in 0..layer.in_dim {
+                values[layer.w_off + i * layer.out_dim + o] = weight[o * layer.in_dim + i];
+            }
+        }
+        values[layer.b_off..layer.b_off + layer.out_dim].copy_from_slice(&bias);
+    }
+    Ok(())
+}
+
+/// `{prefix}.fcN.weight{suffix}` `[out, in]` and `.bias{suffix}` `[out]` of a flat buffer in
+/// `layout`, as CPU tensors.
+fn export_flat(
+    layout: &Layout,
+    values: &[f32],
+    prefix: &str,
+    suffix: &str,
+) -> Result<Vec<(String, Tensor)>> {
+    let mut out = Vec::with_capacity(6);
+    for (index, layer) in layout.layers.iter().enumerate() {
+        let name = format!("{prefix}.fc{}", index + 1);
+        let mut weight = vec![0.0f32; layer.in_dim * layer.out_dim];
+        for o in 0..layer.out_dim {
+            for i in 0..layer.in_dim {
+                weight[o * layer.in_dim + i] = values[layer.w_off + i * layer.out_dim + o];
+            }
+        }
+        let bias = values[layer.b_off..layer.b_off + layer.out_dim].to_vec();
+        let (o, i) = (layer.out_dim, layer.in_dim);
+        out.push((
+            format!("{name}.weight{suffix}"),
+            Tensor::from_vec(weight, (o, i), &Device::Cpu)?,
+        ));
+        out.push((
+            format!("{name}.bias{suffix}"),
+            Tensor::from_vec(bias, o, &Device::Cpu)?,
+        ));
+    }
+    Ok(out)
 }
 
 /// Buffers of one policy pass (`[B, act_dim]` each unless noted), reused across updates.
