@@ -20,7 +20,8 @@ async fn connect(endpoint: &str, token: Option<&str>) -> Result<Client, ActorErr
     let token = BearerToken::new(token)?;
     let channel = Endpoint::from_shared(endpoint.to_string())
         .map_err(|e| ActorError::Parameters(format!("{endpoint}: {e}")))?
-        .connect_timeout(Duration::from_secs(5))
+        .connect_timeout(Duration::from_secs(5));
+    let channel = capture_replay::transport::client_keepalive(channel)
         .connect()
         .await
         .map_err(|e| ActorError::Parameters(format!("{endpoint}: {e}")))?;
@@ -37,9 +38,12 @@ pub async fn fetch(
 ) -> Result<Option<WeightsVersion>, ActorError> {
     let mut client = connect(endpoint, token).await?;
     let mut stream = client
-        .get_weights(GetWeightsRequest {
-            newer_than_version: newer_than,
-        })
+        .get_weights(capture_replay::transport::with_deadline(
+            GetWeightsRequest {
+                newer_than_version: newer_than,
+            },
+            capture_replay::transport::CALL_DEADLINE,
+        ))
         .await
         .map_err(|e| ActorError::Parameters(e.to_string()))?
         .into_inner();

@@ -36,7 +36,7 @@ pub async fn serve_parameters(
         .await;
     info!(address = ?listener.local_addr().ok(), "parameters server serving");
     let closing = store.clone();
-    Server::builder()
+    capture_replay::transport::server_keepalive(Server::builder())
         .add_service(health_service)
         .add_service(reflection)
         .add_service(service)

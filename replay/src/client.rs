@@ -19,6 +19,9 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::Streaming;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Channel, Endpoint};
+
+use crate::tls::ClientTls;
+use crate::transport::{CALL_DEADLINE, CHECKPOINT_DEADLINE, with_deadline};
 use tracing::warn;
 
 use crate::auth::BearerToken;
@@ -57,6 +60,8 @@ pub struct ClientConfig {
     pub max_message_bytes: usize,
     /// Connection backoff.
     pub backoff: Backoff,
+    /// TLS trust; none speaks plaintext (then `endpoint` is `http://`, else `https://`).
+    pub tls: Option<ClientTls>,
 }
 
 impl std::fmt::Debug for ClientConfig {
@@ -67,6 +72,7 @@ impl std::fmt::Debug for ClientConfig {
             .field("token", &self.token.as_ref().map(|_| "<redacted>"))
             .field("max_message_bytes", &self.max_message_bytes)
             .field("backoff", &self.backoff)
+            .field("tls", &self.tls)
             .finish()
     }
 }
@@ -79,7 +85,14 @@ impl ClientConfig {
             token: None,
             max_message_bytes: 8 << 20,
             backoff: Backoff::default(),
+            tls: None,
         }
+    }
+
+    /// With TLS, trusting `tls`.
+    pub fn with_tls(mut self, tls: ClientTls) -> Self {
+        self.tls = Some(tls);
+        self
     }
 
     /// With a bearer token.
@@ -107,6 +120,10 @@ impl ReplayClient {
             .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
             .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES))
             .connect_timeout(Duration::from_secs(5));
+        let endpoint = crate::tls::client_endpoint(
+            crate::transport::client_keepalive(endpoint),
+            config.tls.as_ref(),
+        )?;
         let mut delay = config.backoff.initial;
         let mut attempt = 1;
         let channel = loop {
@@ -148,19 +165,26 @@ impl ReplayClient {
             batch_size,
             timeout_ms: u32::try_from(timeout.as_millis()).unwrap_or(u32::MAX),
         };
+        // The server waits up to `timeout`; the deadline leaves it that and a call's worth more.
+        let request = if timeout.is_zero() {
+            tonic::Request::new(request)
+        } else {
+            with_deadline(request, timeout + CALL_DEADLINE)
+        };
         Ok(self.inner.sample(request).await?.into_inner())
     }
 
     /// Server state.
     pub async fn info(&mut self) -> Result<InfoResponse, ReplayError> {
-        Ok(self.inner.info(InfoRequest {}).await?.into_inner())
+        let request = with_deadline(InfoRequest {}, CALL_DEADLINE);
+        Ok(self.inner.info(request).await?.into_inner())
     }
 
     /// Asks for a checkpoint now.
     pub async fn checkpoint(&mut self) -> Result<CheckpointResponse, ReplayError> {
         Ok(self
             .inner
-            .checkpoint(CheckpointRequest {})
+            .checkpoint(with_deadline(CheckpointRequest {}, CHECKPOINT_DEADLINE))
             .await?
             .into_inner())
     }

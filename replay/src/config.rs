@@ -10,6 +10,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ReplayError;
+use crate::tls::ServerTls;
 
 /// Environment variable that overrides [`AuthConfig::write_token`].
 pub const WRITE_TOKEN_ENV: &str = "CAPTURE_REPLAY_WRITE_TOKEN";
@@ -39,6 +40,8 @@ pub struct ReplayConfig {
     pub checkpoint: CheckpointConfig,
     /// Bearer tokens; no token configured disables authentication.
     pub auth: AuthConfig,
+    /// TLS certificate and key; none serves plaintext. Default none.
+    pub tls: Option<ServerTls>,
 }
 
 /// Settings of the samples-per-insert rate limiter (Reverb's SampleToInsertRatio).
@@ -112,6 +115,7 @@ impl Default for ReplayConfig {
             rate_limiter: RateLimiterConfig::default(),
             checkpoint: CheckpointConfig::default(),
             auth: AuthConfig::default(),
+            tls: None,
         }
     }
 }

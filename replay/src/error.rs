@@ -149,6 +149,14 @@ pub enum ReplayError {
     /// A blocking task died.
     #[error("background task failed: {0}")]
     Task(String),
+    /// A TLS certificate, key or CA file is missing, unreadable or refused.
+    #[error("tls {path}: {message}")]
+    Tls {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// The transport failed (client side, or binding the server).
     #[error("transport: {0}")]
     Transport(#[from] tonic::transport::Error),
@@ -195,9 +203,10 @@ pub fn to_status(error: &ReplayError) -> Status {
         ReplayError::PermissionDenied(_) => Code::PermissionDenied,
         ReplayError::NoWeights => Code::NotFound,
         ReplayError::CheckpointFormat { .. } => Code::DataLoss,
-        ReplayError::CheckpointIo { .. } | ReplayError::Io { .. } | ReplayError::Task(_) => {
-            Code::Internal
-        }
+        ReplayError::CheckpointIo { .. }
+        | ReplayError::Io { .. }
+        | ReplayError::Task(_)
+        | ReplayError::Tls { .. } => Code::Internal,
         ReplayError::Status(status) => return status.clone(),
     };
     Status::new(code, error.to_string())

@@ -32,6 +32,8 @@ pub mod rate_limiter;
 pub mod schedule;
 pub mod server;
 pub mod table;
+pub mod tls;
+pub mod transport;
 
 pub use batch::{BatchLimits, Transition, Transitions};
 pub use client::{ClientConfig, ReplayClient};

@@ -19,6 +19,10 @@ use tracing::info;
 use crate::auth::{Access, require};
 use crate::error::ReplayError;
 
+/// Largest message of `capture.learner.v1.Parameters`, either way: one chunk of
+/// [`capture_proto::MAX_WEIGHTS_CHUNK_BYTES`] and 64 KiB for its other fields.
+pub const PARAMETERS_MAX_MESSAGE_BYTES: usize = capture_proto::MAX_WEIGHTS_CHUNK_BYTES + (64 << 10);
+
 /// Chunks buffered per outgoing stream.
 const CHUNK_BUFFER: usize = 8;
 
@@ -239,9 +243,12 @@ impl ParameterService {
         Self { store }
     }
 
-    /// The tonic server; chunks stay under the default 4 MiB limit.
+    /// The service as a tonic server, decoding and encoding messages of at most one weights
+    /// chunk plus its header ([`PARAMETERS_MAX_MESSAGE_BYTES`]).
     pub fn into_server(self) -> ParametersServer<Self> {
         ParametersServer::new(self)
+            .max_decoding_message_size(PARAMETERS_MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(PARAMETERS_MAX_MESSAGE_BYTES)
     }
 }
 

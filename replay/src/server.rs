@@ -210,11 +210,16 @@ pub async fn serve_table(
         address = ?address,
         size = table.info().size,
         auth = auth.enabled(),
+        tls = config.tls.is_some(),
         "replay server serving"
     );
     let closing_table = table.clone();
     let closing_health = health.clone();
-    let result = Server::builder()
+    let builder = crate::tls::server_builder(
+        crate::transport::server_keepalive(Server::builder()),
+        config.tls.as_ref(),
+    )?;
+    let result = builder
         .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
         .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES))
         .add_service(health_service)

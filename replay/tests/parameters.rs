@@ -55,18 +55,7 @@ async fn publish_get_and_watch() {
         .into_inner();
     assert_eq!((ack.version, ack.total_bytes), (1, first.blob.len() as u64));
 
-    let mut fetched = client
-        .get_weights(GetWeightsRequest {
-            newer_than_version: None,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let mut assembler = ChunkAssembler::default();
-    let mut got = None;
-    while let Some(chunk) = fetched.message().await.unwrap() {
-        got = assembler.push(chunk).unwrap();
-    }
+    let got = common::get_latest(&mut client).await;
     assert_eq!(got.as_ref(), Some(&first));
 
     let mut up_to_date = client

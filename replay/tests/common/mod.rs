@@ -107,3 +107,24 @@ pub fn transitions(start: usize, count: usize, obs_dim: usize, act_dim: usize) -
 pub fn small_batch(start: usize, count: usize) -> Transitions {
     transitions(start, count, OBS_DIM as usize, ACT_DIM as usize)
 }
+
+/// The latest weights version from a `Parameters` client, assembled from its chunks.
+pub async fn get_latest(
+    client: &mut capture_proto::learner::v1::parameters_client::ParametersClient<
+        tonic::transport::Channel,
+    >,
+) -> Option<capture_replay::parameters::WeightsVersion> {
+    let mut stream = client
+        .get_weights(capture_proto::learner::v1::GetWeightsRequest {
+            newer_than_version: None,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut assembler = capture_replay::parameters::ChunkAssembler::default();
+    let mut got = None;
+    while let Some(chunk) = stream.message().await.unwrap() {
+        got = assembler.push(chunk).unwrap();
+    }
+    got
+}
