@@ -17,7 +17,7 @@ use rand_chacha::ChaCha8Rng;
 type TestResult = Result<(), Box<dyn std::error::Error>>;
 
 const ROWS: usize = 16;
-const OBS: usize = 60;
+const OBS: usize = capture_agent::CAPTURE_DIMS.obs_dim;
 const ACT: usize = 14;
 
 fn random_f64(

@@ -128,9 +128,9 @@ fn bad_batches_are_errors_not_panics() -> TestResult {
             err,
             AgentError::Shape {
                 column: "obs",
-                expected: 480,
-                got: 479
-            }
+                expected,
+                got
+            } if expected == 8 * CAPTURE_DIMS.obs_dim && got == expected - 1
         ),
         "{err}"
     );

@@ -46,9 +46,15 @@ fn learner_file_holds_exactly_the_documented_tensors_and_round_trips() -> TestRe
     let expected: BTreeSet<String> = learner_tensor_names().into_iter().collect();
     assert_eq!(names_in(&bytes)?, expected);
     let file = safetensors::SafeTensors::deserialize(&bytes)?;
-    assert_eq!(file.tensor("policy.fc1.weight")?.shape(), &[32, 60]);
+    assert_eq!(
+        file.tensor("policy.fc1.weight")?.shape(),
+        &[32, CAPTURE_DIMS.obs_dim]
+    );
     assert_eq!(file.tensor("policy.fc3.weight")?.shape(), &[28, 48]);
-    assert_eq!(file.tensor("q1.fc1.weight")?.shape(), &[32, 74]);
+    assert_eq!(
+        file.tensor("q1.fc1.weight")?.shape(),
+        &[32, CAPTURE_DIMS.obs_dim + CAPTURE_DIMS.act_dim]
+    );
     assert_eq!(file.tensor("q2.fc3.bias")?.shape(), &[1]);
     assert_eq!(file.tensor("log_alpha")?.shape(), &[1]);
     assert_eq!(
@@ -85,11 +91,12 @@ fn actor_blob_holds_policy_and_both_critics() -> TestResult {
     let expected: BTreeSet<String> = actor_tensor_names().into_iter().collect();
     assert_eq!(names_in(&bytes)?, expected);
     let actor = Actor::from_bytes(bytes, &config(3), CAPTURE_DIMS, &Device::Cpu, 0)?;
-    let obs = vec![0.3f32; 2 * 60];
-    let in_learner =
-        learner
-            .policy()
-            .deterministic(&Tensor::from_slice(&obs, (2, 60), &Device::Cpu)?)?;
+    let obs = vec![0.3f32; 2 * CAPTURE_DIMS.obs_dim];
+    let in_learner = learner.policy().deterministic(&Tensor::from_slice(
+        &obs,
+        (2, CAPTURE_DIMS.obs_dim),
+        &Device::Cpu,
+    )?)?;
     assert_eq!(actor.deterministic(&obs)?, values(&in_learner)?);
     Ok(())
 }

@@ -129,13 +129,14 @@ seed = 0
 fn stack_dir(name: &str, replay_extra: &str, learner_extra: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
+    let (obs, act) = (capture_sim::task::OBS_DIM, capture_sim::task::ACT_DIM);
     let replay = format!(
-        "obs_dim = 63\nact_dim = 14\ncapacity = 100000\n[rate_limiter]\nmin_size_to_sample = 500\nsamples_per_insert = 16.0\ntolerance = 64000.0\n{replay_extra}"
+        "obs_dim = {obs}\nact_dim = {act}\ncapacity = 100000\n[rate_limiter]\nmin_size_to_sample = 500\nsamples_per_insert = 16.0\ntolerance = 64000.0\n{replay_extra}"
     );
     std::fs::write(dir.join("replay.toml"), replay).expect("write");
     std::fs::write(
         dir.join("learner.toml"),
-        format!("obs_dim = 63\nact_dim = 14\npublish_every = 20\n{learner_extra}{OAC}"),
+        format!("obs_dim = {obs}\nact_dim = {act}\npublish_every = 20\n{learner_extra}{OAC}"),
     )
     .expect("write");
     std::fs::write(
