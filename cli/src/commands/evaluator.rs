@@ -5,15 +5,13 @@
 
 use super::roles::{EvaluateArgs, evaluation_setup, install_metrics, runtime, terminated, url};
 use anyhow::Context;
-use capture_actor::policy::DeterministicPolicy;
 use capture_replay::parameters::WeightsVersion;
-use capture_sim::task::evaluate;
 use tokio::sync::watch;
 
 /// Runs until SIGTERM or Ctrl-C; fails when a published version cannot be scored (for
 /// example weights whose sizes do not match `--config`).
 pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
-    let (oac, task, dims) = evaluation_setup(args.config.as_deref())?;
+    let (oac, task, _) = evaluation_setup(args.config.as_deref())?;
     let planner = args
         .planner
         .build(capture_planner::PlannerKind::default(), None)?;
@@ -61,23 +59,13 @@ pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
             let blob = weights.blob.to_vec();
             let planner = planner.clone();
             let scoring = tokio::task::spawn_blocking(move || {
-                let mut policy = DeterministicPolicy::from_bytes(blob, &oac, dims)?;
-                anyhow::Ok(evaluate::evaluate(
-                    &mut policy,
-                    &name,
-                    &task,
-                    planner,
-                    &capture_sim::TargetKind::ALL,
-                    episodes,
-                    seed,
-                )?)
+                super::policy::score_weights(blob, &oac, &name, &task, planner, episodes, seed)
             });
             let report = tokio::select! {
                 _ = &mut stop => break,
                 report = scoring => report??,
             };
-            let episodes: usize = report.targets.iter().map(|row| row.episodes).sum();
-            let successes: usize = report.targets.iter().map(|row| row.successes).sum();
+            let (successes, episodes) = report.overall();
             let success_rate = successes as f64 / episodes.max(1) as f64;
             metrics::gauge!("capture_evaluator_weights_version").set(weights.version as f64);
             metrics::gauge!("capture_evaluator_training_step").set(weights.training_step as f64);

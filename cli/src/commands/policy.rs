@@ -81,3 +81,31 @@ pub fn choose(policy: Option<&str>, checkpoint_path: Option<&PathBuf>) -> anyhow
         (None, None) => anyhow::bail!("give --checkpoint FILE or --policy scripted"),
     }
 }
+
+/// Scores published weights (a safetensors blob of the policy) with the deterministic policy on
+/// `episodes` held-out poses of every target type; the evaluation of `capture train` and of
+/// `capture evaluate --watch`. Blocking: run it off the async runtime.
+pub fn score_weights(
+    blob: Vec<u8>,
+    oac: &OacConfig,
+    label: &str,
+    task: &capture_sim::task::TaskConfig,
+    planner: std::sync::Arc<dyn capture_sim::CapturePlanner>,
+    episodes: usize,
+    seed: u64,
+) -> anyhow::Result<capture_sim::task::evaluate::EvaluationReport> {
+    let dims = Dims {
+        obs_dim: OBS_DIM,
+        act_dim: ACT_DIM,
+    };
+    let mut policy = capture_actor::policy::DeterministicPolicy::from_bytes(blob, oac, dims)?;
+    Ok(capture_sim::task::evaluate::evaluate(
+        &mut policy,
+        label,
+        task,
+        planner,
+        &capture_sim::TargetKind::ALL,
+        episodes,
+        seed,
+    )?)
+}

@@ -5,7 +5,7 @@
 use super::planner::PlannerArgs;
 use anyhow::Context;
 use capture_actor::{ActorConfig, ActorStatus};
-use capture_agent::{Dims, OacConfig, Preset};
+use capture_agent::{OacConfig, Preset};
 use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
 use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
@@ -318,8 +318,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         {
             let (steps, handle) = pending_eval.take().expect("checked above");
             let report = handle.await??;
-            let successes: usize = report.targets.iter().map(|t| t.successes).sum();
-            let total: usize = report.targets.iter().map(|t| t.episodes).sum();
+            let (successes, total) = report.overall();
             eval_success_rate = Some(successes as f64 / total.max(1) as f64);
             let path = args.out.join(format!("eval-{steps:09}.json"));
             std::fs::write(&path, serde_json::to_vec_pretty(&report)?)
@@ -335,27 +334,9 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
                 let episodes = args.eval_episodes;
                 let seed = args.seed;
                 let label = if args.sac { "sac" } else { "oac" };
-                let handle = tokio::task::spawn_blocking(
-                    move || -> anyhow::Result<evaluate::EvaluationReport> {
-                        let mut policy = capture_actor::policy::DeterministicPolicy::from_bytes(
-                            blob,
-                            &oac,
-                            Dims {
-                                obs_dim: OBS_DIM,
-                                act_dim: ACT_DIM,
-                            },
-                        )?;
-                        Ok(evaluate::evaluate(
-                            &mut policy,
-                            label,
-                            &task,
-                            planner,
-                            &capture_sim::TargetKind::ALL,
-                            episodes,
-                            seed,
-                        )?)
-                    },
-                );
+                let handle = tokio::task::spawn_blocking(move || {
+                    super::policy::score_weights(blob, &oac, label, &task, planner, episodes, seed)
+                });
                 pending_eval = Some((actor.env_steps + previous_steps, handle));
             }
         }

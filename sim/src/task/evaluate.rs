@@ -101,6 +101,15 @@ pub struct EvaluationReport {
     pub episodes: Vec<EpisodeRecord>,
 }
 
+impl EvaluationReport {
+    /// Captures and episodes over every target: (successes, episodes).
+    pub fn overall(&self) -> (usize, usize) {
+        self.targets
+            .iter()
+            .fold((0, 0), |(s, n), row| (s + row.successes, n + row.episodes))
+    }
+}
+
 /// Wilson score interval at 95 % for `successes` out of `n`.
 pub fn wilson95(successes: usize, n: usize) -> (f64, f64) {
     if n == 0 {
