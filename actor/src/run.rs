@@ -28,6 +28,8 @@ pub struct ActorStatus {
     pub mean_return: Option<f64>,
     /// Share of successes among episodes finished in the last window.
     pub success_rate: Option<f64>,
+    /// Share of the episodes finished in the last window that reached the enclose stage.
+    pub enclose_rate: Option<f64>,
     pub env_steps_per_s: f64,
     /// Weights version the policy uses (0 while acting randomly).
     pub weights_version: u64,
@@ -109,7 +111,7 @@ pub async fn run(
             let mut returns = vec![0.0f64; n];
             let mut pending = Transitions::with_capacity(OBS_DIM, ACT_DIM, config.insert_batch);
             let (mut env_steps, mut episodes) = (0u64, 0u64);
-            let mut window = (Instant::now(), 0u64, Vec::<f64>::new(), 0u64);
+            let mut window = (Instant::now(), 0u64, Vec::<f64>::new(), 0u64, 0u64);
             while !thread_stop.load(Ordering::Relaxed)
                 && config.max_env_steps.is_none_or(|max| env_steps < max)
             {
@@ -154,6 +156,9 @@ pub async fn run(
                         {
                             window.3 += 1;
                         }
+                        if result.info.enclose_start_error.is_some() {
+                            window.4 += 1;
+                        }
                         returns[i] = 0.0;
                     }
                     let next = step.reset_observations[i]
@@ -180,6 +185,8 @@ pub async fn run(
                             .set(window.2.iter().sum::<f64>() / finished as f64);
                         metrics::gauge!("capture_actor_success_rate")
                             .set(window.3 as f64 / finished as f64);
+                        metrics::gauge!("capture_actor_enclose_rate")
+                            .set(window.4 as f64 / finished as f64);
                     }
                     status.send_replace(ActorStatus {
                         env_steps,
@@ -187,6 +194,7 @@ pub async fn run(
                         mean_return: (finished > 0)
                             .then(|| window.2.iter().sum::<f64>() / finished as f64),
                         success_rate: (finished > 0).then(|| window.3 as f64 / finished as f64),
+                        enclose_rate: (finished > 0).then(|| window.4 as f64 / finished as f64),
                         env_steps_per_s: window.1 as f64 / window.0.elapsed().as_secs_f64(),
                         weights_version: if warm {
                             policy.as_ref().map_or(0, |(v, _)| *v)
@@ -198,7 +206,7 @@ pub async fn run(
                         backpressure_s: thread_outbox.waited_ns.load(Ordering::Relaxed) as f64
                             * 1e-9,
                     });
-                    window = (Instant::now(), 0, Vec::new(), 0);
+                    window = (Instant::now(), 0, Vec::new(), 0, 0);
                 }
             }
             if pending.count() > 0 {

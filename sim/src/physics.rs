@@ -28,6 +28,17 @@ const WARNING_NAMES: [&str; 8] = [
 ];
 
 /// What touches the target, per step.
+/// Which parts of the robot touch the target (see [`Physics::approach_contacts`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ApproachContacts {
+    /// An arm link or the base.
+    pub arm: bool,
+    /// The palm.
+    pub palm: bool,
+    /// Any finger segment.
+    pub finger: bool,
+}
+
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct TargetContacts {
     /// Finger i (0-based) touches the target with either phalanx.
@@ -401,10 +412,11 @@ impl Physics {
         (pick(&jacp), pick(&jacr))
     }
 
-    /// Whether an arm link or the base, and whether the palm, touch the target: the cheap
-    /// check run after every physics step of the approach (no contact forces computed).
-    pub fn arm_or_palm_contact(&self) -> (bool, bool) {
-        let (mut arm, mut palm) = (false, false);
+    /// Whether an arm link or the base, whether the palm, and whether a finger touch the
+    /// target: the cheap check run after every physics step of the approach (no contact
+    /// forces computed).
+    pub fn approach_contacts(&self) -> ApproachContacts {
+        let (mut arm, mut palm, mut finger) = (false, false, false);
         for contact in self.data.contact() {
             let a = self.index.geom_role[contact.geom[0] as usize];
             let b = self.index.geom_role[contact.geom[1] as usize];
@@ -413,10 +425,12 @@ impl Physics {
                 (GeomRole::Target, GeomRole::Palm) | (GeomRole::Palm, GeomRole::Target) => {
                     palm = true
                 }
+                (GeomRole::Target, GeomRole::Finger(_))
+                | (GeomRole::Finger(_), GeomRole::Target) => finger = true,
                 _ => {}
             }
         }
-        (arm, palm)
+        ApproachContacts { arm, palm, finger }
     }
 
     /// Contacts between the robot and the target.

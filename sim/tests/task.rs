@@ -92,18 +92,26 @@ fn reward_is_the_formula_of_its_terms() {
         let q = info.joint_positions;
         let inputs = RewardInputs {
             d_p: info.d_p,
+            d_c: info.d_c,
             o_p: info.o_p,
             finger_q: std::array::from_fn(|i| [q[6 + 2 * i], q[6 + 2 * i + 1]]),
             four_finger_contact: info.four_finger_contact,
             enclosing: info.stage == Stage::Enclose,
+            approach_finger_contact: info.approach_finger_touch,
         };
         let terms = reward::compute(&config.reward, &inputs);
         assert_eq!(terms, info.terms);
         let r = config.reward.k_t * terms.r_t
             + config.reward.k_p * terms.r_p
-            + config.reward.k_g * terms.r_g;
+            + config.reward.k_g * terms.r_g
+            + terms.r_c;
         assert!((result.reward - r).abs() < 1e-12);
-        assert!((terms.r_p - 1.0 / (1.0 + info.d_p + info.o_p)).abs() < 1e-12);
+        let d = if info.stage == Stage::Enclose {
+            info.d_p
+        } else {
+            info.d_c
+        };
+        assert!((terms.r_p - 1.0 / (1.0 + d + info.o_p)).abs() < 1e-12);
         if result.terminated || result.truncated {
             break;
         }
@@ -220,6 +228,9 @@ fn the_hand_stays_open_during_the_approach() {
     let finger_angles = |hold: bool| {
         let mut config = TaskConfig::default();
         config.stage.hold_fingers_open_in_approach = hold;
+        // Free fingers swing into the satellite's panels within about a second, which would
+        // end the episode; this test is about the hold, so the touch does not end it.
+        config.stage.end_on_finger_contact_in_approach = false;
         let mut env = CaptureEnv::new(config).expect("env");
         env.reset(0, &spec("fig11")).expect("reset");
         let mut action = vec![0.0f32; ACT_DIM];
@@ -372,4 +383,61 @@ fn bad_actions_and_scenarios_get_clear_errors() {
         })
         .is_err()
     );
+}
+
+/// With the hand placed around the grasp region and the stage switch disabled, closing the
+/// fingers touches the target during the approach: the episode ends there with
+/// `FingerContact` (a termination), the step pays the contact penalty, and with the switch
+/// off in the config the same touch only pays the penalty.
+#[test]
+fn a_finger_touching_the_target_in_the_approach_ends_the_episode() {
+    for end_on_touch in [true, false] {
+        let mut config = TaskConfig::default();
+        config.stage.switch_distance_m = 0.0;
+        config.stage.hold_fingers_open_in_approach = false;
+        config.stage.end_on_finger_contact_in_approach = end_on_touch;
+        let mut env = CaptureEnv::new(config.clone()).expect("env");
+        env.reset(0, &spec("fig11")).expect("reset");
+        let mut scenario = env.scenario().expect("scenario").clone();
+        let goal = env.planned_pose().expect("g");
+        let options = capture_sim::SceneOptions::new(scenario.target, scenario.target_pose);
+        let mut physics = capture_sim::Physics::new(&options).expect("scene");
+        let reach = capture_sim::ik::solve_with_restarts(
+            &mut physics,
+            &goal,
+            false,
+            &capture_sim::ik::IkOptions::default(),
+        )
+        .expect("ik");
+        assert!(reach.converged, "the fig11 capture pose is reachable");
+        scenario.start_arm = reach.arm;
+        env.reset_to(scenario).expect("reset at the capture pose");
+        let mut close = vec![0.0f32; ACT_DIM];
+        close[6..].fill(1.0);
+        let mut touched = None;
+        for _ in 0..200 {
+            let result = env.step(&close).expect("step");
+            assert_eq!(result.info.stage, Stage::Approach);
+            if result.info.approach_finger_touch {
+                touched = Some(result);
+                break;
+            }
+            assert!(!result.terminated && !result.truncated);
+        }
+        let result = touched.expect("closing fingers reach the target within 10 s");
+        assert_eq!(
+            result.info.terms.r_c,
+            -config.reward.approach_contact_penalty
+        );
+        if end_on_touch {
+            assert_eq!(
+                result.info.end,
+                Some(capture_sim::task::EndReason::FingerContact)
+            );
+            assert!(result.terminated && !result.truncated);
+        } else {
+            assert_eq!(result.info.end, None);
+            assert!(!result.terminated);
+        }
+    }
 }

@@ -105,6 +105,8 @@ struct Record {
     replay_size: u64,
     train_return: Option<f64>,
     train_success_rate: Option<f64>,
+    /// Share of training episodes that reached the enclose stage.
+    train_enclose_rate: Option<f64>,
     critic_loss: Option<f64>,
     policy_loss: Option<f64>,
     alpha: Option<f64>,
@@ -277,7 +279,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     if new_csv {
         writeln!(
             csv,
-            "wall_s,env_steps,episodes,updates,updates_per_s,env_steps_per_s,learner_wait_fraction,weights_version,replay_size,train_return,train_success_rate,critic_loss,policy_loss,alpha,eval_success_rate"
+            "wall_s,env_steps,episodes,updates,updates_per_s,env_steps_per_s,learner_wait_fraction,weights_version,replay_size,train_return,train_success_rate,train_enclose_rate,critic_loss,policy_loss,alpha,eval_success_rate"
         )?;
     }
     let start = Instant::now();
@@ -285,6 +287,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let mut tick = tokio::time::interval(Duration::from_secs(5));
     let mut last_return = None;
     let mut last_success = None;
+    let mut last_enclose = None;
     let mut interrupted = false;
     let mut actor_result = None;
     let mut pending_eval: Option<(
@@ -310,6 +313,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         let learner = learner_status.borrow().clone();
         last_return = actor.mean_return.or(last_return);
         last_success = actor.success_rate.or(last_success);
+        last_enclose = actor.enclose_rate.or(last_enclose);
         let mut eval_success_rate = None;
         // Evaluations run beside the loop, so metrics keep flowing while one is under way.
         if pending_eval
@@ -345,18 +349,20 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
             previous_steps,
             &actor,
             &learner,
-            last_return,
-            last_success,
+            [last_return, last_success, last_enclose],
             eval_success_rate,
         );
         write_record(&mut jsonl, &mut csv, &record)?;
         progress.set_position(record.env_steps.min(args.env_steps));
         progress.set_message(format!(
-            "{:.0} upd/s  {:.0} steps/s  return {}  success {}",
+            "{:.0} upd/s  {:.0} steps/s  return {}  enclose {}  success {}",
             learner.updates_per_s,
             actor.env_steps_per_s,
             last_return
                 .map(|r| format!("{r:.1}"))
+                .unwrap_or_else(|| "-".into()),
+            last_enclose
+                .map(|s| format!("{:.0}%", 100.0 * s))
                 .unwrap_or_else(|| "-".into()),
             last_success
                 .map(|s| format!("{:.0}%", 100.0 * s))
@@ -376,8 +382,11 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         previous_steps,
         &actor,
         &learner,
-        actor.mean_return.or(last_return),
-        actor.success_rate.or(last_success),
+        [
+            actor.mean_return.or(last_return),
+            actor.success_rate.or(last_success),
+            actor.enclose_rate.or(last_enclose),
+        ],
         None,
     );
     write_record(&mut jsonl, &mut csv, &final_record)?;
@@ -454,8 +463,7 @@ impl Record {
         previous_steps: u64,
         actor: &ActorStatus,
         learner: &LearnerStatus,
-        train_return: Option<f64>,
-        train_success_rate: Option<f64>,
+        [train_return, train_success_rate, train_enclose_rate]: [Option<f64>; 3],
         eval_success_rate: Option<f64>,
     ) -> Self {
         Self {
@@ -470,6 +478,7 @@ impl Record {
             replay_size: actor.replay_size,
             train_return,
             train_success_rate,
+            train_enclose_rate,
             critic_loss: learner.last.as_ref().map(|m| m.critic_loss),
             policy_loss: learner.last.as_ref().map(|m| m.policy_loss),
             alpha: learner.last.as_ref().map(|m| m.alpha),
@@ -488,7 +497,7 @@ fn write_record(
     let opt = |v: Option<f64>| v.map(|x| format!("{x}")).unwrap_or_default();
     writeln!(
         csv,
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
         record.wall_s,
         record.env_steps,
         record.episodes,
@@ -500,6 +509,7 @@ fn write_record(
         record.replay_size,
         opt(record.train_return),
         opt(record.train_success_rate),
+        opt(record.train_enclose_rate),
         opt(record.critic_loss),
         opt(record.policy_loss),
         opt(record.alpha),

@@ -26,6 +26,21 @@ pub struct RewardConfig {
     /// two stages close the fingers only once the hand is in place, so by default the grasp
     /// term r_g counts in the enclose stage only.
     pub grasp_term_in_approach: bool,
+    /// Slope c of the approach corridor, the one reward shaping this project adds to §3.6
+    /// (0 turns it off and gives the paper's r_p exactly). During the approach, r_p measures
+    /// the distance d_c to a corridor goal G = P − u·min(c·l, `PRE_GRASP_DISTANCE`) instead of
+    /// d_p, where u is the planned approach axis (R's z axis, pointing into the target) and l
+    /// is the grasp centre's distance from that axis: far from the axis the goal is the
+    /// pre-grasp point 0.3 m back, on the axis it is P, in between a cone of half-angle
+    /// atan(1/c) around the axis. The paper's stage 1 "avoids collisions with the target
+    /// during the approach"; d_p alone pulls the open hand straight at P from whatever side
+    /// it starts on, and both OAC and SAC learnt to shove the target that way (0/80 captures
+    /// after 340k steps, docs/training). In the enclose stage r_p uses d_p.
+    pub corridor_slope: f64,
+    /// Paid (subtracted) on an approach-stage control step in which a finger touched the
+    /// target (the last step when `end_on_finger_contact_in_approach` ends the episode
+    /// there): the open fingers brushing it are what pushes an uncaptured target away.
+    pub approach_contact_penalty: f64,
 }
 
 impl Default for RewardConfig {
@@ -38,6 +53,8 @@ impl Default for RewardConfig {
             c_t: 5.0,
             contact_window_s: 1.0,
             grasp_term_in_approach: false,
+            corridor_slope: 3.0,
+            approach_contact_penalty: 1.0,
         }
     }
 }
@@ -58,6 +75,14 @@ pub struct StageConfig {
     /// fingers answer to the policy in the enclose stage. Off, a free finger flails into the
     /// target and pushes it away long before the hand arrives.
     pub hold_fingers_open_in_approach: bool,
+    /// Whether a finger touching the target during the approach ends the episode
+    /// (`EndReason::FingerContact`, a termination), as the arm and palm always do. §4.1's first
+    /// stage "avoids collisions with the target during the approach"; a brush of the open
+    /// fingers is what pushes a free-floating target away, and ending the episode there makes
+    /// that cost immediate instead of a `TargetLost` seconds later (by then the push is
+    /// dozens of discounted steps back). The scripted controller never touches during its
+    /// approach on the named scenarios.
+    pub end_on_finger_contact_in_approach: bool,
 }
 
 impl Default for StageConfig {
@@ -67,6 +92,7 @@ impl Default for StageConfig {
             switch_angle_rad: 0.15,
             switch_speed_m_per_s: 0.1,
             hold_fingers_open_in_approach: true,
+            end_on_finger_contact_in_approach: true,
         }
     }
 }

@@ -10,8 +10,8 @@
 //! over the control period. The stage
 //! is in the observation (index 58).
 //!
-//! **Termination** (the bootstrap is masked): success; the arm, base or palm touching the
-//! target during the approach; the target leaving the capture range or moving further than
+//! **Termination** (the bootstrap is masked): success; the arm, base or palm (and, by default,
+//! a finger) touching the target during the approach; the target leaving the capture range or moving further than
 //! `max_displacement_m` from its start; a physics step that fails (MuJoCo warning, NaN).
 //! **Truncation** (the bootstrap stays): the time limit. They are never both true.
 //!
@@ -54,6 +54,9 @@ pub enum EndReason {
     ArmContact,
     /// The palm touched the target before enclosing (termination).
     PalmContact,
+    /// A finger touched the target before enclosing (termination, when
+    /// `StageConfig::end_on_finger_contact_in_approach`).
+    FingerContact,
     /// The target left the capture range (termination).
     TargetLost,
     /// The physics diverged (termination).
@@ -78,9 +81,15 @@ pub struct StepInfo {
     pub terms: RewardTerms,
     /// Distance from the grasp centre to P, m.
     pub d_p: f64,
+    /// Distance from the grasp centre to the approach-corridor goal
+    /// (`RewardConfig::corridor_slope`), m.
+    pub d_c: f64,
     /// Angle between the end-effector attitude and R, rad.
     pub o_p: f64,
     pub contacts: TargetContacts,
+    /// A finger touched the target at some physics step of this control step, during the
+    /// approach (the contact penalty r_c is paid).
+    pub approach_finger_touch: bool,
     /// All four fingers touched within the contact window (c_t is paid).
     pub four_finger_contact: bool,
     /// Ω_b = (x, y, z, φ, θ, ψ) of the grasp centre, m and rad.
@@ -281,6 +290,7 @@ impl CaptureEnv {
         let approaching = episode.stage == Stage::Approach;
         let mut arm_hit = false;
         let mut palm_hit = false;
+        let mut finger_hit = false;
         let mut diverged = false;
         let physics_start = std::time::Instant::now();
         for _ in 0..config.substeps() {
@@ -289,9 +299,10 @@ impl CaptureEnv {
                 break;
             }
             if approaching {
-                let (arm, palm) = physics.arm_or_palm_contact();
-                arm_hit |= arm;
-                palm_hit |= palm;
+                let touch = physics.approach_contacts();
+                arm_hit |= touch.arm;
+                palm_hit |= touch.palm;
+                finger_hit |= touch.finger;
             }
         }
         self.physics_time += physics_start.elapsed();
@@ -309,6 +320,12 @@ impl CaptureEnv {
         let ee = physics.grasp_center_pose();
         let target = physics.target_pose();
         let d_p = (ee.position - planned.position).norm();
+        let d_c = reward::corridor_distance(
+            &ee.position,
+            &planned.position,
+            &(planned.rotation * nalgebra::Vector3::z()),
+            config.reward.corridor_slope,
+        );
         let o_p = ee.rotation.angle_to(&planned.rotation);
         let contacts = physics.target_contacts();
 
@@ -385,6 +402,8 @@ impl CaptureEnv {
             Some(EndReason::ArmContact)
         } else if approaching && palm_hit {
             Some(EndReason::PalmContact)
+        } else if approaching && finger_hit && config.stage.end_on_finger_contact_in_approach {
+            Some(EndReason::FingerContact)
         } else if outside || displaced {
             Some(EndReason::TargetLost)
         } else if (switched && config.approach_only) || (captured && config.end_on_success) {
@@ -401,10 +420,12 @@ impl CaptureEnv {
             &config.reward,
             &RewardInputs {
                 d_p,
+                d_c,
                 o_p,
                 finger_q,
                 four_finger_contact,
                 enclosing,
+                approach_finger_contact: approaching && finger_hit,
             },
         );
         let observation = if diverged {
@@ -422,8 +443,10 @@ impl CaptureEnv {
             stage: episode.stage,
             terms,
             d_p,
+            d_c,
             o_p,
             contacts,
+            approach_finger_touch: approaching && finger_hit,
             four_finger_contact,
             ee_pose: ee.to_xyz_euler(),
             target_pose: target.to_xyz_euler(),

@@ -9,6 +9,9 @@ use serde::Serialize;
 pub struct RewardInputs {
     /// Distance from the grasp centre to the planned grasp point P, m.
     pub d_p: f64,
+    /// Distance from the grasp centre to the approach-corridor goal (see
+    /// `RewardConfig::corridor_slope`), m; used for r_p in the approach stage.
+    pub d_c: f64,
     /// Angle between the end-effector attitude and the planned attitude R, rad.
     pub o_p: f64,
     /// Finger joint angles θ_i1, θ_i2 for i = 1…4, rad.
@@ -17,25 +20,34 @@ pub struct RewardInputs {
     pub four_finger_contact: bool,
     /// The enclose stage has begun.
     pub enclosing: bool,
+    /// A finger touches the target during the approach stage.
+    pub approach_finger_contact: bool,
 }
 
 /// Every term of r = k_t r_t + k_p r_p + k_g r_g.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RewardTerms {
     pub r_t: f64,
-    /// r_p = 1/(1 + d_p + o_p).
+    /// r_p = 1/(1 + d + o_p), with d = d_c in the approach stage and d_p in the enclose stage.
     pub r_p: f64,
     /// r_g = Σ_i(θ_i2 − θ_i1) + c_t (0 outside the enclose stage unless configured).
     pub r_g: f64,
     /// The c_t part of r_g (0 or c_t).
     pub c_t: f64,
-    /// r = k_t r_t + k_p r_p + k_g r_g.
+    /// −`approach_contact_penalty` on an approach step with a finger on the target, else 0.
+    pub r_c: f64,
+    /// r = k_t r_t + k_p r_p + k_g r_g + r_c.
     pub total: f64,
 }
 
 pub fn compute(config: &RewardConfig, inputs: &RewardInputs) -> RewardTerms {
     let r_t = config.r_t;
-    let r_p = 1.0 / (1.0 + inputs.d_p + inputs.o_p);
+    let d = if inputs.enclosing {
+        inputs.d_p
+    } else {
+        inputs.d_c
+    };
+    let r_p = 1.0 / (1.0 + d + inputs.o_p);
     let grasp_active = inputs.enclosing || config.grasp_term_in_approach;
     let enclosing_sum: f64 = inputs
         .finger_q
@@ -52,14 +64,36 @@ pub fn compute(config: &RewardConfig, inputs: &RewardInputs) -> RewardTerms {
     } else {
         0.0
     };
-    let total = config.k_t * r_t + config.k_p * r_p + config.k_g * r_g;
+    let r_c = if inputs.approach_finger_contact && !inputs.enclosing {
+        -config.approach_contact_penalty
+    } else {
+        0.0
+    };
+    let total = config.k_t * r_t + config.k_p * r_p + config.k_g * r_g + r_c;
     RewardTerms {
         r_t,
         r_p,
         r_g,
         c_t,
+        r_c,
         total,
     }
+}
+
+/// The approach-corridor distance d_c of `RewardConfig::corridor_slope`: from the grasp centre
+/// `x_b` to G = P − u·min(c·l, `PRE_GRASP_DISTANCE`), where u is the approach axis (unit, into
+/// the target) and l the distance of `x_b` from the line through P along u. `slope` 0 gives d_p.
+pub fn corridor_distance(
+    x_b: &nalgebra::Vector3<f64>,
+    p: &nalgebra::Vector3<f64>,
+    u: &nalgebra::Vector3<f64>,
+    slope: f64,
+) -> f64 {
+    let e = x_b - p;
+    let lateral = (e - u * e.dot(u)).norm();
+    let back = (slope * lateral).min(crate::targets::PRE_GRASP_DISTANCE);
+    let goal = p - u * back;
+    (x_b - goal).norm()
 }
 
 #[cfg(test)]
@@ -75,6 +109,8 @@ mod tests {
             finger_q: [[0.2, 1.0], [0.1, 1.2], [0.3, 0.9], [0.0, 1.1]],
             four_finger_contact: true,
             enclosing: true,
+            d_c: 0.9,
+            approach_finger_contact: false,
         };
         let terms = compute(&config, &inputs);
         let r_p = 1.0 / 1.75;
@@ -91,5 +127,38 @@ mod tests {
         );
         assert_eq!(approach.r_g, 0.0);
         assert_eq!(approach.c_t, 0.0);
+        assert!((approach.r_p - 1.0 / (1.0 + 0.9 + 0.25)).abs() < 1e-12);
+        let brushing = compute(
+            &config,
+            &RewardInputs {
+                enclosing: false,
+                approach_finger_contact: true,
+                ..inputs
+            },
+        );
+        assert_eq!(brushing.r_c, -config.approach_contact_penalty);
+        assert!((brushing.total - approach.total - brushing.r_c).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_corridor_leads_through_the_pre_grasp_point() {
+        use nalgebra::Vector3;
+        let p = Vector3::new(1.0, 2.0, 3.0);
+        let u = Vector3::z();
+        let pre = crate::targets::PRE_GRASP_DISTANCE;
+        // On the axis behind P the goal is P itself.
+        let on_axis = p - u * 0.2;
+        assert!((corridor_distance(&on_axis, &p, &u, 3.0) - 0.2).abs() < 1e-12);
+        // Beside P the goal is the pre-grasp point, so d_c exceeds d_p.
+        let beside = p + Vector3::x() * 0.3;
+        let d_c = corridor_distance(&beside, &p, &u, 3.0);
+        assert!((d_c - (0.3f64.powi(2) + pre * pre).sqrt()).abs() < 1e-12);
+        assert!(d_c > (beside - p).norm());
+        // At the pre-grasp point itself, off by less than pre/c, the goal has moved in.
+        let near_axis = p - u * pre + Vector3::y() * 0.05;
+        let expected = (0.05f64.powi(2) + (pre - 0.15).powi(2)).sqrt();
+        assert!((corridor_distance(&near_axis, &p, &u, 3.0) - expected).abs() < 1e-12);
+        // Slope 0 is the paper's d_p.
+        assert!((corridor_distance(&beside, &p, &u, 0.0) - 0.3).abs() < 1e-12);
     }
 }
