@@ -1,6 +1,7 @@
 //! Checkpoint files of the replay buffer.
 //!
-//! Format version 1, every integer and float little-endian:
+//! Format version 2, every integer and float little-endian (version 1, the same without
+//! bytes 80..136, still restores; its sampling stream restarts from the configured seed):
 //!
 //! | offset | size | field |
 //! |-------:|-----:|-------|
@@ -16,7 +17,10 @@
 //! | 56 | 8 | total sampled |
 //! | 64 | 8 | rate limiter inserted count |
 //! | 72 | 8 | rate limiter sampled count |
-//! | 80 | … | columns, each `size` rows in slot order, f32: `obs` (`obs_dim` per row), `action` (`act_dim`), `reward` (1), `next_obs` (`obs_dim`), `terminated` (1), `truncated` (1) |
+//! | 80 | 32 | sampling RNG (ChaCha12) seed |
+//! | 112 | 8 | sampling RNG stream |
+//! | 120 | 16 | sampling RNG word position (u128): the next index drawn |
+//! | 136 | … | columns, each `size` rows in slot order, f32: `obs` (`obs_dim` per row), `action` (`act_dim`), `reward` (1), `next_obs` (`obs_dim`), `terminated` (1), `truncated` (1) |
 //! | end − 4 | 4 | CRC-32 (IEEE) of every byte before it |
 //!
 //! Writing goes to `replay.ckpt.tmp`, which is fsynced and renamed over
@@ -37,9 +41,11 @@ use crate::error::ReplayError;
 /// First bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"CAPRPLY\0";
 /// Version of the layout above.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// Bytes before the columns.
-pub const HEADER_BYTES: u64 = 80;
+pub const HEADER_BYTES: u64 = 136;
+/// Bytes before the columns in format version 1 (no RNG state).
+const HEADER_BYTES_V1: u64 = 80;
 /// File name inside the checkpoint directory.
 pub const FILE_NAME: &str = "replay.ckpt";
 
@@ -56,6 +62,40 @@ pub struct CheckpointData {
     pub limiter_inserted: u64,
     /// Sampled count of the rate limiter.
     pub limiter_sampled: u64,
+    /// The sampling RNG exactly where it stood, so that a restored server draws the indices
+    /// the stopped one would have drawn next; `None` from a version-1 file.
+    pub rng: Option<RngState>,
+}
+
+/// The ChaCha12 sampling stream: seed, stream and the position of its next word.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RngState {
+    /// Seed of the generator.
+    pub seed: [u8; 32],
+    /// Stream number.
+    pub stream: u64,
+    /// Position of the next 32-bit word.
+    pub word_pos: u128,
+}
+
+impl RngState {
+    /// The state of `rng`.
+    pub fn of(rng: &rand_chacha::ChaCha12Rng) -> Self {
+        Self {
+            seed: rng.get_seed(),
+            stream: rng.get_stream(),
+            word_pos: rng.get_word_pos(),
+        }
+    }
+
+    /// A generator in this state.
+    pub fn restore(&self) -> rand_chacha::ChaCha12Rng {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha12Rng::from_seed(self.seed);
+        rng.set_stream(self.stream);
+        rng.set_word_pos(self.word_pos);
+        rng
+    }
 }
 
 /// Path of the checkpoint in `dir`.
@@ -63,9 +103,13 @@ pub fn path_in(dir: &Path) -> PathBuf {
     dir.join(FILE_NAME)
 }
 
-/// Expected file length for the given shape.
+/// Expected file length for the given shape (format version 2).
 pub fn file_bytes(obs_dim: usize, act_dim: usize, size: usize) -> u64 {
-    HEADER_BYTES + (size as u64) * (2 * obs_dim as u64 + act_dim as u64 + 3) * 4 + 4
+    file_bytes_with_header(HEADER_BYTES, obs_dim, act_dim, size)
+}
+
+fn file_bytes_with_header(header: u64, obs_dim: usize, act_dim: usize, size: usize) -> u64 {
+    header + (size as u64) * (2 * obs_dim as u64 + act_dim as u64 + 3) * 4 + 4
 }
 
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ReplayError + '_ {
@@ -148,6 +192,15 @@ fn write_body(writer: &mut impl Write, data: &CheckpointData) -> std::io::Result
     ] {
         writer.write_all(&value.to_le_bytes())?;
     }
+    // A table always has its generator; `None` only comes from reading a version-1 file.
+    let rng = data.rng.unwrap_or(RngState {
+        seed: [0; 32],
+        stream: 0,
+        word_pos: 0,
+    });
+    writer.write_all(&rng.seed)?;
+    writer.write_all(&rng.stream.to_le_bytes())?;
+    writer.write_all(&rng.word_pos.to_le_bytes())?;
     let mut scratch = Vec::with_capacity(1 << 20);
     for column in 0..6 {
         for (index, segment) in snapshot.segments.iter().enumerate() {
@@ -197,7 +250,7 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
     };
     let file = File::open(path).map_err(io_error(path))?;
     let file_len = file.metadata().map_err(io_error(path))?.len();
-    if file_len < HEADER_BYTES + 4 {
+    if file_len < HEADER_BYTES_V1 + 4 {
         return Err(format_error(format!(
             "{file_len} bytes is shorter than a header"
         )));
@@ -206,7 +259,7 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
         inner: BufReader::with_capacity(1 << 20, file),
         hasher: crc32fast::Hasher::new(),
     };
-    let mut header = [0u8; HEADER_BYTES as usize];
+    let mut header = [0u8; HEADER_BYTES_V1 as usize];
     reader.read_exact(&mut header).map_err(io_error(path))?;
     if &header[0..8] != MAGIC {
         return Err(format_error("bad magic".into()));
@@ -225,9 +278,9 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
         u64::from_le_bytes(bytes)
     };
     let (format_version, spec_version, obs_dim, act_dim) = (word(8), word(12), word(16), word(20));
-    if format_version != FORMAT_VERSION {
+    if format_version != FORMAT_VERSION && format_version != 1 {
         return Err(format_error(format!(
-            "format version {format_version}, expected {FORMAT_VERSION}"
+            "format version {format_version}, expected 1 or {FORMAT_VERSION}"
         )));
     }
     if spec_version != TRANSITION_SPEC_VERSION {
@@ -255,12 +308,34 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
         )));
     }
     let (obs_dim, act_dim, size) = (obs_dim as usize, act_dim as usize, size as usize);
-    let expected_len = file_bytes(obs_dim, act_dim, size);
+    let header_bytes = if format_version == 1 {
+        HEADER_BYTES_V1
+    } else {
+        HEADER_BYTES
+    };
+    let expected_len = file_bytes_with_header(header_bytes, obs_dim, act_dim, size);
     if file_len != expected_len {
         return Err(format_error(format!(
             "{file_len} bytes, expected {expected_len}"
         )));
     }
+    let rng = if format_version == 1 {
+        None
+    } else {
+        let mut state = [0u8; (HEADER_BYTES - HEADER_BYTES_V1) as usize];
+        reader.read_exact(&mut state).map_err(io_error(path))?;
+        let mut seed = [0u8; 32];
+        seed.copy_from_slice(&state[0..32]);
+        let mut stream = [0u8; 8];
+        stream.copy_from_slice(&state[32..40]);
+        let mut word_pos = [0u8; 16];
+        word_pos.copy_from_slice(&state[40..56]);
+        Some(RngState {
+            seed,
+            stream: u64::from_le_bytes(stream),
+            word_pos: u128::from_le_bytes(word_pos),
+        })
+    };
     let segment_count = size.div_ceil(SEGMENT_ROWS);
     let mut segments: Vec<Segment> = (0..segment_count)
         .map(|index| {
@@ -317,5 +392,6 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
         total_sampled: long(56),
         limiter_inserted: long(64),
         limiter_sampled: long(72),
+        rng,
     })
 }

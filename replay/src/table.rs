@@ -13,13 +13,13 @@ use std::time::{Duration, Instant};
 
 use capture_proto::replay::v1::{InfoResponse, RateLimiterInfo, TransitionBatch};
 use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand_chacha::ChaCha12Rng;
 use tokio::sync::Notify;
 use tracing::{info, warn};
 
 use crate::batch::{BatchLimits, Transitions};
 use crate::buffer::RingBuffer;
-use crate::checkpoint::{self, CheckpointData, ExpectedShape};
+use crate::checkpoint::{self, CheckpointData, ExpectedShape, RngState};
 use crate::config::ReplayConfig;
 use crate::error::ReplayError;
 use crate::rate_limiter::{self, RateLimiter, Side, WaitCounters};
@@ -68,7 +68,7 @@ pub struct CheckpointReport {
 struct State {
     buffer: RingBuffer,
     limiter: RateLimiter,
-    rng: StdRng,
+    rng: ChaCha12Rng,
     total_inserted: u64,
     total_sampled: u64,
     closed: bool,
@@ -110,7 +110,7 @@ impl Table {
             config.capacity as usize,
         );
         let limiter = RateLimiter::new(config.rate_limiter.clone(), 0, 0);
-        Ok(Self::from_parts(config, buffer, limiter, 0, 0, None))
+        Ok(Self::from_parts(config, buffer, limiter, 0, 0, None, None))
     }
 
     /// A table restored from `checkpoint.dir/replay.ckpt` when it exists and
@@ -153,6 +153,7 @@ impl Table {
             limiter,
             data.total_inserted,
             data.total_sampled,
+            data.rng,
             Some(path),
         ))
     }
@@ -163,10 +164,11 @@ impl Table {
         limiter: RateLimiter,
         total_inserted: u64,
         total_sampled: u64,
+        rng: Option<RngState>,
         last_checkpoint_path: Option<PathBuf>,
     ) -> Self {
         let limits = BatchLimits::new(config.obs_dim, config.act_dim, config.max_batch);
-        let rng = StdRng::seed_from_u64(config.seed);
+        let rng = rng.map_or_else(|| ChaCha12Rng::seed_from_u64(config.seed), |r| r.restore());
         Self {
             limits,
             state: Mutex::new(State {
@@ -397,6 +399,7 @@ impl Table {
                 total_sampled: state.total_sampled,
                 limiter_inserted: state.limiter.inserted(),
                 limiter_sampled: state.limiter.sampled(),
+                rng: Some(RngState::of(&state.rng)),
             };
             (data, state.buffer.copy_on_write_stats())
         };

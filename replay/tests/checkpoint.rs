@@ -66,6 +66,59 @@ async fn checkpoint_then_restore_preserves_contents() {
     restored.stop().await.unwrap();
 }
 
+/// The sampling stream is part of the checkpoint: a restored table draws exactly the indices
+/// the checkpointed one drew next, and a table with a fresh generator does not.
+#[tokio::test]
+async fn restore_continues_the_sampling_stream() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = with_dir(small_config(), dir.path());
+    let table = Table::new(config.clone()).unwrap();
+    table.insert(&small_batch(0, 500)).await.unwrap();
+    // Move the generator away from its seed first.
+    for _ in 0..3 {
+        table.sample(64, Duration::ZERO).await.unwrap();
+    }
+    table.checkpoint().await.unwrap();
+    let mut next = Vec::new();
+    for _ in 0..3 {
+        next.push(table.sample(64, Duration::ZERO).await.unwrap().indices);
+    }
+    let restored = Table::open(config.clone()).unwrap();
+    let mut resumed = Vec::new();
+    for _ in 0..3 {
+        resumed.push(restored.sample(64, Duration::ZERO).await.unwrap().indices);
+    }
+    assert_eq!(resumed, next);
+    let fresh = Table::new(config).unwrap();
+    fresh.insert(&small_batch(0, 500)).await.unwrap();
+    let from_seed = fresh.sample(64, Duration::ZERO).await.unwrap().indices;
+    assert_ne!(
+        from_seed, next[0],
+        "the restored stream is not the seed's first draw"
+    );
+}
+
+/// A version-1 file (the layout before the RNG state) still restores its contents.
+#[tokio::test]
+async fn a_version_one_checkpoint_still_restores() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = with_dir(small_config(), dir.path());
+    let table = Table::new(config.clone()).unwrap();
+    table.insert(&small_batch(0, 120)).await.unwrap();
+    let report = table.checkpoint().await.unwrap();
+    let v2 = std::fs::read(&report.path).unwrap();
+    let mut v1 = Vec::new();
+    v1.extend_from_slice(&v2[..8]);
+    v1.extend_from_slice(&1u32.to_le_bytes());
+    v1.extend_from_slice(&v2[12..80]);
+    v1.extend_from_slice(&v2[136..v2.len() - 4]);
+    let crc = crc32fast::hash(&v1);
+    v1.extend_from_slice(&crc.to_le_bytes());
+    std::fs::write(&report.path, &v1).unwrap();
+    let restored = Table::open(config).unwrap();
+    assert_eq!(restored.contents(), small_batch(0, 120));
+}
+
 #[tokio::test]
 async fn shutdown_writes_a_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
