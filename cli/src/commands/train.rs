@@ -41,6 +41,12 @@ pub struct TrainArgs {
     /// Overrides the preset's δ (ignored with --sac).
     #[arg(long)]
     pub delta: Option<f64>,
+    /// Target entropy of the temperature loss (default −|A| = −14). During the approach the
+    /// eight finger actions are replaced by the open-hand hold, so their entropy costs the
+    /// policy nothing and they sit near the maximum (≈ 0.69 nats each); −14 then leaves the
+    /// six arm dimensions about −19.5 nats, i.e. almost no exploration of the arm.
+    #[arg(long, allow_hyphen_values = true)]
+    pub target_entropy: Option<f64>,
     /// Environments stepped by the embedded actor.
     #[arg(long, default_value_t = 4)]
     pub envs: usize,
@@ -110,6 +116,10 @@ struct Record {
     critic_loss: Option<f64>,
     policy_loss: Option<f64>,
     alpha: Option<f64>,
+    /// −E[log π(a|s)] over the last update's batch, nats.
+    entropy: Option<f64>,
+    /// Mean Q over the last update's batch.
+    mean_q: Option<f64>,
     eval_success_rate: Option<f64>,
 }
 
@@ -134,6 +144,9 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     } else {
         oac.beta_ub = args.beta_ub.unwrap_or(oac.beta_ub);
         oac.delta = args.delta.unwrap_or(oac.delta);
+    }
+    if let Some(target) = args.target_entropy {
+        oac.target_entropy = Some(target);
     }
     oac.validate()?;
     if args.out.exists() && !args.resume && args.out.join("metrics.jsonl").exists() {
@@ -279,7 +292,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     if new_csv {
         writeln!(
             csv,
-            "wall_s,env_steps,episodes,updates,updates_per_s,env_steps_per_s,learner_wait_fraction,weights_version,replay_size,train_return,train_success_rate,train_enclose_rate,critic_loss,policy_loss,alpha,eval_success_rate"
+            "wall_s,env_steps,episodes,updates,updates_per_s,env_steps_per_s,learner_wait_fraction,weights_version,replay_size,train_return,train_success_rate,train_enclose_rate,critic_loss,policy_loss,alpha,entropy,mean_q,eval_success_rate"
         )?;
     }
     let start = Instant::now();
@@ -482,6 +495,8 @@ impl Record {
             critic_loss: learner.last.as_ref().map(|m| m.critic_loss),
             policy_loss: learner.last.as_ref().map(|m| m.policy_loss),
             alpha: learner.last.as_ref().map(|m| m.alpha),
+            entropy: learner.last.as_ref().map(|m| m.entropy),
+            mean_q: learner.last.as_ref().map(|m| m.mean_q),
             eval_success_rate,
         }
     }
@@ -497,7 +512,7 @@ fn write_record(
     let opt = |v: Option<f64>| v.map(|x| format!("{x}")).unwrap_or_default();
     writeln!(
         csv,
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
         record.wall_s,
         record.env_steps,
         record.episodes,
@@ -513,6 +528,8 @@ fn write_record(
         opt(record.critic_loss),
         opt(record.policy_loss),
         opt(record.alpha),
+        opt(record.entropy),
+        opt(record.mean_q),
         opt(record.eval_success_rate)
     )?;
     Ok(())

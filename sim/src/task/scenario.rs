@@ -60,6 +60,13 @@ pub struct ScenarioSpec {
     /// Where the grasp centre starts, m; `None` starts from the ready configuration.
     #[serde(default)]
     pub ee_start: Option<[f64; 3]>,
+    /// Share of draws that start with the hand at the pre-grasp pose instead (0.3 m back from
+    /// P along the approach axis, at the planned attitude, open): a start-state curriculum for
+    /// training, so that the final approach and the enclose stage are met from the first
+    /// episodes on while the rest of the draws teach the way there. 0 (the default, and every
+    /// evaluation set) leaves the draws exactly as without it.
+    #[serde(default)]
+    pub pre_grasp_start: f64,
 }
 
 /// A drawn scenario: everything `reset` needs.
@@ -80,6 +87,7 @@ fn fixed(name: &str, target: TargetKind, attitude: [f64; 3]) -> ScenarioSpec {
         position_max: PAPER_TARGET_POSITION,
         attitude: AttitudeSpec::Fixed(attitude),
         ee_start: Some(FIG11_EE_START),
+        pre_grasp_start: 0.0,
     }
 }
 
@@ -91,6 +99,7 @@ fn random(name: &str, targets: Vec<TargetKind>) -> ScenarioSpec {
         position_max: RANDOM_POSITION_MAX,
         attitude: AttitudeSpec::Uniform,
         ee_start: Some(FIG11_EE_START),
+        pre_grasp_start: 0.0,
     }
 }
 
@@ -105,6 +114,10 @@ pub fn builtin() -> Vec<ScenarioSpec> {
         fixed("rod", TargetKind::Rod, [2.0, 0.3, 0.3]),
         fixed("irregular", TargetKind::Irregular, [3.053, 1.240, -1.199]),
         random("random", TargetKind::ALL.to_vec()),
+        ScenarioSpec {
+            pre_grasp_start: 0.5,
+            ..random("random-curriculum", TargetKind::ALL.to_vec())
+        },
     ];
     for kind in TargetKind::ALL {
         specs.push(random(&format!("random-{kind}"), vec![kind]));
@@ -185,7 +198,14 @@ impl ScenarioSpec {
                 bad("attitude ranges are empty or not finite".into())
             }
             _ => Ok(()),
+        }?;
+        if !(0.0..=1.0).contains(&self.pre_grasp_start) {
+            return bad(format!(
+                "pre_grasp_start {} is not a share in [0, 1]",
+                self.pre_grasp_start
+            ));
         }
+        Ok(())
     }
 
     /// One target type in one fixed pose: every seed draws the same scenario.
@@ -231,8 +251,15 @@ impl ScenarioSpec {
                 }
             };
             let target_pose = Pose::new(position, rotation);
+            // Drawn only when asked for, so that the other draws stay as they were.
+            let at_pre_grasp = self.pre_grasp_start > 0.0 && rng.random_bool(self.pre_grasp_start);
             let physics = simulation(simulations, target)?;
-            if let Some(start_arm) = feasible_start(physics, &target_pose, self.ee_start)? {
+            let start = if at_pre_grasp {
+                Start::PreGrasp
+            } else {
+                Start::At(self.ee_start)
+            };
+            if let Some(start_arm) = feasible_start(physics, &target_pose, start)? {
                 return Ok(Scenario {
                     name: self.name.clone(),
                     target,
@@ -264,12 +291,21 @@ pub fn start_attitude(start: &Vector3<f64>, target_position: &Vector3<f64>) -> U
     crate::pose::rotation_from_x_z(Vector3::z(), -away)
 }
 
+/// Where a drawn episode starts the hand.
+#[derive(Debug, Clone, Copy)]
+enum Start {
+    /// At this grasp-centre point (`None`: the ready configuration).
+    At(Option<[f64; 3]>),
+    /// At the pre-grasp pose of the capture pose.
+    PreGrasp,
+}
+
 /// The start configuration for a target at `target_pose`, or `None` when the capture pose is
 /// out of reach or the target overlaps the robot at the start.
 fn feasible_start(
     physics: &mut Physics,
     target_pose: &Pose,
-    ee_start: Option<[f64; 3]>,
+    start: Start,
 ) -> Result<Option<[f64; N_ARM]>> {
     let region = physics.options().target.grasp_region();
     // The capture pose must be reachable with the planned attitude …
@@ -296,8 +332,9 @@ fn feasible_start(
     }
     // … and the start must put the grasp centre where the scenario says.
     physics.reset_robot(&crate::physics::ready_configuration());
-    let start_arm = match ee_start {
-        Some(point) => {
+    let start_arm = match start {
+        Start::PreGrasp => pre.arm,
+        Start::At(Some(point)) => {
             // The hand starts at the given point pointing horizontally at the target (the draw
             // is rejected below if the open fingers would touch it).
             let start = Vector3::from(point);
@@ -313,7 +350,7 @@ fn feasible_start(
             }
             start.arm
         }
-        None => {
+        Start::At(None) => {
             let q = crate::physics::ready_configuration();
             std::array::from_fn(|k| q[k])
         }
