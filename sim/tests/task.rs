@@ -442,21 +442,24 @@ fn a_finger_touching_the_target_in_the_approach_ends_the_episode() {
     }
 }
 
-/// `random-curriculum` starts about half its draws at the pre-grasp pose (0.3 m back from P
-/// on the approach axis, at the planned attitude) and the rest where `random` starts them.
+/// `random-curriculum` starts about half its draws on the approach axis at the planned
+/// attitude, 0–0.3 m back from P, and the rest where `random` starts them.
 #[test]
 fn the_curriculum_starts_some_episodes_at_the_pre_grasp_pose() {
     let mut env = CaptureEnv::new(TaskConfig::default()).expect("env");
     let curriculum = spec("random-curriculum");
     assert_eq!(curriculum.pre_grasp_start, 0.5);
-    let (mut at_pre_grasp, mut elsewhere) = (0, 0);
+    let (mut at_pre_grasp, mut elsewhere, mut inside_switch) = (0, 0, 0);
     for seed in 0..24 {
         env.reset(seed, &curriculum).expect("reset");
         let result = env.step(&[0.0; ACT_DIM]).expect("step");
         let (d_p, o_p) = (result.info.d_p, result.info.o_p);
         let pre = capture_sim::targets::PRE_GRASP_DISTANCE;
-        if (d_p - pre).abs() < 0.02 && o_p < 0.05 {
+        if d_p < pre + 0.02 && o_p < 0.05 {
             at_pre_grasp += 1;
+            if d_p < 0.08 {
+                inside_switch += 1;
+            }
         } else {
             assert!(d_p > pre + 0.1, "seed {seed}: d_p {d_p}, o_p {o_p}");
             elsewhere += 1;
@@ -464,7 +467,11 @@ fn the_curriculum_starts_some_episodes_at_the_pre_grasp_pose() {
     }
     assert!(
         (6..=18).contains(&at_pre_grasp),
-        "{at_pre_grasp} of 24 at the pre-grasp pose, {elsewhere} elsewhere"
+        "{at_pre_grasp} of 24 on the approach axis, {elsewhere} elsewhere"
+    );
+    assert!(
+        inside_switch >= 1 && inside_switch < at_pre_grasp,
+        "{inside_switch} inside 8 cm"
     );
     let mut bad = spec("random");
     bad.pre_grasp_start = 1.5;

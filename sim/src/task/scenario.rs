@@ -60,11 +60,12 @@ pub struct ScenarioSpec {
     /// Where the grasp centre starts, m; `None` starts from the ready configuration.
     #[serde(default)]
     pub ee_start: Option<[f64; 3]>,
-    /// Share of draws that start with the hand at the pre-grasp pose instead (0.3 m back from
-    /// P along the approach axis, at the planned attitude, open): a start-state curriculum for
-    /// training, so that the final approach and the enclose stage are met from the first
-    /// episodes on while the rest of the draws teach the way there. 0 (the default, and every
-    /// evaluation set) leaves the draws exactly as without it.
+    /// Share of draws that start with the hand on the approach axis instead, at the planned
+    /// attitude and open, a uniformly drawn 0–100 % of the pre-grasp distance (0.3 m) back
+    /// from P: a reverse start-state curriculum for training, so that the final approach and
+    /// the enclose stage (about a quarter of these starts are inside the 8 cm switch radius)
+    /// are met from the first episodes on while the rest of the draws teach the way there.
+    /// 0 (the default, and every evaluation set) leaves the draws exactly as without it.
     #[serde(default)]
     pub pre_grasp_start: f64,
 }
@@ -253,9 +254,14 @@ impl ScenarioSpec {
             let target_pose = Pose::new(position, rotation);
             // Drawn only when asked for, so that the other draws stay as they were.
             let at_pre_grasp = self.pre_grasp_start > 0.0 && rng.random_bool(self.pre_grasp_start);
+            let back = if at_pre_grasp {
+                rng.random_range(0.0..=1.0)
+            } else {
+                1.0
+            };
             let physics = simulation(simulations, target)?;
             let start = if at_pre_grasp {
-                Start::PreGrasp
+                Start::OnAxis { back }
             } else {
                 Start::At(self.ee_start)
             };
@@ -296,8 +302,8 @@ pub fn start_attitude(start: &Vector3<f64>, target_position: &Vector3<f64>) -> U
 enum Start {
     /// At this grasp-centre point (`None`: the ready configuration).
     At(Option<[f64; 3]>),
-    /// At the pre-grasp pose of the capture pose.
-    PreGrasp,
+    /// On the approach axis at the planned attitude, `back` × the pre-grasp distance from P.
+    OnAxis { back: f64 },
 }
 
 /// The start configuration for a target at `target_pose`, or `None` when the capture pose is
@@ -333,7 +339,18 @@ fn feasible_start(
     // … and the start must put the grasp centre where the scenario says.
     physics.reset_robot(&crate::physics::ready_configuration());
     let start_arm = match start {
-        Start::PreGrasp => pre.arm,
+        Start::OnAxis { back } => {
+            let pose = Pose::new(
+                goal.position
+                    - goal.rotation * Vector3::z() * (back * crate::targets::PRE_GRASP_DISTANCE),
+                goal.rotation,
+            );
+            let start = ik::solve_with_restarts(physics, &pose, false, &IkOptions::default())?;
+            if !start.converged {
+                return Ok(None);
+            }
+            start.arm
+        }
         Start::At(Some(point)) => {
             // The hand starts at the given point pointing horizontally at the target (the draw
             // is rejected below if the open fingers would touch it).
