@@ -26,6 +26,12 @@ pub struct RewardConfig {
     /// two stages close the fingers only once the hand is in place, so by default the grasp
     /// term r_g counts in the enclose stage only.
     pub grasp_term_in_approach: bool,
+    /// Whether Σ_i(θ_i2 − θ_i1) is counted from the open hand, Σ_i[(θ_i2 − θ_i1) − (θ_2,open −
+    /// θ_1,open)], so that r_g is 0 at the switch and grows as the fingers close. The open hand
+    /// (θ_1 = 0.9, θ_2 = 0 rad) has Σ = −3.6, so counted from zero (the paper's literal form,
+    /// `false`) every enclose step pays k_g·(−3.6) = −1.8 until the fingers have closed
+    /// halfway, and reaching the enclose stage looks worse than staying in the approach.
+    pub grasp_term_from_open_hand: bool,
     /// Slope c of the approach corridor, the one reward shaping this project adds to §3.6
     /// (0 turns it off and gives the paper's r_p exactly). During the approach, r_p measures
     /// the distance d_c to a corridor goal G = P − u·min(c·l, `PRE_GRASP_DISTANCE`) instead of
@@ -53,6 +59,7 @@ impl Default for RewardConfig {
             c_t: 5.0,
             contact_window_s: 1.0,
             grasp_term_in_approach: false,
+            grasp_term_from_open_hand: true,
             corridor_slope: 3.0,
             approach_contact_penalty: 1.0,
         }
@@ -161,7 +168,7 @@ pub struct TaskConfig {
     /// Whether a capture (the hold of `success`) ends the episode with `EndReason::Success`.
     ///
     /// On by default, for evaluation. Training turns it off: the paper's grasp term pays up
-    /// to k_g·Σ_i(θ_i2 − θ_i1) ≈ 5.6 per step while the fingers stay closed, so a terminal
+    /// to ≈ 7.4 per step (k_g times Σ_i(θ_i2 − θ_i1) counted from the open hand) while the fingers stay closed, so a terminal
     /// capture would stop the best payments and teach the policy to avoid capturing. With it
     /// off the episode runs on to the time limit (a truncation), the capture is recorded in
     /// `StepInfo::captured_at`, and holding the target is what pays most.

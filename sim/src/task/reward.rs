@@ -49,10 +49,16 @@ pub fn compute(config: &RewardConfig, inputs: &RewardInputs) -> RewardTerms {
     };
     let r_p = 1.0 / (1.0 + d + inputs.o_p);
     let grasp_active = inputs.enclosing || config.grasp_term_in_approach;
+    let [open1, open2] = crate::robot::OPEN_FINGER;
+    let offset = if config.grasp_term_from_open_hand {
+        open2 - open1
+    } else {
+        0.0
+    };
     let enclosing_sum: f64 = inputs
         .finger_q
         .iter()
-        .map(|[theta1, theta2]| theta2 - theta1)
+        .map(|[theta1, theta2]| (theta2 - theta1) - offset)
         .sum();
     let c_t = if inputs.enclosing && inputs.four_finger_contact {
         config.c_t
@@ -102,7 +108,10 @@ mod tests {
 
     #[test]
     fn matches_the_formula_by_hand() {
-        let config = RewardConfig::default();
+        let config = RewardConfig {
+            grasp_term_from_open_hand: false,
+            ..RewardConfig::default()
+        };
         let inputs = RewardInputs {
             d_p: 0.5,
             o_p: 0.25,
@@ -138,6 +147,19 @@ mod tests {
         );
         assert_eq!(brushing.r_c, -config.approach_contact_penalty);
         assert!((brushing.total - approach.total - brushing.r_c).abs() < 1e-12);
+        // Counted from the open hand, r_g is 0 with the hand open and the paper's value plus
+        // 4 × 0.9 otherwise.
+        let from_open = RewardConfig::default();
+        assert!(from_open.grasp_term_from_open_hand);
+        let [o1, o2] = crate::robot::OPEN_FINGER;
+        let open_hand = RewardInputs {
+            finger_q: [[o1, o2]; 4],
+            four_finger_contact: false,
+            ..inputs
+        };
+        assert!(compute(&from_open, &open_hand).r_g.abs() < 1e-12);
+        let shifted = compute(&from_open, &inputs).r_g;
+        assert!((shifted - (r_g + 4.0 * (o1 - o2))).abs() < 1e-12);
     }
 
     #[test]
