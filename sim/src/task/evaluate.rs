@@ -131,7 +131,20 @@ pub fn held_out_seed(seed: u64, target: TargetKind, episode: usize) -> u64 {
 }
 
 fn held_out_seed_in_group(seed: u64, group: u64, episode: usize) -> u64 {
-    (seed ^ 0xC0FF_EE00_0000_0000).wrapping_add(((group & 0xFFFF_FFFF) << 32) | episode as u64)
+    // Hashed, not offset: (seed ^ salt) + episode made seed s + 1's episode k the same draw as
+    // seed s's episode k + 1, so the sets of neighbouring seeds overlapped by all but one pose.
+    splitmix64(
+        splitmix64(seed ^ 0xC0FF_EE00_0000_0000) ^ (((group & 0xFFFF_FFFF) << 32) | episode as u64),
+    )
+}
+
+/// The SplitMix64 finaliser (Steele, Lea and Flood 2014): a bijection on u64 that mixes every
+/// input bit into every output bit.
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 /// The held-out seed of `episode` of `spec`: `random-<target>` keeps the per-target seeds of
@@ -385,6 +398,21 @@ mod tests {
         let error = scenario_set("fig11,nonsense", &[]).expect_err("unknown name");
         assert!(error.to_string().contains("unknown scenario `nonsense`"));
         assert!(scenario_set("fig11,,a1", &[]).is_err());
+    }
+
+    #[test]
+    fn neighbouring_held_out_seeds_draw_disjoint_sets() {
+        for target in TargetKind::ALL {
+            let of = |seed: u64| -> std::collections::BTreeSet<u64> {
+                (0..1000).map(|k| held_out_seed(seed, target, k)).collect()
+            };
+            let (zero, one) = (of(0), of(1));
+            assert_eq!(zero.len(), 1000);
+            assert!(
+                zero.is_disjoint(&one),
+                "{target}: seeds 0 and 1 share draws"
+            );
+        }
     }
 
     #[test]
