@@ -100,6 +100,20 @@ impl ClientConfig {
         self.token = Some(token.into());
         self
     }
+
+    /// The transport endpoint, TLS files read: an unparsable address or a missing or refused
+    /// CA file fails here, before any connection is tried.
+    pub fn endpoint(&self) -> Result<Endpoint, ReplayError> {
+        let endpoint = Endpoint::from_shared(self.endpoint.clone())?
+            .tcp_nodelay(true)
+            .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
+            .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES))
+            .connect_timeout(Duration::from_secs(5));
+        crate::tls::client_endpoint(
+            crate::transport::client_keepalive(endpoint),
+            self.tls.as_ref(),
+        )
+    }
 }
 
 /// The generated client with the token interceptor.
@@ -115,15 +129,7 @@ impl ReplayClient {
     /// Connects, retrying with exponential backoff.
     pub async fn connect(config: ClientConfig) -> Result<Self, ReplayError> {
         let token = BearerToken::new(config.token.as_deref())?;
-        let endpoint = Endpoint::from_shared(config.endpoint.clone())?
-            .tcp_nodelay(true)
-            .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
-            .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES))
-            .connect_timeout(Duration::from_secs(5));
-        let endpoint = crate::tls::client_endpoint(
-            crate::transport::client_keepalive(endpoint),
-            config.tls.as_ref(),
-        )?;
+        let endpoint = config.endpoint()?;
         let mut delay = config.backoff.initial;
         let mut attempt = 1;
         let channel = loop {

@@ -219,16 +219,25 @@ impl ReplayConfig {
                 limiter.min_size_to_sample, self.capacity
             ));
         }
-        if self.auth.read_token.is_some() && self.auth.write_token.is_none() {
-            return fail("auth.read_token needs an auth.write_token".into());
+        self.auth.validate("auth")
+    }
+}
+
+impl AuthConfig {
+    /// Checks the tokens of the config section `section` (`auth`, `parameters_auth`): a read
+    /// token needs a write token, and every token is non-empty printable ascii.
+    pub fn validate(&self, section: &str) -> Result<(), ReplayError> {
+        if self.read_token.is_some() && self.write_token.is_none() {
+            return Err(ReplayError::Config(format!(
+                "{section}.read_token needs {section}.write_token as well"
+            )));
         }
-        for token in [&self.auth.write_token, &self.auth.read_token]
-            .into_iter()
-            .flatten()
-        {
+        for token in [&self.write_token, &self.read_token].into_iter().flatten() {
             let printable = token.bytes().all(|byte| byte.is_ascii_graphic());
             if token.is_empty() || !printable {
-                return fail("auth tokens must be non-empty printable ascii".into());
+                return Err(ReplayError::Config(format!(
+                    "{section} tokens must be non-empty printable ascii"
+                )));
             }
         }
         Ok(())

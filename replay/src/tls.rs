@@ -75,8 +75,16 @@ impl ClientTls {
         Ok(config)
     }
 
-    /// `endpoint` speaking TLS with this trust.
+    /// `endpoint` speaking TLS with this trust. The endpoint must be `https://`: tonic
+    /// would speak plaintext to an `http://` one despite the TLS settings.
     pub fn apply(&self, endpoint: Endpoint) -> Result<Endpoint, ReplayError> {
+        if endpoint.uri().scheme_str() != Some("https") {
+            return Err(ReplayError::Config(format!(
+                "{}: TLS is configured (CA {}), so the address must be https://",
+                endpoint.uri(),
+                self.ca.display()
+            )));
+        }
         endpoint
             .tls_config(self.load()?)
             .map_err(|error| ReplayError::Tls {

@@ -3,7 +3,6 @@
 
 mod common;
 
-use std::path::Path;
 use std::sync::Arc;
 
 use bytes::Bytes;
@@ -13,35 +12,10 @@ use capture_replay::parameters::{ParameterStore, WeightsVersion};
 use capture_replay::server::serve_table;
 use capture_replay::tls::{ClientTls, ServerTls, client_endpoint};
 use capture_replay::{ClientConfig, ReplayClient, ReplayConfig, ReplayError, Table};
+use common::certificates::make_certificates;
 use common::{small_batch, small_config};
-use rcgen::{BasicConstraints, CertificateParams, CertifiedIssuer, IsCa, KeyPair};
 use tokio::net::TcpListener;
 use tonic::transport::Endpoint;
-
-/// Writes `ca.pem`, `server.pem` (for `localhost`) and `server.key` into `dir`.
-fn make_certificates(dir: &Path) -> (ServerTls, ClientTls) {
-    let mut ca_params = CertificateParams::new(Vec::<String>::new()).unwrap();
-    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    let ca = CertifiedIssuer::self_signed(ca_params, KeyPair::generate().unwrap()).unwrap();
-    let server_key = KeyPair::generate().unwrap();
-    let server_cert = CertificateParams::new(vec!["localhost".to_owned()])
-        .unwrap()
-        .signed_by(&server_key, &ca)
-        .unwrap();
-    std::fs::write(dir.join("ca.pem"), ca.pem()).unwrap();
-    std::fs::write(dir.join("server.pem"), server_cert.pem()).unwrap();
-    std::fs::write(dir.join("server.key"), server_key.serialize_pem()).unwrap();
-    (
-        ServerTls {
-            cert: dir.join("server.pem"),
-            key: dir.join("server.key"),
-        },
-        ClientTls {
-            ca: dir.join("ca.pem"),
-            domain: Some("localhost".into()),
-        },
-    )
-}
 
 fn once() -> Backoff {
     Backoff {

@@ -1,6 +1,8 @@
 //! A real replay server on 127.0.0.1:0 for the integration tests.
 #![allow(dead_code, clippy::unwrap_used)]
 
+pub mod certificates;
+
 use std::sync::Arc;
 
 use capture_replay::config::RateLimiterConfig;
