@@ -2,8 +2,13 @@
 
 use capture_agent::OacConfig;
 use capture_planner::PlannerKind;
+use capture_replay::client::ClientConfig;
+use capture_replay::tls::ClientTls;
 use capture_sim::task::TaskConfig;
 use serde::{Deserialize, Serialize};
+
+use crate::ActorError;
+use crate::weights::WeightsSource;
 
 /// Everything an actor needs; every field has a typed default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -13,9 +18,16 @@ pub struct ActorConfig {
     pub replay: String,
     /// Write token for inserts.
     pub replay_token: Option<String>,
+    /// CA to trust when the replay server serves TLS (`[replay_tls]`: `ca`, optional
+    /// `domain`); `replay` is then `https://host:port`. Default none: plaintext.
+    pub replay_tls: Option<ClientTls>,
     /// Parameters service (the learner), `http://host:port`.
     pub parameters: String,
+    /// Token for the parameters service (its read token suffices).
     pub parameters_token: Option<String>,
+    /// CA to trust when the parameters service serves TLS (`[parameters_tls]`: `ca`,
+    /// optional `domain`); `parameters` is then `https://host:port`. Default none.
+    pub parameters_tls: Option<ClientTls>,
     /// Environments stepped together (K).
     pub envs: usize,
     /// Worker threads for the environments.
@@ -48,8 +60,10 @@ impl Default for ActorConfig {
         Self {
             replay: "http://127.0.0.1:50051".into(),
             replay_token: None,
+            replay_tls: None,
             parameters: "http://127.0.0.1:50052".into(),
             parameters_token: None,
+            parameters_tls: None,
             envs: 4,
             threads: 2,
             seed: 0,
@@ -63,5 +77,24 @@ impl Default for ActorConfig {
             local_buffer: 4096,
             max_env_steps: None,
         }
+    }
+}
+
+impl ActorConfig {
+    /// How to reach the replay server: address, token and TLS trust.
+    pub fn replay_client(&self) -> ClientConfig {
+        let mut client = ClientConfig::new(self.replay.clone());
+        client.token = self.replay_token.clone();
+        client.tls = self.replay_tls.clone();
+        client
+    }
+
+    /// Where weights come from: address, token and TLS trust, with the CA file read.
+    pub fn weights_source(&self) -> Result<WeightsSource, ActorError> {
+        WeightsSource::new(
+            &self.parameters,
+            self.parameters_token.as_deref(),
+            self.parameters_tls.as_ref(),
+        )
     }
 }

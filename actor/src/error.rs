@@ -1,5 +1,8 @@
 //! The one error type of the actor and evaluator.
 
+use capture_replay::error::ReplayError;
+use std::path::PathBuf;
+
 #[derive(Debug, thiserror::Error)]
 pub enum ActorError {
     #[error("simulation: {0}")]
@@ -9,11 +12,28 @@ pub enum ActorError {
     #[error("agent: {0}")]
     Agent(#[from] capture_agent::error::AgentError),
     #[error("replay: {0}")]
-    Replay(#[from] capture_replay::error::ReplayError),
+    Replay(ReplayError),
+    /// A CA file (of the replay or the parameters client) is missing, unreadable or refused.
+    #[error("tls {}: {message}", path.display())]
+    Tls { path: PathBuf, message: String },
     #[error("parameters service: {0}")]
     Parameters(String),
+    /// The parameters service answered with an error status (an unknown token:
+    /// UNAUTHENTICATED).
+    #[error("parameters service: status {}: {}", .0.code(), .0.message())]
+    ParametersStatus(#[from] tonic::Status),
     #[error("invalid actor config: {0}")]
     Config(String),
     #[error("the environment thread stopped: {0}")]
     Thread(String),
+}
+
+impl From<ReplayError> for ActorError {
+    /// TLS file errors become [`ActorError::Tls`]; everything else stays a replay error.
+    fn from(error: ReplayError) -> Self {
+        match error {
+            ReplayError::Tls { path, message } => Self::Tls { path, message },
+            other => Self::Replay(other),
+        }
+    }
 }

@@ -60,6 +60,11 @@ pub async fn run(
     status: watch::Sender<ActorStatus>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ActorError> {
+    // Both clients' addresses and CA files are checked here, once: the loops below retry
+    // connections forever, which is right for a server that is down, not for a bad file.
+    let weights_source = config.weights_source()?;
+    let replay_client = config.replay_client();
+    replay_client.endpoint()?;
     let spec = scenario::find(&config.scenario, &[])?;
     let planner = capture_planner::build(config.planner, config.planner_weights.as_deref())?;
     let mut env = VecEnv::with_planner(
@@ -80,13 +85,10 @@ pub async fn run(
     let inserted = Arc::new(AtomicU64::new(0));
 
     let (weights_tx, weights_rx) = watch::channel::<Option<WeightsVersion>>(None);
-    let watcher = tokio::spawn(crate::weights::watch_versions(
-        config.parameters.clone(),
-        config.parameters_token.clone(),
-        weights_tx,
-    ));
+    let watcher = tokio::spawn(crate::weights::watch_versions(weights_source, weights_tx));
     let sender = tokio::spawn(send_loop(
         config.clone(),
+        replay_client,
         outbox.clone(),
         replay_size.clone(),
         inserted.clone(),
@@ -280,15 +282,12 @@ impl Outbox {
 /// backoff (100 ms doubling to 5 s) and resends the batch it was holding.
 async fn send_loop(
     config: ActorConfig,
+    client_config: ClientConfig,
     outbox: Arc<Outbox>,
     replay_size: Arc<AtomicU64>,
     inserted: Arc<AtomicU64>,
     stop: Arc<AtomicBool>,
 ) {
-    let mut client_config = ClientConfig::new(config.replay.clone());
-    if let Some(token) = &config.replay_token {
-        client_config = client_config.with_token(token.clone());
-    }
     let mut delay = Duration::from_millis(100);
     let mut holding: Option<Transitions> = None;
     loop {

@@ -5,6 +5,7 @@ use capture_proto::learner::v1::parameters_client::ParametersClient;
 use capture_proto::learner::v1::{GetWeightsRequest, WatchWeightsRequest, WeightsChunk};
 use capture_replay::auth::BearerToken;
 use capture_replay::parameters::{ChunkAssembler, WeightsVersion};
+use capture_replay::tls::ClientTls;
 use std::time::Duration;
 use tokio::sync::watch;
 use tonic::service::interceptor::InterceptedService;
@@ -16,27 +17,64 @@ const MAX_MESSAGE_BYTES: usize = 4 << 20;
 
 type Client = ParametersClient<InterceptedService<Channel, BearerToken>>;
 
-async fn connect(endpoint: &str, token: Option<&str>) -> Result<Client, ActorError> {
-    let token = BearerToken::new(token)?;
-    let channel = Endpoint::from_shared(endpoint.to_string())
-        .map_err(|e| ActorError::Parameters(format!("{endpoint}: {e}")))?
-        .connect_timeout(Duration::from_secs(5));
-    let channel = capture_replay::transport::client_keepalive(channel)
-        .connect()
-        .await
-        .map_err(|e| ActorError::Parameters(format!("{endpoint}: {e}")))?;
-    Ok(ParametersClient::with_interceptor(channel, token)
-        .max_decoding_message_size(MAX_MESSAGE_BYTES))
+/// Where weights come from: the parameters service's address, the token sent and the TLS
+/// trust. Building one reads the CA file, so a bad address or CA fails here, once, and not
+/// on every reconnection; cheap to clone.
+#[derive(Debug, Clone)]
+pub struct WeightsSource {
+    address: String,
+    endpoint: Endpoint,
+    token: BearerToken,
+}
+
+impl WeightsSource {
+    /// `address` is `http://host:port`, or `https://host:port` with `tls`. A missing,
+    /// unreadable or refused CA file is [`ActorError::Tls`] naming it.
+    pub fn new(
+        address: &str,
+        token: Option<&str>,
+        tls: Option<&ClientTls>,
+    ) -> Result<Self, ActorError> {
+        let endpoint = Endpoint::from_shared(address.to_string())
+            .map_err(|e| ActorError::Parameters(format!("{address}: {e}")))?
+            .connect_timeout(Duration::from_secs(5));
+        let endpoint = capture_replay::tls::client_endpoint(
+            capture_replay::transport::client_keepalive(endpoint),
+            tls,
+        )?;
+        Ok(Self {
+            address: address.to_string(),
+            endpoint,
+            token: BearerToken::new(token)?,
+        })
+    }
+
+    /// The address weights are fetched from.
+    pub fn address(&self) -> &str {
+        &self.address
+    }
+
+    async fn connect(&self) -> Result<Client, ActorError> {
+        let channel = self
+            .endpoint
+            .connect()
+            .await
+            .map_err(|e| ActorError::Parameters(format!("{}: {e}", self.address)))?;
+        Ok(
+            ParametersClient::with_interceptor(channel, self.token.clone())
+                .max_decoding_message_size(MAX_MESSAGE_BYTES),
+        )
+    }
 }
 
 /// Fetches the latest version, or the first newer than `newer_than`; `None` if the server
-/// has none yet.
+/// has none yet. A refused call (an unknown token: UNAUTHENTICATED) is
+/// [`ActorError::ParametersStatus`] with the server's code.
 pub async fn fetch(
-    endpoint: &str,
-    token: Option<&str>,
+    source: &WeightsSource,
     newer_than: Option<u64>,
 ) -> Result<Option<WeightsVersion>, ActorError> {
-    let mut client = connect(endpoint, token).await?;
+    let mut client = source.connect().await?;
     let mut stream = client
         .get_weights(capture_replay::transport::with_deadline(
             GetWeightsRequest {
@@ -44,8 +82,7 @@ pub async fn fetch(
             },
             capture_replay::transport::CALL_DEADLINE,
         ))
-        .await
-        .map_err(|e| ActorError::Parameters(e.to_string()))?
+        .await?
         .into_inner();
     next_version(&mut stream).await
 }
@@ -55,11 +92,7 @@ async fn next_version(
     stream: &mut tonic::Streaming<WeightsChunk>,
 ) -> Result<Option<WeightsVersion>, ActorError> {
     let mut assembler = ChunkAssembler::default();
-    while let Some(chunk) = stream
-        .message()
-        .await
-        .map_err(|e| ActorError::Parameters(e.to_string()))?
-    {
+    while let Some(chunk) = stream.message().await? {
         if let Some(version) = assembler.push(chunk)? {
             return Ok(Some(version));
         }
@@ -69,18 +102,14 @@ async fn next_version(
 
 /// Watches for new versions until the receiver side is dropped, reconnecting with
 /// exponential backoff (100 ms doubling to 5 s) when the stream breaks.
-pub async fn watch_versions(
-    endpoint: String,
-    token: Option<String>,
-    sender: watch::Sender<Option<WeightsVersion>>,
-) {
+pub async fn watch_versions(source: WeightsSource, sender: watch::Sender<Option<WeightsVersion>>) {
     let mut delay = Duration::from_millis(100);
     loop {
         if sender.is_closed() {
             return;
         }
         let newer_than = sender.borrow().as_ref().map(|w| w.version);
-        match watch_once(&endpoint, token.as_deref(), newer_than, &sender).await {
+        match watch_once(&source, newer_than, &sender).await {
             Ok(()) => {
                 // The server ended the stream (for example on shutdown): pause before asking again.
                 delay = Duration::from_millis(100);
@@ -96,18 +125,16 @@ pub async fn watch_versions(
 }
 
 async fn watch_once(
-    endpoint: &str,
-    token: Option<&str>,
+    source: &WeightsSource,
     newer_than: Option<u64>,
     sender: &watch::Sender<Option<WeightsVersion>>,
 ) -> Result<(), ActorError> {
-    let mut client = connect(endpoint, token).await?;
+    let mut client = source.connect().await?;
     let mut stream = client
         .watch_weights(WatchWeightsRequest {
             newer_than_version: newer_than,
         })
-        .await
-        .map_err(|e| ActorError::Parameters(e.to_string()))?
+        .await?
         .into_inner();
     while let Some(version) = next_version(&mut stream).await? {
         debug!(version = version.version, "received weights");

@@ -1,8 +1,15 @@
 //! The learner's configuration.
 
 use capture_agent::OacConfig;
+use capture_replay::config::AuthConfig;
+use capture_replay::tls::{ClientTls, ServerTls};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
+
+/// Environment variable that overrides [`AuthConfig::write_token`] of `parameters_auth`.
+pub const PARAMETERS_WRITE_TOKEN_ENV: &str = "CAPTURE_PARAMETERS_WRITE_TOKEN";
+/// Environment variable that overrides [`AuthConfig::read_token`] of `parameters_auth`.
+pub const PARAMETERS_READ_TOKEN_ENV: &str = "CAPTURE_PARAMETERS_READ_TOKEN";
 
 /// Everything the learner needs; every field has a typed default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -12,6 +19,17 @@ pub struct LearnerConfig {
     pub replay: String,
     /// Token for sampling (the read-only token suffices).
     pub replay_token: Option<String>,
+    /// CA to trust when the replay server serves TLS (`[replay_tls]`: `ca`, optional
+    /// `domain`); `replay` is then `https://host:port`. Default none: plaintext.
+    pub replay_tls: Option<ClientTls>,
+    /// Certificate and key of the parameters server (`[parameters_tls]`: `cert`, `key`);
+    /// default none: plaintext.
+    pub parameters_tls: Option<ServerTls>,
+    /// Bearer tokens of the parameters server (`[parameters_auth]`: `write_token`,
+    /// `read_token`). `GetWeights` and `WatchWeights` take either token, `Publish` only the
+    /// write token; a read token needs a write token, as in the replay server's `[auth]`.
+    /// Default none: no authentication.
+    pub parameters_auth: AuthConfig,
     /// OAC hyperparameters.
     pub oac: OacConfig,
     /// Observation and action lengths.
@@ -36,6 +54,9 @@ impl Default for LearnerConfig {
         Self {
             replay: "http://127.0.0.1:50051".into(),
             replay_token: None,
+            replay_tls: None,
+            parameters_tls: None,
+            parameters_auth: AuthConfig::default(),
             oac: OacConfig::oac_reference(),
             obs_dim: capture_agent::CAPTURE_DIMS.obs_dim,
             act_dim: capture_agent::CAPTURE_DIMS.act_dim,

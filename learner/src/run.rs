@@ -67,6 +67,9 @@ pub async fn run(
     if let Some(token) = &config.replay_token {
         client_config = client_config.with_token(token.clone());
     }
+    if let Some(tls) = &config.replay_tls {
+        client_config = client_config.with_tls(tls.clone());
+    }
     let client = ReplayClient::connect(client_config.clone()).await?;
     let (batches, mut incoming) = mpsc::channel::<Batch>(config.prefetch.max(1));
     let limits = BatchLimits::new(

@@ -5,6 +5,7 @@ use capture_proto::learner::v1::parameters_server::ParametersServer;
 use capture_replay::auth::AuthInterceptor;
 use capture_replay::config::AuthConfig;
 use capture_replay::parameters::{ParameterService, ParameterStore};
+use capture_replay::tls::ServerTls;
 use std::future::Future;
 use std::sync::Arc;
 use tokio::net::TcpListener;
@@ -13,37 +14,60 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Server;
 use tracing::info;
 
-/// Serves `store` on an already-bound listener until `shutdown` resolves. Health turns
-/// SERVING once the service is built. `auth` holds the publish (write) and read tokens.
-pub async fn serve_parameters(
+/// Builds the server for `store` on an already-bound listener and returns the future that
+/// serves it until `shutdown` resolves (spawn it or await it). `auth` holds the publish
+/// (write) and read tokens; `GetWeights` and `WatchWeights` accept either. With `tls` the
+/// server speaks TLS only.
+///
+/// Everything that can be wrong with the settings fails here, before anything is served:
+/// tokens that break the rule of the replay server's `[auth]` are [`LearnerError::Config`],
+/// a missing, unreadable or refused certificate or key is [`LearnerError::Tls`] naming the
+/// file. Health turns SERVING once the future starts.
+pub fn serve_parameters(
     listener: TcpListener,
     store: Arc<ParameterStore>,
-    auth: AuthConfig,
-    shutdown: impl Future<Output = ()> + Send,
-) -> Result<(), LearnerError> {
-    let (health, health_service) = tonic_health::server::health_reporter();
+    auth: &AuthConfig,
+    tls: Option<&ServerTls>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<impl Future<Output = Result<(), LearnerError>> + Send + 'static, LearnerError> {
+    auth.validate("parameters_auth")
+        .map_err(|error| LearnerError::Config(error.to_string()))?;
+    let builder = capture_replay::tls::server_builder(
+        capture_replay::transport::server_keepalive(Server::builder()),
+        tls,
+    )?;
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(capture_proto::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()
         .map_err(|e| LearnerError::Config(format!("reflection: {e}")))?;
+    let interceptor = AuthInterceptor::new(auth);
+    let (auth_enabled, tls_enabled) = (interceptor.enabled(), tls.is_some());
     let service = InterceptedService::new(
         ParameterService::new(store.clone()).into_server(),
-        AuthInterceptor::new(&auth),
+        interceptor,
     );
-    health
-        .set_serving::<ParametersServer<ParameterService>>()
-        .await;
-    info!(address = ?listener.local_addr().ok(), "parameters server serving");
-    let closing = store.clone();
-    capture_replay::transport::server_keepalive(Server::builder())
-        .add_service(health_service)
-        .add_service(reflection)
-        .add_service(service)
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
-            shutdown.await;
-            closing.close();
-        })
-        .await
-        .map_err(|e| LearnerError::Config(format!("parameters server: {e}")))
+    Ok(async move {
+        let (health, health_service) = tonic_health::server::health_reporter();
+        health
+            .set_serving::<ParametersServer<ParameterService>>()
+            .await;
+        info!(
+            address = ?listener.local_addr().ok(),
+            auth = auth_enabled,
+            tls = tls_enabled,
+            "parameters server serving"
+        );
+        let mut builder = builder;
+        builder
+            .add_service(health_service)
+            .add_service(reflection)
+            .add_service(service)
+            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
+                shutdown.await;
+                store.close();
+            })
+            .await
+            .map_err(|e| LearnerError::Config(format!("parameters server: {e}")))
+    })
 }

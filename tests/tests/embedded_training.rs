@@ -50,12 +50,16 @@ async fn learner_trains_on_streamed_transitions_and_publishes_weights() {
         "http://{}",
         parameters_listener.local_addr().expect("address")
     );
-    let parameters_task = tokio::spawn(capture_learner::serve_parameters(
-        parameters_listener,
-        store.clone(),
-        Default::default(),
-        stopped(),
-    ));
+    let parameters_task = tokio::spawn(
+        capture_learner::serve_parameters(
+            parameters_listener,
+            store.clone(),
+            &Default::default(),
+            None,
+            stopped(),
+        )
+        .expect("parameters server settings"),
+    );
 
     let learner_config = LearnerConfig {
         replay: replay_address.clone(),
@@ -101,7 +105,9 @@ async fn learner_trains_on_streamed_transitions_and_publishes_weights() {
             && metrics.alpha.is_finite()
     );
 
-    let weights = capture_actor::weights::fetch(&parameters_address, None, Some(1))
+    let source = capture_actor::weights::WeightsSource::new(&parameters_address, None, None)
+        .expect("weights source");
+    let weights = capture_actor::weights::fetch(&source, Some(1))
         .await
         .expect("fetch")
         .expect("a version newer than 1");

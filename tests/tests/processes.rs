@@ -179,11 +179,10 @@ fn watch_weights(
     watch::Receiver<Option<WeightsVersion>>,
 ) {
     let (sender, receiver) = watch::channel(None);
-    let watcher = tokio::spawn(capture_actor::weights::watch_versions(
-        format!("http://{parameters}"),
-        None,
-        sender,
-    ));
+    let source =
+        capture_actor::weights::WeightsSource::new(&format!("http://{parameters}"), None, None)
+            .expect("weights source");
+    let watcher = tokio::spawn(capture_actor::weights::watch_versions(source, sender));
     (watcher, receiver)
 }
 

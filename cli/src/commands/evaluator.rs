@@ -3,7 +3,7 @@
 //! new version on the held-out scenarios and writes `evaluation-v<version>.json`; versions
 //! published while an evaluation runs are skipped and the newest is scored next.
 
-use super::roles::{EvaluateArgs, evaluation_setup, install_metrics, runtime, terminated, url};
+use super::roles::{EvaluateArgs, evaluation_setup, install_metrics, runtime, terminated};
 use anyhow::Context;
 use capture_replay::parameters::WeightsVersion;
 use tokio::sync::watch;
@@ -11,7 +11,7 @@ use tokio::sync::watch;
 /// Runs until SIGTERM or Ctrl-C; fails when a published version cannot be scored (for
 /// example weights whose sizes do not match `--config`).
 pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
-    let (oac, task, _) = evaluation_setup(args.config.as_deref())?;
+    let setup = evaluation_setup(&args)?;
     let planner = args
         .planner
         .build(capture_planner::PlannerKind::default(), None)?;
@@ -19,17 +19,15 @@ pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
         .parameters
         .clone()
         .context("--watch needs --parameters host:port")?;
+    let source = setup.weights_source(&address)?;
+    let (oac, task) = (setup.oac, setup.task);
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     }
     runtime()?.block_on(async move {
         install_metrics(args.metrics_listen.as_deref())?;
         let (sender, mut receiver) = watch::channel::<Option<WeightsVersion>>(None);
-        let watcher = tokio::spawn(capture_actor::weights::watch_versions(
-            url(&address),
-            None,
-            sender,
-        ));
+        let watcher = tokio::spawn(capture_actor::weights::watch_versions(source, sender));
         println!("evaluator following weights at {address}");
         let stop = terminated();
         tokio::pin!(stop);

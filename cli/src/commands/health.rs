@@ -4,6 +4,7 @@
 
 use super::roles::{runtime, url};
 use anyhow::Context;
+use capture_replay::tls::ClientTls;
 use clap::Args;
 use std::time::Duration;
 use tonic_health::pb::HealthCheckRequest;
@@ -21,6 +22,10 @@ pub struct HealthArgs {
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 3.0)]
     pub timeout_s: f64,
+    /// PEM certificate of the CA that signed the server's certificate: speak TLS, checking
+    /// the certificate against the host name.
+    #[arg(long)]
+    pub ca: Option<std::path::PathBuf>,
 }
 
 pub fn run(args: HealthArgs) -> anyhow::Result<()> {
@@ -29,12 +34,14 @@ pub fn run(args: HealthArgs) -> anyhow::Result<()> {
         "--timeout-s must be a positive number of seconds"
     );
     let timeout = Duration::from_secs_f64(args.timeout_s);
-    let endpoint = url(&args.address);
+    let endpoint = url(&args.address, args.ca.is_some());
+    let tls = args.ca.clone().map(|ca| ClientTls { ca, domain: None });
     let status = runtime()?.block_on(async {
         let channel = tonic::transport::Endpoint::from_shared(endpoint.clone())
             .with_context(|| format!("`{}` is not host:port", args.address))?
             .connect_timeout(timeout)
-            .timeout(timeout)
+            .timeout(timeout);
+        let channel = capture_replay::tls::client_endpoint(channel, tls.as_ref())?
             .connect()
             .await
             .with_context(|| format!("cannot reach {endpoint}"))?;

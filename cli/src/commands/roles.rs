@@ -9,7 +9,7 @@ use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::Dims;
 use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
 use capture_planner::PlannerKind;
-use capture_replay::config::ReplayConfig;
+use capture_replay::config::{AuthConfig, ReplayConfig};
 use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
 use clap::Args;
 use serde::de::DeserializeOwned;
@@ -26,10 +26,13 @@ pub(crate) fn read_config<T: DeserializeOwned + Default>(path: Option<&Path>) ->
     toml::from_str(&text).with_context(|| format!("invalid config file {}", path.display()))
 }
 
-/// `host:port` → `http://host:port` (an explicit scheme is kept).
-pub(crate) fn url(address: &str) -> String {
+/// `host:port` → `http://host:port`, or `https://host:port` when the client speaks TLS
+/// (an explicit scheme is kept).
+pub(crate) fn url(address: &str, tls: bool) -> String {
     if address.contains("://") {
         address.to_string()
+    } else if tls {
+        format!("https://{address}")
     } else {
         format!("http://{address}")
     }
@@ -63,6 +66,43 @@ fn set_token(
         *slot = Some(token);
     }
     Ok(())
+}
+
+/// Replaces a server's write and read tokens with those of the environment variables
+/// `variables` or of the token files `files`, where given (a variable and a file for the same
+/// token at once is refused).
+fn set_server_tokens(
+    auth: &mut AuthConfig,
+    [write_variable, read_variable]: [&str; 2],
+    [write_file, read_file]: [Option<&Path>; 2],
+) -> anyhow::Result<()> {
+    let from_env = |name: &str| std::env::var(name).ok();
+    set_token(&mut auth.write_token, from_env(write_variable), write_file)?;
+    set_token(&mut auth.read_token, from_env(read_variable), read_file)
+}
+
+/// `--parameters-token` / `--parameters-token-file`: how actors, evaluators and `capture
+/// status` authenticate to the learner's parameters service.
+#[derive(Debug, Args)]
+pub struct ParametersTokenArgs {
+    /// Token for the learner's parameters service (its read token suffices); replaces the
+    /// config's `parameters_token`.
+    #[arg(long, env = "CAPTURE_PARAMETERS_READ_TOKEN")]
+    pub parameters_token: Option<String>,
+    /// File holding that token (a mounted secret).
+    #[arg(long, env = "CAPTURE_PARAMETERS_READ_TOKEN_FILE")]
+    pub parameters_token_file: Option<PathBuf>,
+}
+
+impl ParametersTokenArgs {
+    /// Replaces `slot` with the token given, when one is.
+    pub(crate) fn apply(&self, slot: &mut Option<String>) -> anyhow::Result<()> {
+        set_token(
+            slot,
+            self.parameters_token.clone(),
+            self.parameters_token_file.as_deref(),
+        )
+    }
 }
 
 pub(crate) fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
@@ -126,16 +166,16 @@ pub struct ReplayArgs {
 
 pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
     let mut config: ReplayConfig = read_config(args.config.as_deref())?;
-    let from_env = |name: &str| std::env::var(name).ok();
-    set_token(
-        &mut config.auth.write_token,
-        from_env(capture_replay::config::WRITE_TOKEN_ENV),
-        args.write_token_file.as_deref(),
-    )?;
-    set_token(
-        &mut config.auth.read_token,
-        from_env(capture_replay::config::READ_TOKEN_ENV),
-        args.read_token_file.as_deref(),
+    set_server_tokens(
+        &mut config.auth,
+        [
+            capture_replay::config::WRITE_TOKEN_ENV,
+            capture_replay::config::READ_TOKEN_ENV,
+        ],
+        [
+            args.write_token_file.as_deref(),
+            args.read_token_file.as_deref(),
+        ],
     )?;
     if config.obs_dim == ReplayConfig::default().obs_dim && args.config.is_none() {
         config.obs_dim = OBS_DIM as u32;
@@ -168,6 +208,14 @@ pub struct LearnerArgs {
     /// File holding that token (a mounted secret).
     #[arg(long, env = "CAPTURE_REPLAY_READ_TOKEN_FILE")]
     pub replay_token_file: Option<PathBuf>,
+    /// File holding the parameters service's write token (a mounted secret); instead of
+    /// CAPTURE_PARAMETERS_WRITE_TOKEN.
+    #[arg(long, env = "CAPTURE_PARAMETERS_WRITE_TOKEN_FILE")]
+    pub parameters_write_token_file: Option<PathBuf>,
+    /// File holding the parameters service's read token; instead of
+    /// CAPTURE_PARAMETERS_READ_TOKEN.
+    #[arg(long, env = "CAPTURE_PARAMETERS_READ_TOKEN_FILE")]
+    pub parameters_read_token_file: Option<PathBuf>,
     /// Serve Prometheus metrics on this host:port (`/metrics`).
     #[arg(long, env = "CAPTURE_METRICS_LISTEN")]
     pub metrics_listen: Option<String>,
@@ -176,12 +224,23 @@ pub struct LearnerArgs {
 pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     let mut config: LearnerConfig = read_config(args.config.as_deref())?;
     if let Some(replay) = &args.replay {
-        config.replay = url(replay);
+        config.replay = url(replay, config.replay_tls.is_some());
     }
     set_token(
         &mut config.replay_token,
         args.replay_token.clone(),
         args.replay_token_file.as_deref(),
+    )?;
+    set_server_tokens(
+        &mut config.parameters_auth,
+        [
+            capture_learner::config::PARAMETERS_WRITE_TOKEN_ENV,
+            capture_learner::config::PARAMETERS_READ_TOKEN_ENV,
+        ],
+        [
+            args.parameters_write_token_file.as_deref(),
+            args.parameters_read_token_file.as_deref(),
+        ],
     )?;
     runtime()?.block_on(async move {
         let listener = tokio::net::TcpListener::bind(&args.listen)
@@ -200,9 +259,10 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         let server = tokio::spawn(capture_learner::serve_parameters(
             listener,
             store.clone(),
-            Default::default(),
+            &config.parameters_auth,
+            config.parameters_tls.as_ref(),
             stopped(),
-        ));
+        )?);
         let (status_tx, _status) = watch::channel(LearnerStatus::default());
         let result = capture_learner::run(config, store, status_tx, terminated()).await;
         let _ = stop_tx.send(true);
@@ -229,6 +289,8 @@ pub struct ActorArgs {
     /// File holding that token (a mounted secret).
     #[arg(long, env = "CAPTURE_REPLAY_WRITE_TOKEN_FILE")]
     pub replay_token_file: Option<PathBuf>,
+    #[command(flatten)]
+    pub parameters_token: ParametersTokenArgs,
     /// Base seed (give every actor its own): a number, or `hostname` for one derived from the
     /// host name, which differs between the replicas of a compose service or a Deployment.
     #[arg(long, env = "CAPTURE_ACTOR_SEED")]
@@ -284,16 +346,17 @@ impl ActorSeed {
 pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
     let mut config: ActorConfig = read_config(args.config.as_deref())?;
     if let Some(replay) = &args.replay {
-        config.replay = url(replay);
+        config.replay = url(replay, config.replay_tls.is_some());
     }
     if let Some(parameters) = &args.parameters {
-        config.parameters = url(parameters);
+        config.parameters = url(parameters, config.parameters_tls.is_some());
     }
     set_token(
         &mut config.replay_token,
         args.replay_token.clone(),
         args.replay_token_file.as_deref(),
     )?;
+    args.parameters_token.apply(&mut config.parameters_token)?;
     if let Some(seed) = &args.seed {
         config.seed = seed.resolve()?;
         println!("actor seed {}", config.seed);
@@ -311,8 +374,9 @@ pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
 
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
-    /// ActorConfig TOML whose `oac` (network sizes) and `task` the policy is scored with;
-    /// without it, the reference OAC sizes and the default task.
+    /// ActorConfig TOML whose `oac` (network sizes) and `task` the policy is scored with, and
+    /// whose `parameters_token` and `parameters_tls` the weights client uses; without it, the
+    /// reference OAC sizes, the default task and plaintext.
     #[arg(long, env = "CAPTURE_EVALUATOR_CONFIG")]
     pub config: Option<PathBuf>,
     /// A weights file (learner or actor safetensors); or use --parameters.
@@ -324,6 +388,8 @@ pub struct EvaluateArgs {
     /// With --parameters: a version newer than this (default: the latest).
     #[arg(long)]
     pub newer_than: Option<u64>,
+    #[command(flatten)]
+    pub parameters_token: ParametersTokenArgs,
     /// `scripted` scores the classical baseline instead of a network.
     #[arg(long)]
     pub policy: Option<String>,
@@ -354,30 +420,52 @@ pub struct EvaluateArgs {
     pub metrics_listen: Option<String>,
 }
 
-/// The network sizes and the task an evaluation uses.
-pub(crate) fn evaluation_setup(
-    config: Option<&Path>,
-) -> anyhow::Result<(capture_agent::OacConfig, TaskConfig, Dims)> {
-    let dims = Dims {
-        obs_dim: OBS_DIM,
-        act_dim: ACT_DIM,
-    };
-    let Some(path) = config else {
-        return Ok((
-            capture_agent::OacConfig::oac_reference(),
-            TaskConfig::default(),
-            dims,
-        ));
-    };
-    let actor: ActorConfig = read_config(Some(path))?;
-    Ok((actor.oac, actor.task, dims))
+/// What an evaluation uses from the actor's config (the defaults without one): the network
+/// sizes (`oac`), the task, and the weights client's token and TLS trust.
+#[derive(Debug)]
+pub(crate) struct EvaluationSetup {
+    pub oac: capture_agent::OacConfig,
+    pub task: TaskConfig,
+    pub dims: Dims,
+    actor: ActorConfig,
+}
+
+/// Reads `config` and applies `--parameters-token[-file]`.
+pub(crate) fn evaluation_setup(args: &EvaluateArgs) -> anyhow::Result<EvaluationSetup> {
+    let mut actor: ActorConfig = read_config(args.config.as_deref())?;
+    args.parameters_token.apply(&mut actor.parameters_token)?;
+    Ok(EvaluationSetup {
+        oac: actor.oac.clone(),
+        task: actor.task.clone(),
+        dims: Dims {
+            obs_dim: OBS_DIM,
+            act_dim: ACT_DIM,
+        },
+        actor,
+    })
+}
+
+impl EvaluationSetup {
+    /// The weights client for the learner at `address` (host:port), over TLS when the config
+    /// has `[parameters_tls]`.
+    pub(crate) fn weights_source(
+        &self,
+        address: &str,
+    ) -> anyhow::Result<capture_actor::weights::WeightsSource> {
+        let actor = ActorConfig {
+            parameters: url(address, self.actor.parameters_tls.is_some()),
+            ..self.actor.clone()
+        };
+        Ok(actor.weights_source()?)
+    }
 }
 
 pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
     if args.watch {
         return super::evaluator::watch(args);
     }
-    let (oac, task, dims) = evaluation_setup(args.config.as_deref())?;
+    let setup = evaluation_setup(&args)?;
+    let (oac, task, dims) = (&setup.oac, &setup.task, setup.dims);
     let specs = evaluate::scenario_set(&args.scenarios, &[])?;
     let mut chosen = match (
         &args.parameters,
@@ -387,12 +475,9 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
             anyhow::bail!("give one of --checkpoint, --parameters and --policy scripted")
         }
         (Some(address), false) => {
+            let source = setup.weights_source(address)?;
             let weights = runtime()?
-                .block_on(capture_actor::weights::fetch(
-                    &url(address),
-                    None,
-                    args.newer_than,
-                ))?
+                .block_on(capture_actor::weights::fetch(&source, args.newer_than))?
                 .ok_or_else(|| {
                     anyhow::anyhow!("{address} has no weights newer than {:?}", args.newer_than)
                 })?;
@@ -400,7 +485,7 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
                 label: format!("{address}@v{}", weights.version),
                 controller: Box::new(capture_actor::policy::DeterministicPolicy::from_bytes(
                     weights.blob.to_vec(),
-                    &oac,
+                    oac,
                     dims,
                 )?),
                 scripted: false,
@@ -412,7 +497,7 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
     let mut report = evaluate::evaluate_scenarios(
         chosen.controller.as_mut(),
         &chosen.label,
-        &task,
+        task,
         planner,
         &specs,
         args.episodes,
@@ -473,6 +558,50 @@ mod tests {
         assert!(error.to_string().contains("cannot read"), "{error}");
         let _ = std::fs::remove_file(path);
         let _ = std::fs::remove_file(empty);
+    }
+
+    #[test]
+    fn tls_and_token_keys_of_the_learner_and_actor_configs() -> anyhow::Result<()> {
+        let learner = file_with(
+            "learner.toml",
+            "[replay_tls]\nca = \"ca.pem\"\n[parameters_tls]\ncert = \"l.pem\"\nkey = \"l.key\"\n\
+             [parameters_auth]\nwrite_token = \"w\"\nread_token = \"r\"\n",
+        );
+        let config: LearnerConfig = read_config(Some(&learner))?;
+        assert_eq!(config.replay_tls.map(|tls| tls.ca), Some("ca.pem".into()));
+        assert_eq!(
+            config.parameters_tls.map(|tls| tls.key),
+            Some("l.key".into())
+        );
+        assert_eq!(config.parameters_auth.read_token.as_deref(), Some("r"));
+        let actor = file_with(
+            "actor.toml",
+            "parameters_token = \"r\"\n[replay_tls]\nca = \"ca.pem\"\ndomain = \"replay\"\n\
+             [parameters_tls]\nca = \"ca.pem\"\n",
+        );
+        let config: ActorConfig = read_config(Some(&actor))?;
+        assert_eq!(
+            config.replay_tls.and_then(|tls| tls.domain).as_deref(),
+            Some("replay")
+        );
+        assert!(config.parameters_tls.is_some());
+        // Unknown keys inside the new tables are refused too.
+        let typo = file_with(
+            "actor-typo.toml",
+            "[parameters_tls]\nca = \"c\"\ncert = \"x\"\n",
+        );
+        assert!(read_config::<ActorConfig>(Some(&typo)).is_err());
+        for path in [learner, actor, typo] {
+            std::fs::remove_file(path)?;
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn addresses_get_https_when_the_client_speaks_tls() {
+        assert_eq!(url("replay:50051", false), "http://replay:50051");
+        assert_eq!(url("replay:50051", true), "https://replay:50051");
+        assert_eq!(url("http://replay:50051", true), "http://replay:50051");
     }
 
     #[test]

@@ -2,9 +2,11 @@
 //! counters (`Info`) and the learner's latest weights version (`GetWeights`), for operators and
 //! scripts. With `--window-s S` it reads twice, S seconds apart, and adds the rates between.
 
-use super::roles::{runtime, token, url};
+use super::roles::{ParametersTokenArgs, runtime, token, url};
 use anyhow::Context;
+use capture_actor::weights::WeightsSource;
 use capture_replay::client::{ClientConfig, ReplayClient};
+use capture_replay::tls::ClientTls;
 use clap::Args;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -24,6 +26,12 @@ pub struct StatusArgs {
     /// File holding that token (a mounted secret).
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    #[command(flatten)]
+    pub parameters_token: ParametersTokenArgs,
+    /// PEM certificate of the CA that signed the servers' certificates: speak TLS to both,
+    /// checking each certificate against the host name it is reached by.
+    #[arg(long)]
+    pub ca: Option<PathBuf>,
     /// Read twice, this many seconds apart, and report the rates between the two readings.
     #[arg(long)]
     pub window_s: Option<f64>,
@@ -94,8 +102,31 @@ pub fn run(args: StatusArgs) -> anyhow::Result<()> {
         );
     }
     let token = token(args.token.clone(), args.token_file.as_deref())?;
+    let tls = args.ca.clone().map(|ca| ClientTls { ca, domain: None });
+    let weights = match &args.parameters {
+        Some(address) => {
+            let mut parameters_token = None;
+            args.parameters_token.apply(&mut parameters_token)?;
+            Some(WeightsSource::new(
+                &url(address, tls.is_some()),
+                parameters_token.as_deref(),
+                tls.as_ref(),
+            )?)
+        }
+        None => None,
+    };
+    let clients = Clients {
+        replay: args.replay.as_deref().map(|address| {
+            let mut config = ClientConfig::new(url(address, tls.is_some()));
+            config.backoff.attempts = 1;
+            config.token = token.clone();
+            config.tls = tls.clone();
+            config
+        }),
+        weights,
+    };
     let report = runtime()?.block_on(async {
-        let first = read(&args, token.as_deref()).await?;
+        let first = read(&clients).await?;
         let Some(window) = args.window_s else {
             return anyhow::Ok(Report {
                 now: first.1,
@@ -103,7 +134,7 @@ pub fn run(args: StatusArgs) -> anyhow::Result<()> {
             });
         };
         tokio::time::sleep(Duration::from_secs_f64(window)).await;
-        let second = read(&args, token.as_deref()).await?;
+        let second = read(&clients).await?;
         let seconds = second.0.duration_since(first.0).as_secs_f64();
         let rate = |before: u64, after: u64| after.saturating_sub(before) as f64 / seconds;
         let replays = first.1.replay.as_ref().zip(second.1.replay.as_ref());
@@ -124,25 +155,28 @@ pub fn run(args: StatusArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The clients of the services asked about.
+#[derive(Debug)]
+struct Clients {
+    replay: Option<ClientConfig>,
+    weights: Option<WeightsSource>,
+}
+
 /// One reading of every service asked about, with the time it was taken.
-async fn read(args: &StatusArgs, token: Option<&str>) -> anyhow::Result<(Instant, Reading)> {
-    let replay = match &args.replay {
-        Some(address) => Some(replay_status(address, token).await?),
+async fn read(clients: &Clients) -> anyhow::Result<(Instant, Reading)> {
+    let replay = match &clients.replay {
+        Some(config) => Some(replay_status(config.clone()).await?),
         None => None,
     };
-    let learner = match &args.parameters {
-        Some(address) => Some(learner_status(address).await?),
+    let learner = match &clients.weights {
+        Some(source) => Some(learner_status(source).await?),
         None => None,
     };
     Ok((Instant::now(), Reading { replay, learner }))
 }
 
-async fn replay_status(address: &str, token: Option<&str>) -> anyhow::Result<ReplayStatus> {
-    let mut config = ClientConfig::new(url(address));
-    config.backoff.attempts = 1;
-    if let Some(token) = token {
-        config = config.with_token(token);
-    }
+async fn replay_status(config: ClientConfig) -> anyhow::Result<ReplayStatus> {
+    let address = config.endpoint.clone();
     let mut client = ReplayClient::connect(config)
         .await
         .with_context(|| format!("cannot reach the replay server at {address}"))?;
@@ -165,8 +199,9 @@ async fn replay_status(address: &str, token: Option<&str>) -> anyhow::Result<Rep
     })
 }
 
-async fn learner_status(address: &str) -> anyhow::Result<LearnerStatus> {
-    let weights = capture_actor::weights::fetch(&url(address), None, None)
+async fn learner_status(source: &WeightsSource) -> anyhow::Result<LearnerStatus> {
+    let address = source.address();
+    let weights = capture_actor::weights::fetch(source, None)
         .await
         .with_context(|| format!("weights from the learner at {address}"))?
         .with_context(|| format!("the learner at {address} has published no weights yet"))?;

@@ -211,12 +211,14 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let store = Arc::new(ParameterStore::new());
     let parameters_listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
     let parameters_address = format!("http://{}", parameters_listener.local_addr()?);
+    // Embedded: plaintext and no tokens, on 127.0.0.1 only.
     let parameters_task = tokio::spawn(capture_learner::serve_parameters(
         parameters_listener,
         store.clone(),
-        Default::default(),
+        &Default::default(),
+        None,
         shutdown(),
-    ));
+    )?);
     let learner_config = LearnerConfig {
         replay: replay_address.clone(),
         oac: oac.clone(),
