@@ -230,7 +230,15 @@ pub async fn run(
     // Let the sender drain what is queued, briefly, then stop it.
     stop.store(true, Ordering::Relaxed);
     outbox.ready.notify_one();
-    let _ = tokio::time::timeout(Duration::from_secs(5), sender).await;
+    let mut sender = sender;
+    if tokio::time::timeout(Duration::from_secs(5), &mut sender)
+        .await
+        .is_err()
+    {
+        // Dropping a JoinHandle leaves the task running: a sender still reconnecting to a
+        // replay server that is gone would outlive the actor.
+        sender.abort();
+    }
     watcher.abort();
     joined.map_err(|_| ActorError::Thread("the environment thread panicked".into()))?
 }
