@@ -3,6 +3,8 @@
 use clap::{Args, Subcommand};
 
 // The agent's benchmarks live beside this file, in `bench_learner.rs`.
+#[path = "bench_cluster.rs"]
+mod bench_cluster;
 #[path = "bench_env.rs"]
 mod bench_env;
 #[path = "bench_learner.rs"]
@@ -23,6 +25,9 @@ pub enum BenchCommand {
     Learner(bench_learner::LearnerArgs),
     /// Optimistic exploration actions per second for batches of 1, 8 and 32 observations.
     Act(bench_learner::ActArgs),
+    /// Replay, parameters server, learner and N actors in one process over loopback gRPC:
+    /// env steps/s against N, inserts/s, updates/s, learner wait share, weight-fetch latency.
+    Cluster(bench_cluster::ClusterArgs),
 }
 
 #[derive(Debug, Args)]
@@ -45,6 +50,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Replay(args) => bench_replay::replay(args),
         BenchCommand::Learner(args) => bench_learner::learner(args),
         BenchCommand::Act(args) => bench_learner::act(args),
+        BenchCommand::Cluster(args) => bench_cluster::cluster(args),
     }
 }
 

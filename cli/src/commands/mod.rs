@@ -1,6 +1,7 @@
 //! Subcommands of `capture`, one module each.
 
 mod bench;
+mod embedded;
 mod env;
 mod evaluation_table;
 mod evaluator;

@@ -2,11 +2,12 @@
 //! evaluator run in one process on one machine, talking over real gRPC on 127.0.0.1 through
 //! the same service code the separate processes use.
 
+use super::embedded::{Services, stopped};
 use super::planner::PlannerArgs;
 use anyhow::Context;
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::{OacConfig, Preset};
-use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
+use capture_learner::{LearnerConfig, LearnerStatus};
 use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
@@ -14,7 +15,6 @@ use clap::Args;
 use serde::Serialize;
 use std::io::Write;
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
 
@@ -158,16 +158,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         capture_config.planner,
         capture_config.planner_weights.clone(),
     )?;
-    let mut replay = ReplayConfig {
-        capacity: oac.buffer_capacity as u64,
-        obs_dim: OBS_DIM as u32,
-        act_dim: ACT_DIM as u32,
-        seed: args.seed,
-        ..ReplayConfig::default()
-    };
-    replay.rate_limiter.samples_per_insert = args.updates_per_step * oac.batch_size as f64;
-    replay.rate_limiter.min_size_to_sample = (oac.warmup_steps as u64).max(oac.batch_size as u64);
-    replay.rate_limiter.tolerance = 1000.0 * oac.batch_size as f64;
+    let mut replay = replay_config(&oac, args.updates_per_step, args.seed);
     replay.checkpoint.dir = Some(checkpoints.join("replay"));
     replay.checkpoint.interval_secs = 600;
     let run_config = RunConfig {
@@ -190,56 +181,23 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         serde_json::to_vec_pretty(&run_config)?,
     )?;
 
-    let (shutdown_tx, shutdown_rx) = watch::channel(false);
-    let shutdown = move || {
-        let mut rx = shutdown_rx.clone();
-        async move {
-            let _ = rx.wait_for(|stop| *stop).await;
-        }
-    };
-
-    // Replay server.
-    let replay_listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let replay_address = format!("http://{}", replay_listener.local_addr()?);
-    let replay_task = tokio::spawn(capture_replay::server::serve(
-        replay_listener,
-        replay.clone(),
-        shutdown(),
-    ));
-
-    // Learner and its parameters server.
-    let store = Arc::new(ParameterStore::new());
-    let parameters_listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let parameters_address = format!("http://{}", parameters_listener.local_addr()?);
-    // Embedded: plaintext and no tokens, on 127.0.0.1 only.
-    let parameters_task = tokio::spawn(capture_learner::serve_parameters(
-        parameters_listener,
-        store.clone(),
-        &Default::default(),
-        None,
-        shutdown(),
-    )?);
+    // Replay server, the learner and its parameters server (embedded: plaintext, no tokens).
+    let (shutdown_tx, shutdown) = watch::channel(false);
     let learner_config = LearnerConfig {
-        replay: replay_address.clone(),
         oac: oac.clone(),
         obs_dim: OBS_DIM,
         act_dim: ACT_DIM,
         checkpoint_dir: Some(checkpoints.join("learner")),
         ..LearnerConfig::default()
     };
-    let (learner_status_tx, learner_status) = watch::channel(LearnerStatus::default());
-    let learner_task = tokio::spawn(capture_learner::run(
-        learner_config,
-        store.clone(),
-        learner_status_tx,
-        shutdown(),
-    ));
+    let services = Services::start(replay.clone(), learner_config, &shutdown).await?;
+    let (store, learner_status) = (services.store.clone(), services.learner_status.clone());
 
     // Actor.
     let previous_steps = read_previous_env_steps(&args.out);
     let actor_config = ActorConfig {
-        replay: replay_address,
-        parameters: parameters_address.clone(),
+        replay: services.replay_address.clone(),
+        parameters: services.parameters_address.clone(),
         envs: args.envs,
         threads: 2,
         seed: args.seed.wrapping_add(previous_steps),
@@ -255,7 +213,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let mut actor_task = tokio::spawn(capture_actor::run(
         actor_config,
         actor_status_tx,
-        shutdown(),
+        stopped(&shutdown),
     ));
 
     let progress = indicatif::ProgressBar::new(args.env_steps);
@@ -383,9 +341,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         None,
     );
     write_record(&mut jsonl, &mut csv, &final_record)?;
-    learner_task.await.context("learner task")??;
-    replay_task.await.context("replay task")??;
-    parameters_task.await.context("parameters task")??;
+    services.join().await?;
     progress.finish_with_message("done");
     match write_plots(&args.out, if args.sac { "sac" } else { "oac" }) {
         Ok(()) => {}
@@ -398,6 +354,23 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// The replay server of an embedded run: `oac`'s capacity, the task's sizes, and the rate
+/// limiter at `updates_per_step` gradient steps per environment step, serving samples from
+/// `oac.warmup_steps` transitions on (`capture bench cluster` measures with the same).
+pub(crate) fn replay_config(oac: &OacConfig, updates_per_step: f64, seed: u64) -> ReplayConfig {
+    let mut replay = ReplayConfig {
+        capacity: oac.buffer_capacity as u64,
+        obs_dim: OBS_DIM as u32,
+        act_dim: ACT_DIM as u32,
+        seed,
+        ..ReplayConfig::default()
+    };
+    replay.rate_limiter.samples_per_insert = updates_per_step * oac.batch_size as f64;
+    replay.rate_limiter.min_size_to_sample = (oac.warmup_steps as u64).max(oac.batch_size as u64);
+    replay.rate_limiter.tolerance = 1000.0 * oac.batch_size as f64;
+    replay
 }
 
 /// Plots training return and success rate against environment steps into `plots/`.
