@@ -23,4 +23,4 @@ pub mod weights;
 
 pub use config::ActorConfig;
 pub use error::ActorError;
-pub use run::{ActorStatus, run};
+pub use run::{ActorStatus, EndCounts, run};

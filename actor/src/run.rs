@@ -40,6 +40,42 @@ pub struct ActorStatus {
     /// Seconds the environments have waited for the replay server to take their transitions
     /// (its rate limiter holding inserts back, or the server being down).
     pub backpressure_s: f64,
+    /// How every episode since the actor started ended.
+    pub ends: EndCounts,
+}
+
+/// Episodes by how they ended, counted since the actor started.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct EndCounts {
+    /// Episodes that reached the enclose stage.
+    pub enclosed: u64,
+    /// Episodes in which the target was captured (whether or not the capture ended them).
+    pub captured: u64,
+    pub success: u64,
+    pub arm_contact: u64,
+    pub palm_contact: u64,
+    pub finger_contact: u64,
+    pub target_lost: u64,
+    pub diverged: u64,
+    pub time_limit: u64,
+}
+
+impl EndCounts {
+    /// Counts one finished episode.
+    pub fn add(&mut self, end: EndReason, enclosed: bool, captured: bool) {
+        self.enclosed += u64::from(enclosed);
+        self.captured += u64::from(captured);
+        let slot = match end {
+            EndReason::Success => &mut self.success,
+            EndReason::ArmContact => &mut self.arm_contact,
+            EndReason::PalmContact => &mut self.palm_contact,
+            EndReason::FingerContact => &mut self.finger_contact,
+            EndReason::TargetLost => &mut self.target_lost,
+            EndReason::Diverged => &mut self.diverged,
+            EndReason::TimeLimit => &mut self.time_limit,
+        };
+        *slot += 1;
+    }
 }
 
 /// The bounded queue between the environment thread and the sender. When it is full the
@@ -114,6 +150,7 @@ pub async fn run(
             let mut pending = Transitions::with_capacity(OBS_DIM, ACT_DIM, config.insert_batch);
             let (mut env_steps, mut episodes) = (0u64, 0u64);
             let mut window = (Instant::now(), 0u64, Vec::<f64>::new(), 0u64, 0u64);
+            let mut ends = EndCounts::default();
             while !thread_stop.load(Ordering::Relaxed)
                 && config.max_env_steps.is_none_or(|max| env_steps < max)
             {
@@ -161,6 +198,13 @@ pub async fn run(
                         if result.info.enclose_start_error.is_some() {
                             window.4 += 1;
                         }
+                        if let Some(end) = result.info.end {
+                            ends.add(
+                                end,
+                                result.info.enclose_start_error.is_some(),
+                                result.info.captured_at.is_some(),
+                            );
+                        }
                         returns[i] = 0.0;
                     }
                     let next = step.reset_observations[i]
@@ -207,6 +251,7 @@ pub async fn run(
                         replay_size: thread_size.load(Ordering::Relaxed),
                         backpressure_s: thread_outbox.waited_ns.load(Ordering::Relaxed) as f64
                             * 1e-9,
+                        ends,
                     });
                     window = (Instant::now(), 0, Vec::new(), 0, 0);
                 }
@@ -218,6 +263,7 @@ pub async fn run(
             status.send_modify(|s| {
                 s.env_steps = env_steps;
                 s.episodes = episodes;
+                s.ends = ends;
             });
             Ok(())
         })

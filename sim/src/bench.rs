@@ -80,6 +80,19 @@ pub struct EnvReport {
     pub vectorized: Vec<VecEnvRow>,
     /// One `CaptureEnv` per capture planner, side by side.
     pub planners: Vec<PlannerRow>,
+    /// One `CaptureEnv` per action space (`task::action`) and with the open-hand hold off,
+    /// timed in alternating rounds.
+    pub variants: Vec<VariantRow>,
+}
+
+/// One configuration of the environment's control path.
+#[derive(Debug, Clone, Serialize)]
+pub struct VariantRow {
+    pub variant: String,
+    /// Env steps/s (median of rounds).
+    pub env_steps_per_s: f64,
+    /// Against the default configuration (torques with the open-hand hold) of the same rounds.
+    pub ratio_to_default: f64,
 }
 
 /// The cost of one capture planner (g = f(p_t, r_t)), which the environment calls once per
@@ -220,6 +233,7 @@ pub fn env(
             &mut action,
         )?);
     }
+    let variants = variant_rows(&config, &spec, steps, &mut action)?;
     let bound = physics_rate / substeps as f64;
     Ok(EnvReport {
         benchmark: "env",
@@ -233,7 +247,74 @@ pub fn env(
         reset_ms,
         vectorized,
         planners: planner_rows,
+        variants,
     })
+}
+
+/// Env steps/s of the control-path variants, each stepped `steps / 5` times per round in
+/// alternating rounds; the first variant is the default configuration.
+fn variant_rows(
+    config: &crate::task::TaskConfig,
+    spec: &crate::task::ScenarioSpec,
+    steps: usize,
+    action: &mut impl FnMut() -> Vec<f32>,
+) -> Result<Vec<VariantRow>> {
+    use crate::task::action::{ActionConfig, ArmAction};
+    let with_arm = |arm: ArmAction| crate::task::TaskConfig {
+        action: ActionConfig {
+            arm,
+            ..config.action.clone()
+        },
+        ..config.clone()
+    };
+    let mut no_hold = with_arm(ArmAction::Torque);
+    no_hold.stage.hold_fingers_open_in_approach = false;
+    let variants = [
+        ("torque, open-hand hold", with_arm(ArmAction::Torque)),
+        ("torque, no hold", no_hold),
+        ("joint_velocity, hold", with_arm(ArmAction::JointVelocity)),
+        ("grasp_twist, hold", with_arm(ArmAction::GraspTwist)),
+    ];
+    let mut envs = Vec::new();
+    for (_, task) in &variants {
+        let mut env = crate::task::CaptureEnv::new(task.clone())?;
+        env.reset(0, spec)?;
+        envs.push(env);
+    }
+    const ROUNDS: usize = 5;
+    let per_round = (steps / ROUNDS).max(1);
+    let mut rates = vec![Vec::with_capacity(ROUNDS); variants.len()];
+    for round in 0..ROUNDS {
+        for (env, rates) in envs.iter_mut().zip(&mut rates) {
+            let mut elapsed = 0.0;
+            for k in 0..per_round {
+                let a = action();
+                let start = Instant::now();
+                let result = env.step(&a)?;
+                elapsed += start.elapsed().as_secs_f64();
+                if result.terminated || result.truncated {
+                    env.reset((round * per_round + k) as u64, spec)?;
+                }
+            }
+            rates.push(per_round as f64 / elapsed);
+        }
+    }
+    let medians: Vec<f64> = rates
+        .into_iter()
+        .map(|mut v| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        })
+        .collect();
+    Ok(variants
+        .iter()
+        .zip(&medians)
+        .map(|((name, _), rate)| VariantRow {
+            variant: name.to_string(),
+            env_steps_per_s: *rate,
+            ratio_to_default: rate / medians[0],
+        })
+        .collect())
 }
 
 /// Steps one environment that takes g from `planner`, recording the target poses it passes

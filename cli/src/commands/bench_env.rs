@@ -70,5 +70,11 @@ pub fn env(args: EnvArgs) -> anyhow::Result<()> {
             100.0 * row.plan_share_of_step
         );
     }
+    for row in &report.variants {
+        println!(
+            "{:<24} {:>10.0} env steps/s ({:.2}x the default)",
+            row.variant, row.env_steps_per_s, row.ratio_to_default
+        );
+    }
     Ok(())
 }

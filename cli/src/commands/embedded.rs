@@ -33,22 +33,27 @@ pub(crate) struct Services {
     replay_task: JoinHandle<Result<(), ReplayError>>,
     parameters_task: JoinHandle<Result<(), LearnerError>>,
     learner_task: JoinHandle<Result<(), LearnerError>>,
+    /// Stops the replay and parameters servers once the learner has stopped.
+    stop_servers: watch::Sender<bool>,
 }
 
 impl Services {
     /// Starts the replay server with `replay`, the parameters server and the learner with
-    /// `learner` (its `replay` address is filled in); all stop when `shutdown` turns true.
+    /// `learner` (its `replay` address is filled in). The learner stops when `shutdown` turns
+    /// true; the two servers stay up until [`Services::join`] has seen it stop, so that the
+    /// learner never loses its replay server mid-sample.
     pub(crate) async fn start(
         replay: ReplayConfig,
         learner: LearnerConfig,
         shutdown: &watch::Receiver<bool>,
     ) -> anyhow::Result<Self> {
+        let (stop_servers, servers_stop) = watch::channel(false);
         let replay_listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let replay_address = format!("http://{}", replay_listener.local_addr()?);
         let replay_task = tokio::spawn(capture_replay::server::serve(
             replay_listener,
             replay,
-            stopped(shutdown),
+            stopped(&servers_stop),
         ));
         let store = Arc::new(ParameterStore::new());
         let parameters_listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
@@ -58,7 +63,7 @@ impl Services {
             store.clone(),
             &Default::default(),
             None,
-            stopped(shutdown),
+            stopped(&servers_stop),
         )?);
         let learner = LearnerConfig {
             replay: replay_address.clone(),
@@ -79,13 +84,16 @@ impl Services {
             replay_task,
             parameters_task,
             learner_task,
+            stop_servers,
         })
     }
 
-    /// Waits for the learner (it writes its final checkpoint), the replay server and the
-    /// parameters server to stop; the first error wins.
+    /// Waits for the learner to stop (it writes its final checkpoint), then stops the replay
+    /// and parameters servers and waits for them; the first error wins.
     pub(crate) async fn join(self) -> anyhow::Result<()> {
-        self.learner_task.await.context("learner task")??;
+        let learner = self.learner_task.await.context("learner task");
+        let _ = self.stop_servers.send(true);
+        learner??;
         self.replay_task.await.context("replay task")??;
         self.parameters_task.await.context("parameters task")??;
         Ok(())

@@ -3,8 +3,9 @@
 
 use anyhow::Context;
 use capture_agent::{Dims, OacConfig};
+use capture_sim::task::action::{ActionConfig, ArmAction};
 use capture_sim::task::evaluate::{Controller, Scripted};
-use capture_sim::task::{ACT_DIM, OBS_DIM};
+use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig};
 use std::path::{Path, PathBuf};
 
 /// The controller and the label that names it in tables, titles and files.
@@ -13,6 +14,23 @@ pub struct Chosen {
     pub controller: Box<dyn Controller>,
     /// Whether this is the scripted baseline (pages say so).
     pub scripted: bool,
+    /// The action space a checkpoint's policy was trained in (its numbers mean nothing in
+    /// another); `None` for a controller that acts in any (the scripted baseline) or whose
+    /// training run is unknown (published weights).
+    pub action: Option<ActionConfig>,
+}
+
+impl Chosen {
+    /// `task` with the action space this controller acts in.
+    pub fn task_for(&self, task: &TaskConfig) -> TaskConfig {
+        match &self.action {
+            Some(action) => TaskConfig {
+                action: action.clone(),
+                ..task.clone()
+            },
+            None => task.clone(),
+        }
+    }
 }
 
 impl std::fmt::Debug for Chosen {
@@ -42,6 +60,33 @@ pub fn oac_config_for(checkpoint: &Path) -> anyhow::Result<OacConfig> {
     Ok(OacConfig::oac_reference())
 }
 
+/// The action space a checkpoint was trained in: `train_task.action` of the run's
+/// `config.json` above it (a run written before action spaces existed trained with torques);
+/// `None` without a run config.
+pub fn action_config_for(checkpoint: &Path) -> anyhow::Result<Option<ActionConfig>> {
+    for dir in checkpoint.ancestors().skip(1) {
+        let path = dir.join("config.json");
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            continue;
+        };
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not JSON", path.display()))?;
+        let Some(task) = value.get("train_task").or_else(|| value.get("task")) else {
+            continue;
+        };
+        return match task.get("action") {
+            Some(action) => serde_json::from_value(action.clone())
+                .map(Some)
+                .with_context(|| format!("the task action of {} is invalid", path.display())),
+            None => Ok(Some(ActionConfig {
+                arm: ArmAction::Torque,
+                ..ActionConfig::default()
+            })),
+        };
+    }
+    Ok(None)
+}
+
 /// Loads the deterministic policy of a checkpoint file.
 pub fn checkpoint(path: &Path) -> anyhow::Result<Chosen> {
     let bytes = std::fs::read(path)
@@ -57,6 +102,7 @@ pub fn checkpoint(path: &Path) -> anyhow::Result<Chosen> {
         label: path.display().to_string(),
         controller: Box::new(policy),
         scripted: false,
+        action: action_config_for(path)?,
     })
 }
 
@@ -66,6 +112,7 @@ pub fn scripted() -> Chosen {
         label: "scripted".into(),
         controller: Box::new(Scripted::default()),
         scripted: true,
+        action: None,
     }
 }
 

@@ -70,11 +70,12 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let config = crate::config::CaptureConfig::load(args.config.as_deref())?;
     let spec = scenario::find(&args.scenario, &config.scenarios)?;
     let mut chosen = policy::choose(args.policy.as_deref(), args.checkpoint.as_ref())?;
+    let task = chosen.task_for(&config.task);
     let pictures = capture_pictures(
         &mut chosen,
         &spec,
         args.seed,
-        &config.task,
+        &task,
         &args.pictures,
         &args.out,
     )?;

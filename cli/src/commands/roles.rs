@@ -489,15 +489,17 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
                     dims,
                 )?),
                 scripted: false,
+                action: None,
             }
         }
         (None, _) => super::policy::choose(args.policy.as_deref(), args.checkpoint.as_ref())?,
     };
     let planner = args.planner.build(PlannerKind::default(), None)?;
+    let task = chosen.task_for(task);
     let mut report = evaluate::evaluate_scenarios(
         chosen.controller.as_mut(),
         &chosen.label,
-        task,
+        &task,
         planner,
         &specs,
         args.episodes,

@@ -47,6 +47,11 @@ pub struct TrainArgs {
     /// six arm dimensions about −19.5 nats, i.e. almost no exploration of the arm.
     #[arg(long, allow_hyphen_values = true)]
     pub target_entropy: Option<f64>,
+    /// What the arm part of the action commands: `torque` (the paper's end-to-end torques),
+    /// `joint-velocity` or `grasp-twist` (`capture_sim::task::action`); the config file's
+    /// `[task.action]` without it.
+    #[arg(long)]
+    pub arm_action: Option<capture_sim::task::action::ArmAction>,
     /// Environments stepped by the embedded actor.
     #[arg(long, default_value_t = 4)]
     pub envs: usize,
@@ -121,6 +126,8 @@ struct Record {
     /// Mean Q over the last update's batch.
     mean_q: Option<f64>,
     eval_success_rate: Option<f64>,
+    /// How the training episodes since this invocation started ended (cumulative).
+    ends: capture_actor::EndCounts,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -159,7 +166,10 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let checkpoints = args.out.join("checkpoints");
     let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
-    let task = capture_config.task.clone();
+    let mut task = capture_config.task.clone();
+    if let Some(arm) = args.arm_action {
+        task.action.arm = arm;
+    }
     let train_task = TaskConfig {
         end_on_success: false,
         ..task.clone()
@@ -176,6 +186,19 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let mut replay = replay_config(&oac, args.updates_per_step, args.seed);
     replay.checkpoint.dir = Some(checkpoints.join("replay"));
     replay.checkpoint.interval_secs = 600;
+    if args.resume {
+        // The checkpoint's policy acts in the action space it was trained in.
+        if let Some(before) = super::policy::action_config_for(&args.out.join("config.json"))? {
+            anyhow::ensure!(
+                before == train_task.action,
+                "{} was trained with the action space {:?}; resume it with the same (--arm-action \
+                 or [task.action]), not {:?}",
+                args.out.display(),
+                before,
+                train_task.action
+            );
+        }
+    }
     let run_config = RunConfig {
         preset: preset.name(),
         sac: args.sac,
@@ -252,7 +275,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     if new_csv {
         writeln!(
             csv,
-            "wall_s,env_steps,episodes,updates,updates_per_s,env_steps_per_s,learner_wait_fraction,weights_version,replay_size,train_return,train_success_rate,train_enclose_rate,critic_loss,policy_loss,alpha,entropy,mean_q,eval_success_rate"
+            "wall_s,env_steps,episodes,updates,updates_per_s,env_steps_per_s,learner_wait_fraction,weights_version,replay_size,train_return,train_success_rate,train_enclose_rate,critic_loss,policy_loss,alpha,entropy,mean_q,eval_success_rate,ends_enclosed,ends_captured,ends_arm_contact,ends_palm_contact,ends_finger_contact,ends_target_lost,ends_diverged,ends_time_limit,ends_success"
         )?;
     }
     let start = Instant::now();
@@ -328,7 +351,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         write_record(&mut jsonl, &mut csv, &record)?;
         progress.set_position(record.env_steps.min(args.env_steps));
         progress.set_message(format!(
-            "{:.0} upd/s  {:.0} steps/s  return {}  enclose {}  success {}",
+            "{:.0} upd/s  {:.0} steps/s  return {}  enclose {}  success {}  episodes {} enclosed {} captured {}",
             learner.updates_per_s,
             actor.env_steps_per_s,
             last_return
@@ -340,6 +363,9 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
             last_success
                 .map(|s| format!("{:.0}%", 100.0 * s))
                 .unwrap_or_else(|| "-".into()),
+            actor.episodes,
+            actor.ends.enclosed,
+            actor.ends.captured,
         ));
     }
     let _ = shutdown_tx.send(true);
@@ -473,6 +499,7 @@ impl Record {
             entropy: learner.last.as_ref().map(|m| m.entropy),
             mean_q: learner.last.as_ref().map(|m| m.mean_q),
             eval_success_rate,
+            ends: actor.ends,
         }
     }
 }
@@ -487,7 +514,7 @@ fn write_record(
     let opt = |v: Option<f64>| v.map(|x| format!("{x}")).unwrap_or_default();
     writeln!(
         csv,
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
         record.wall_s,
         record.env_steps,
         record.episodes,
@@ -505,7 +532,16 @@ fn write_record(
         opt(record.alpha),
         opt(record.entropy),
         opt(record.mean_q),
-        opt(record.eval_success_rate)
+        opt(record.eval_success_rate),
+        record.ends.enclosed,
+        record.ends.captured,
+        record.ends.arm_contact,
+        record.ends.palm_contact,
+        record.ends.finger_contact,
+        record.ends.target_lost,
+        record.ends.diverged,
+        record.ends.time_limit,
+        record.ends.success
     )?;
     Ok(())
 }

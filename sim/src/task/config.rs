@@ -160,6 +160,9 @@ pub struct TaskConfig {
     pub stage: StageConfig,
     pub success: SuccessConfig,
     pub capture_range: CaptureRange,
+    /// What the arm part of the action commands (torques, joint speeds or a grasp-centre
+    /// twist; `task::action`).
+    pub action: super::action::ActionConfig,
     /// Makes the approach stage a task of its own: the episode terminates with
     /// `EndReason::Success` at the control step where the env would switch to the enclose
     /// stage (the switch tolerances of `stage` define success). Off by default (the full
@@ -184,6 +187,7 @@ impl Default for TaskConfig {
             stage: StageConfig::default(),
             success: SuccessConfig::default(),
             capture_range: CaptureRange::default(),
+            action: super::action::ActionConfig::default(),
             approach_only: false,
             end_on_success: true,
         }

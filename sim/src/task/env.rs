@@ -1,8 +1,10 @@
 //! The capture environment: `reset(seed, scenario)` and `step(action)`.
 //!
-//! **Control period.** One `step` applies 14 normalised torques a ∈ [−1, 1]¹⁴ (scaled by each
-//! joint's limit, `robot::torque_limits`) for `control_period_s` (default 0.05 s = 25 physics
-//! steps of 2 ms, i.e. 20 Hz).
+//! **Control period.** One `step` applies an action a ∈ [−1, 1]¹⁴ for `control_period_s`
+//! (default 0.05 s = 25 physics steps of 2 ms, i.e. 20 Hz). a[6..14] are normalised finger
+//! torques (scaled by each joint's limit, `robot::torque_limits`); a[0..6] are normalised arm
+//! torques, arm joint speeds or a grasp-centre twist, as `TaskConfig::action` says
+//! (`task::action`); the torques are computed once per control step and held.
 //!
 //! **Stages (§4.1).** The episode starts in *approach*. It switches, once and for good, to
 //! *enclose* at the first control step where d_p < `switch_distance_m`, o_p <
@@ -27,7 +29,7 @@ use super::config::TaskConfig;
 use super::observation::{self, ACT_DIM, OBS_DIM, ObservationParts};
 use super::reward::{self, RewardInputs, RewardTerms};
 use super::scenario::{Scenario, ScenarioSpec, simulation};
-use crate::physics::{NJ, Physics, TargetContacts};
+use crate::physics::{N_ARM, NJ, Physics, TargetContacts};
 use crate::planner::{AnalyticPlanner, CapturePlanner};
 use crate::pose::Pose;
 use crate::targets::TargetKind;
@@ -171,6 +173,7 @@ impl CaptureEnv {
                 config.control_period_s, config.time_limit_s
             )));
         }
+        config.action.validate().map_err(SimError::Config)?;
         Ok(Self {
             config,
             planner,
@@ -252,7 +255,7 @@ impl CaptureEnv {
         Ok(observation)
     }
 
-    /// Applies `action` (14 normalised torques in [−1, 1]) for one control period.
+    /// Applies `action` (14 numbers in [−1, 1], `task::action`) for one control period.
     pub fn step(&mut self, action: &[f32]) -> Result<StepResult> {
         if action.len() != ACT_DIM {
             return Err(SimError::Shape {
@@ -281,8 +284,27 @@ impl CaptureEnv {
             .zip(&limits)
             .map(|(a, limit)| f64::from(a.clamp(-1.0, 1.0)) * limit)
             .collect();
-        if episode.stage == Stage::Approach && self.config.stage.hold_fingers_open_in_approach {
-            open_hand_hold(physics, &limits, &mut tau);
+        let hold =
+            episode.stage == Stage::Approach && self.config.stage.hold_fingers_open_in_approach;
+        match super::action::desired_joint_speeds(&self.config.action, physics, action) {
+            None if hold => open_hand_hold(physics, &limits, &mut tau),
+            None => {}
+            Some(qdot_des) => {
+                let finger_qacc = if hold {
+                    open_hold_qacc(physics)
+                } else {
+                    [0.0; NJ - N_ARM]
+                };
+                let tracked = super::action::track_joint_speeds(
+                    physics,
+                    &qdot_des,
+                    &finger_qacc,
+                    self.config.action.k_velocity,
+                    &limits,
+                );
+                let driven = if hold { NJ } else { N_ARM };
+                tau[..driven].copy_from_slice(&tracked[..driven]);
+            }
         }
         physics.set_torques(&tau)?;
 
@@ -529,16 +551,23 @@ const OPEN_HOLD_DAMPING: f64 = 8.0;
 /// arm's motion does not swing the fingers; within the torque limits, written over
 /// `tau[6..14]`.
 fn open_hand_hold(physics: &crate::physics::Physics, limits: &[f64], tau: &mut [f64]) {
-    use crate::physics::N_ARM;
-    let q = physics.joint_positions();
-    let qdot = physics.joint_velocities();
-    let mut qacc = nalgebra::DVector::zeros(crate::physics::NJ);
-    for k in N_ARM..crate::physics::NJ {
-        let open = crate::robot::OPEN_FINGER[(k - N_ARM) % 2];
-        qacc[k] = OPEN_HOLD_STIFFNESS * (open - q[k]) - OPEN_HOLD_DAMPING * qdot[k];
+    let mut qacc = nalgebra::DVector::zeros(NJ);
+    for (k, value) in open_hold_qacc(physics).into_iter().enumerate() {
+        qacc[N_ARM + k] = value;
     }
     let hold = physics.mass_matrix() * qacc + physics.bias_forces() - physics.passive_forces();
     for k in N_ARM..tau.len() {
         tau[k] = hold[k].clamp(-limits[k], limits[k]);
     }
+}
+
+/// Desired finger accelerations of the open-hand hold, k(θ_open − θ) − d·θ̇.
+fn open_hold_qacc(physics: &crate::physics::Physics) -> [f64; NJ - N_ARM] {
+    let q = physics.joint_positions();
+    let qdot = physics.joint_velocities();
+    std::array::from_fn(|i| {
+        let k = N_ARM + i;
+        let open = crate::robot::OPEN_FINGER[i % 2];
+        OPEN_HOLD_STIFFNESS * (open - q[k]) - OPEN_HOLD_DAMPING * qdot[k]
+    })
 }

@@ -1,6 +1,7 @@
 //! The capture task (paper §2.1, §3.5, §3.6, §4.1): an environment with the shape users know
 //! from Gymnasium and dm_control.
 //!
+//! - [`action`]: what the policy's arm actions command (torques, joint speeds, a twist);
 //! - [`config`]: every coefficient and threshold, in one typed struct;
 //! - [`scenario`]: named scenarios of the paper and the seeded sampler;
 //! - [`observation`]: the state vector and the index of every entry;
@@ -13,6 +14,7 @@
 //! - [`trajectory`]: one episode recorded step by step (Figs. 9–13), and [`strategy`]: the
 //!   measured Table 3 read from it.
 
+pub mod action;
 pub mod config;
 pub mod distribution;
 pub mod env;

@@ -221,6 +221,13 @@ impl ScriptedController {
         for k in 0..ACT_DIM {
             action[k] = (tau[k] / limits[k]).clamp(-1.0, 1.0) as f32;
         }
+        // In a velocity action space the arm part asks for q̇_des itself; the environment
+        // tracks it with the same computed-torque law.
+        if let Some(arm) =
+            super::action::action_for_joint_speeds(&env.config().action, physics, &qdot_des)
+        {
+            action[..N_ARM].copy_from_slice(&arm);
+        }
         if enclosing {
             for i in 0..4 {
                 action[N_ARM + 2 * i] = -1.0;

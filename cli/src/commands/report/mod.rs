@@ -217,6 +217,7 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     let mut render_skipped = args
         .no_render
         .then(|| "pictures skipped (--no-render)".to_string());
+    let task = chosen.task_for(&config.task);
     let mut recordings = Vec::new();
     for spec in &specs {
         let csv = trajectories_dir.join(format!("{}.csv", spec.name));
@@ -226,7 +227,7 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
                 &mut chosen,
                 spec,
                 args.seed,
-                &config.task,
+                &task,
                 &args.pictures,
                 &frames_dir,
             ) {
@@ -246,7 +247,7 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
         let trajectory = match trajectory {
             Some(t) => t,
             None => {
-                let mut env = CaptureEnv::new(config.task.clone())?;
+                let mut env = CaptureEnv::new(task.clone())?;
                 trajectory::record(
                     &mut env,
                     chosen.controller.as_mut(),

@@ -1,0 +1,94 @@
+//! `capture train` through the real binary, tiny: a few hundred environment steps in the
+//! grasp-twist action space. The run directory records the action space and how every
+//! episode ended, and a resume in another action space is refused.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn train(out: &Path, extra: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_capture"))
+        .args(["train", "--out"])
+        .arg(out)
+        .args([
+            "--envs",
+            "2",
+            "--eval-every-s",
+            "3600",
+            "--planner",
+            "analytic",
+        ])
+        .args(extra)
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("run capture train")
+}
+
+#[test]
+fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched_resume() {
+    let out = std::env::temp_dir().join(format!("capture-train-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let first = train(
+        &out,
+        &[
+            "--env-steps",
+            "1700",
+            "--arm-action",
+            "grasp-twist",
+            "--sac",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&first.stderr);
+    assert!(first.status.success(), "{stderr}");
+
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).expect("config"))
+            .expect("config.json is JSON");
+    assert_eq!(config["train_task"]["action"]["arm"], "grasp_twist");
+    assert_eq!(config["task"]["action"]["arm"], "grasp_twist");
+
+    let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).expect("metrics");
+    let last: serde_json::Value =
+        serde_json::from_str(metrics.lines().last().expect("a record")).expect("JSON record");
+    assert!(
+        last["env_steps"].as_u64().is_some_and(|n| n >= 1700),
+        "{last}"
+    );
+    // 1700 steps of 2 envs with 800-step episodes: at least two episodes ended, and every
+    // ended episode is counted under exactly one end reason.
+    let episodes = last["episodes"].as_u64().expect("episodes");
+    assert!(episodes >= 2, "{last}");
+    let ends = &last["ends"];
+    let counted: u64 = [
+        "success",
+        "arm_contact",
+        "palm_contact",
+        "finger_contact",
+        "target_lost",
+        "diverged",
+        "time_limit",
+    ]
+    .iter()
+    .map(|key| ends[*key].as_u64().expect("count"))
+    .sum();
+    assert_eq!(counted, episodes, "{last}");
+    let csv = std::fs::read_to_string(out.join("metrics.csv")).expect("csv");
+    let header = csv.lines().next().expect("header");
+    assert!(header.contains("ends_finger_contact"), "{header}");
+    assert!(
+        csv.lines()
+            .all(|line| line.split(',').count() == header.split(',').count()),
+        "every CSV row has the header's columns"
+    );
+
+    let mismatched = train(
+        &out,
+        &["--env-steps", "2000", "--arm-action", "torque", "--resume"],
+    );
+    assert!(!mismatched.status.success());
+    let stderr = String::from_utf8_lossy(&mismatched.stderr);
+    assert!(
+        stderr.contains("was trained with the action space"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -1,0 +1,202 @@
+//! What the policy's 14 numbers mean: the arm part of the action space.
+//!
+//! The motors are torque motors in every mode (§2.1); the modes differ in what the policy
+//! commands and what turns that into the six arm torques each control step:
+//!
+//! - [`ArmAction::Torque`]: a[0..6] are normalised arm torques (the paper's literal
+//!   end-to-end torque control, §4.2);
+//! - [`ArmAction::JointVelocity`]: a[0..6] are desired arm joint speeds, a·`max_joint_speed`,
+//!   tracked by computed torque with the exposed dynamic model,
+//!   τ = M(q)·k_v(q̇_des − q̇) + C(q, q̇)q̇;
+//! - [`ArmAction::GraspTwist`]: a[0..3] and a[3..6] are the desired linear and angular
+//!   velocity of the grasp centre in the world frame, mapped to joint speeds by the damped
+//!   pseudo-inverse of its Jacobian, q̇_des = Jᵀ(JJᵀ + λ²I)⁻¹[v; ω], scaled down as a whole
+//!   so that no joint exceeds `max_joint_speed`, then tracked as above. This is the scripted
+//!   controller's resolved-rate law with the policy choosing the twist.
+//!
+//! a[6..14] are always normalised finger torques (replaced by the open-hand hold during the
+//! approach when `StageConfig::hold_fingers_open_in_approach`). With zero action the arm
+//! holds still in the two velocity modes and drifts at its present speed in torque mode.
+
+use crate::physics::{N_ARM, NJ, Physics};
+use nalgebra::{DMatrix, DVector, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// What a[0..6] command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ArmAction {
+    Torque,
+    JointVelocity,
+    GraspTwist,
+}
+
+impl std::str::FromStr for ArmAction {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "torque" => Ok(Self::Torque),
+            "joint-velocity" | "joint_velocity" => Ok(Self::JointVelocity),
+            "grasp-twist" | "grasp_twist" => Ok(Self::GraspTwist),
+            other => Err(format!(
+                "unknown arm action `{other}`: use torque, joint-velocity or grasp-twist"
+            )),
+        }
+    }
+}
+
+/// The action space and the gains of its velocity modes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActionConfig {
+    /// What a[0..6] command.
+    pub arm: ArmAction,
+    /// Largest commanded arm joint speed, rad/s (the paper's captures stay under 0.15 rad/s).
+    pub max_joint_speed: f64,
+    /// Grasp-centre speed at |a| = 1 in `grasp_twist`, m/s.
+    pub max_linear_speed: f64,
+    /// Grasp-centre angular speed at |a| = 1 in `grasp_twist`, rad/s.
+    pub max_angular_speed: f64,
+    /// Joint-velocity gain of the computed-torque tracking, 1/s.
+    pub k_velocity: f64,
+    /// Damping λ of the Jacobian pseudo-inverse in `grasp_twist`.
+    pub damping: f64,
+}
+
+impl Default for ActionConfig {
+    fn default() -> Self {
+        Self {
+            arm: ArmAction::Torque,
+            max_joint_speed: 0.15,
+            max_linear_speed: 0.2,
+            max_angular_speed: 0.4,
+            k_velocity: 8.0,
+            damping: 0.05,
+        }
+    }
+}
+
+impl ActionConfig {
+    /// Checks the gains: every one positive and finite.
+    pub fn validate(&self) -> Result<(), String> {
+        let values = [
+            ("max_joint_speed", self.max_joint_speed),
+            ("max_linear_speed", self.max_linear_speed),
+            ("max_angular_speed", self.max_angular_speed),
+            ("k_velocity", self.k_velocity),
+            ("damping", self.damping),
+        ];
+        for (name, value) in values {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(format!(
+                    "action.{name} must be positive and finite, got {value}"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The damped pseudo-inverse map of a grasp-centre twist to arm joint speeds, scaled down as
+/// a whole so that no joint exceeds `max_joint_speed`.
+pub fn twist_to_joint_speeds(
+    physics: &Physics,
+    linear: &Vector3<f64>,
+    angular: &Vector3<f64>,
+    damping: f64,
+    max_joint_speed: f64,
+) -> DVector<f64> {
+    let (jacp, jacr) = physics.grasp_center_jacobian();
+    let mut j = DMatrix::zeros(6, N_ARM);
+    j.rows_mut(0, 3).copy_from(&jacp.columns(0, N_ARM));
+    j.rows_mut(3, 3).copy_from(&jacr.columns(0, N_ARM));
+    let mut twist = DVector::zeros(6);
+    twist.rows_mut(0, 3).copy_from(linear);
+    twist.rows_mut(3, 3).copy_from(angular);
+    let jjt = &j * j.transpose() + DMatrix::identity(6, 6) * damping.powi(2);
+    let mut qdot = match jjt.try_inverse() {
+        Some(inverse) => j.transpose() * inverse * twist,
+        None => DVector::zeros(N_ARM),
+    };
+    let largest = qdot.abs().max();
+    if largest > max_joint_speed {
+        qdot *= max_joint_speed / largest;
+    }
+    qdot
+}
+
+/// The six arm torques for arm joint speeds `qdot_des`: computed torque
+/// τ = [M(q)·q̈_des + C(q, q̇)q̇ − τ_passive]_arm with q̈_des = k_v(q̇_des − q̇) on the arm and
+/// `finger_qacc` on the fingers, within the torque limits.
+pub fn track_joint_speeds(
+    physics: &Physics,
+    qdot_des: &DVector<f64>,
+    finger_qacc: &[f64; NJ - N_ARM],
+    k_velocity: f64,
+    limits: &[f64],
+) -> [f64; NJ] {
+    let qdot = physics.joint_velocities();
+    let mut qacc = DVector::zeros(NJ);
+    for k in 0..N_ARM {
+        qacc[k] = k_velocity * (qdot_des[k] - qdot[k]);
+    }
+    for k in N_ARM..NJ {
+        qacc[k] = finger_qacc[k - N_ARM];
+    }
+    let tau = physics.mass_matrix() * qacc + physics.bias_forces() - physics.passive_forces();
+    std::array::from_fn(|k| tau[k].clamp(-limits[k], limits[k]))
+}
+
+/// Arm joint speeds a velocity mode asks for (`None` in torque mode).
+pub fn desired_joint_speeds(
+    config: &ActionConfig,
+    physics: &Physics,
+    action: &[f32],
+) -> Option<DVector<f64>> {
+    let a = |k: usize| f64::from(action[k].clamp(-1.0, 1.0));
+    match config.arm {
+        ArmAction::Torque => None,
+        ArmAction::JointVelocity => Some(DVector::from_fn(N_ARM, |k, _| {
+            a(k) * config.max_joint_speed
+        })),
+        ArmAction::GraspTwist => {
+            let linear = Vector3::new(a(0), a(1), a(2)) * config.max_linear_speed;
+            let angular = Vector3::new(a(3), a(4), a(5)) * config.max_angular_speed;
+            Some(twist_to_joint_speeds(
+                physics,
+                &linear,
+                &angular,
+                config.damping,
+                config.max_joint_speed,
+            ))
+        }
+    }
+}
+
+/// The normalised arm action of `config.arm` that asks for the arm joint speeds `qdot_des`
+/// (the scripted controller uses it to act in any mode); `None` in torque mode.
+pub fn action_for_joint_speeds(
+    config: &ActionConfig,
+    physics: &Physics,
+    qdot_des: &DVector<f64>,
+) -> Option<[f32; N_ARM]> {
+    match config.arm {
+        ArmAction::Torque => None,
+        ArmAction::JointVelocity => Some(std::array::from_fn(|k| {
+            (qdot_des[k] / config.max_joint_speed).clamp(-1.0, 1.0) as f32
+        })),
+        ArmAction::GraspTwist => {
+            let (jacp, jacr) = physics.grasp_center_jacobian();
+            let v = jacp.columns(0, N_ARM) * qdot_des;
+            let w = jacr.columns(0, N_ARM) * qdot_des;
+            Some(std::array::from_fn(|k| {
+                let value = if k < 3 {
+                    v[k] / config.max_linear_speed
+                } else {
+                    w[k - 3] / config.max_angular_speed
+                };
+                value.clamp(-1.0, 1.0) as f32
+            }))
+        }
+    }
+}
