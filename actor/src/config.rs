@@ -53,6 +53,12 @@ pub struct ActorConfig {
     pub local_buffer: usize,
     /// Stop after this many environment steps (none: run until shut down).
     pub max_env_steps: Option<u64>,
+    /// How many of the `envs` environments (the first ones) are demonstrators: they act with
+    /// the scripted controller (`capture_sim::task::scripted`) instead of the policy, warm-up
+    /// included, and stream their transitions like the others, so the replay holds approaches
+    /// and captures the random warm-up almost never produces (learning from demonstrations,
+    /// as in DDPGfD and SACfD). Their episodes are counted apart in `ActorStatus`. Default 0.
+    pub demonstrators: usize,
 }
 
 impl Default for ActorConfig {
@@ -76,6 +82,7 @@ impl Default for ActorConfig {
             max_in_flight: 4,
             local_buffer: 4096,
             max_env_steps: None,
+            demonstrators: 0,
         }
     }
 }

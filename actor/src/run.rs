@@ -9,6 +9,7 @@ use capture_agent::fused::FusedActor;
 use capture_replay::batch::{Transition, Transitions};
 use capture_replay::client::{ClientConfig, ReplayClient};
 use capture_replay::parameters::WeightsVersion;
+use capture_sim::task::scripted::{ScriptedController, ScriptedState};
 use capture_sim::task::{ACT_DIM, EndReason, OBS_DIM, VecEnv, scenario};
 use rand::{Rng, SeedableRng};
 use std::collections::VecDeque;
@@ -40,8 +41,11 @@ pub struct ActorStatus {
     /// Seconds the environments have waited for the replay server to take their transitions
     /// (its rate limiter holding inserts back, or the server being down).
     pub backpressure_s: f64,
-    /// How every episode since the actor started ended.
+    /// How every policy episode since the actor started ended.
     pub ends: EndCounts,
+    /// How the demonstrators' episodes (`ActorConfig::demonstrators`) ended; they are not in
+    /// `episodes`, `ends` or the windowed rates.
+    pub demonstration_ends: EndCounts,
 }
 
 /// Episodes by how they ended, counted since the actor started.
@@ -103,6 +107,12 @@ pub async fn run(
     let weights_source = config.weights_source()?;
     let replay_client = config.replay_client();
     replay_client.endpoint()?;
+    if config.demonstrators > config.envs {
+        return Err(ActorError::Config(format!(
+            "demonstrators ({}) must not exceed envs ({})",
+            config.demonstrators, config.envs
+        )));
+    }
     let spec = scenario::find(&config.scenario, &[])?;
     let planner = capture_planner::build(config.planner, config.planner_weights.as_deref())?;
     let mut env = VecEnv::with_planner(
@@ -151,6 +161,9 @@ pub async fn run(
             let (mut env_steps, mut episodes) = (0u64, 0u64);
             let mut window = (Instant::now(), 0u64, Vec::<f64>::new(), 0u64, 0u64);
             let mut ends = EndCounts::default();
+            let mut demonstration_ends = EndCounts::default();
+            let demonstrator = ScriptedController::default();
+            let mut demonstrator_states = vec![ScriptedState::default(); config.demonstrators];
             while !thread_stop.load(Ordering::Relaxed)
                 && config.max_env_steps.is_none_or(|max| env_steps < max)
             {
@@ -167,12 +180,16 @@ pub async fn run(
                     policy = Some((latest.version, actor));
                 }
                 let warm = thread_size.load(Ordering::Relaxed) >= config.oac.warmup_steps as u64;
-                let actions: Vec<f32> = match (&mut policy, warm) {
+                let mut actions: Vec<f32> = match (&mut policy, warm) {
                     (Some((_, actor)), true) => actor.explore(&observations)?,
                     _ => (0..n * ACT_DIM)
                         .map(|_| rng.random_range(-1.0f32..1.0))
                         .collect(),
                 };
+                for (i, state) in demonstrator_states.iter_mut().enumerate() {
+                    let action = demonstrator.act(&env.envs()[i], state);
+                    actions[i * ACT_DIM..(i + 1) * ACT_DIM].copy_from_slice(&action);
+                }
                 let step = env.step(&actions)?;
                 for (i, result) in step.results.iter().enumerate() {
                     let obs = &observations[i * OBS_DIM..(i + 1) * OBS_DIM];
@@ -187,7 +204,17 @@ pub async fn run(
                         })
                         .map_err(ActorError::Replay)?;
                     returns[i] += result.reward;
-                    if result.terminated || result.truncated {
+                    if i < config.demonstrators {
+                        if let Some(end) = result.info.end {
+                            demonstration_ends.add(
+                                end,
+                                result.info.enclose_start_error.is_some(),
+                                result.info.captured_at.is_some(),
+                            );
+                            demonstrator_states[i] = ScriptedState::default();
+                            returns[i] = 0.0;
+                        }
+                    } else if result.terminated || result.truncated {
                         episodes += 1;
                         window.2.push(returns[i]);
                         if result.info.end == Some(EndReason::Success)
@@ -252,6 +279,7 @@ pub async fn run(
                         backpressure_s: thread_outbox.waited_ns.load(Ordering::Relaxed) as f64
                             * 1e-9,
                         ends,
+                        demonstration_ends,
                     });
                     window = (Instant::now(), 0, Vec::new(), 0, 0);
                 }
@@ -264,6 +292,7 @@ pub async fn run(
                 s.env_steps = env_steps;
                 s.episodes = episodes;
                 s.ends = ends;
+                s.demonstration_ends = demonstration_ends;
             });
             Ok(())
         })

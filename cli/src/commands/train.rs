@@ -52,6 +52,10 @@ pub struct TrainArgs {
     /// `[task.action]` without it.
     #[arg(long)]
     pub arm_action: Option<capture_sim::task::action::ArmAction>,
+    /// How many of the `--envs` environments act with the scripted controller instead of the
+    /// policy and stream its demonstrations into the replay (`ActorConfig::demonstrators`).
+    #[arg(long, default_value_t = 0)]
+    pub demonstrators: usize,
     /// Environments stepped by the embedded actor.
     #[arg(long, default_value_t = 4)]
     pub envs: usize,
@@ -87,6 +91,8 @@ pub struct TrainArgs {
 struct RunConfig<'a> {
     preset: &'a str,
     sac: bool,
+    /// Environments acting with the scripted controller.
+    demonstrators: usize,
     env_steps: u64,
     envs: usize,
     scenario: &'a str,
@@ -128,6 +134,8 @@ struct Record {
     eval_success_rate: Option<f64>,
     /// How the training episodes since this invocation started ended (cumulative).
     ends: capture_actor::EndCounts,
+    /// How the demonstrators' episodes ended (cumulative; `--demonstrators`).
+    demonstration_ends: capture_actor::EndCounts,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -202,6 +210,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let run_config = RunConfig {
         preset: preset.name(),
         sac: args.sac,
+        demonstrators: args.demonstrators,
         env_steps: args.env_steps,
         envs: args.envs,
         scenario: &args.scenario,
@@ -245,6 +254,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         planner_weights: planner_weights.clone(),
         oac: oac.clone(),
         max_env_steps: Some(args.env_steps.saturating_sub(previous_steps)),
+        demonstrators: args.demonstrators,
         ..ActorConfig::default()
     };
     let (actor_status_tx, actor_status) = watch::channel(ActorStatus::default());
@@ -500,6 +510,7 @@ impl Record {
             mean_q: learner.last.as_ref().map(|m| m.mean_q),
             eval_success_rate,
             ends: actor.ends,
+            demonstration_ends: actor.demonstration_ends,
         }
     }
 }

@@ -1,0 +1,128 @@
+//! An actor with a demonstrator environment (`ActorConfig::demonstrators`), streaming to a real
+//! replay server on 127.0.0.1:0: the scripted controller captures the Fig. 11 satellite in its
+//! environment while the other acts randomly, every transition of both reaches the replay, and
+//! the demonstrator's episodes are counted apart from the policy's.
+
+use capture_actor::{ActorConfig, ActorError, ActorStatus};
+use capture_planner::PlannerKind;
+use capture_replay::config::ReplayConfig;
+use capture_sim::task::{ACT_DIM, OBS_DIM};
+use std::sync::Arc;
+use tokio::sync::watch;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_demonstrator_environment_captures_and_streams_beside_the_policy() {
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let stopped = move || {
+        let mut rx = stop_rx.clone();
+        async move {
+            let _ = rx.wait_for(|stop| *stop).await;
+        }
+    };
+    let replay = ReplayConfig {
+        obs_dim: OBS_DIM as u32,
+        act_dim: ACT_DIM as u32,
+        capacity: 10_000,
+        ..ReplayConfig::default()
+    };
+    let replay_listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let replay_address = format!("http://{}", replay_listener.local_addr().expect("address"));
+    let replay_task = tokio::spawn(capture_replay::server::serve(
+        replay_listener,
+        replay,
+        stopped(),
+    ));
+    // A parameters server with no weights: the policy environment acts randomly throughout.
+    let store = Arc::new(capture_learner::ParameterStore::new());
+    let parameters_listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let parameters_address = format!(
+        "http://{}",
+        parameters_listener.local_addr().expect("address")
+    );
+    let parameters_task = tokio::spawn(
+        capture_learner::serve_parameters(
+            parameters_listener,
+            store,
+            &Default::default(),
+            None,
+            stopped(),
+        )
+        .expect("parameters server settings"),
+    );
+
+    let steps_per_env = 300u64;
+    let config = ActorConfig {
+        replay: replay_address.clone(),
+        parameters: parameters_address,
+        envs: 2,
+        threads: 1,
+        demonstrators: 1,
+        scenario: "fig11".into(),
+        planner: PlannerKind::Analytic,
+        max_env_steps: Some(2 * steps_per_env),
+        ..ActorConfig::default()
+    };
+    let (status_tx, status) = watch::channel(ActorStatus::default());
+    capture_actor::run(config.clone(), status_tx, std::future::pending::<()>())
+        .await
+        .expect("actor");
+    let status = status.borrow().clone();
+    assert_eq!(status.env_steps, 2 * steps_per_env);
+    // The scripted controller captures fig11 in about 13 s (264 steps); the default task ends
+    // the episode there, and the environment starts the next.
+    assert!(
+        status.demonstration_ends.success >= 1,
+        "demonstrator: {:?}",
+        status.demonstration_ends
+    );
+    assert_eq!(
+        status.demonstration_ends.captured,
+        status.demonstration_ends.success
+    );
+    let policy_ended: u64 = [
+        status.ends.success,
+        status.ends.arm_contact,
+        status.ends.palm_contact,
+        status.ends.finger_contact,
+        status.ends.target_lost,
+        status.ends.diverged,
+        status.ends.time_limit,
+    ]
+    .iter()
+    .sum();
+    assert_eq!(
+        policy_ended, status.episodes,
+        "policy episodes counted apart"
+    );
+
+    // Every transition of both environments is in the replay.
+    let mut client = capture_replay::client::ReplayClient::connect(
+        capture_replay::client::ClientConfig::new(replay_address),
+    )
+    .await
+    .expect("connect");
+    let info = client.info().await.expect("info");
+    assert_eq!(info.size, 2 * steps_per_env, "{info:?}");
+
+    // More demonstrators than environments is a config error, before anything runs.
+    let (status_tx, _status) = watch::channel(ActorStatus::default());
+    let error = capture_actor::run(
+        ActorConfig {
+            demonstrators: 3,
+            ..config
+        },
+        status_tx,
+        std::future::pending::<()>(),
+    )
+    .await
+    .expect_err("3 demonstrators of 2 envs");
+    assert!(matches!(error, ActorError::Config(_)), "{error}");
+
+    let _ = stop_tx.send(true);
+    replay_task.await.expect("join").expect("replay");
+    parameters_task.await.expect("join").expect("parameters");
+}
