@@ -1,6 +1,6 @@
-//! `capture train` through the real binary, tiny: a few hundred environment steps in the
-//! grasp-twist action space. The run directory records the action space and how every
-//! episode ended, and a resume in another action space is refused.
+//! `capture train` through the real binary, tiny: 1700 environment steps in the grasp-twist
+//! action space with one demonstrator. The run directory records the action space and how
+//! every episode ended, and a resume in another action space is refused.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -53,24 +53,28 @@ fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched
         last["env_steps"].as_u64().is_some_and(|n| n >= 1700),
         "{last}"
     );
-    // 1700 steps of 2 envs with 800-step episodes: at least two episodes ended, and every
-    // ended episode is counted under exactly one end reason.
+    // 1700 steps of 2 envs (the default one demonstrator and one policy env) with 800-step
+    // episodes: each ended at least one episode, and every ended episode is counted under
+    // exactly one end reason, the demonstrator's apart.
+    assert_eq!(config["demonstrators"], 1);
+    let counted = |ends: &serde_json::Value| -> u64 {
+        [
+            "success",
+            "arm_contact",
+            "palm_contact",
+            "finger_contact",
+            "target_lost",
+            "diverged",
+            "time_limit",
+        ]
+        .iter()
+        .map(|key| ends[*key].as_u64().expect("count"))
+        .sum()
+    };
     let episodes = last["episodes"].as_u64().expect("episodes");
-    assert!(episodes >= 2, "{last}");
-    let ends = &last["ends"];
-    let counted: u64 = [
-        "success",
-        "arm_contact",
-        "palm_contact",
-        "finger_contact",
-        "target_lost",
-        "diverged",
-        "time_limit",
-    ]
-    .iter()
-    .map(|key| ends[*key].as_u64().expect("count"))
-    .sum();
-    assert_eq!(counted, episodes, "{last}");
+    assert!(episodes >= 1, "{last}");
+    assert_eq!(counted(&last["ends"]), episodes, "{last}");
+    assert!(counted(&last["demonstration_ends"]) >= 1, "{last}");
     let csv = std::fs::read_to_string(out.join("metrics.csv")).expect("csv");
     let header = csv.lines().next().expect("header");
     assert!(header.contains("ends_finger_contact"), "{header}");

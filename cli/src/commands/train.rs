@@ -38,29 +38,37 @@ pub struct TrainArgs {
     /// Overrides the preset's β_UB (ignored with --sac).
     #[arg(long)]
     pub beta_ub: Option<f64>,
-    /// Overrides the preset's δ (ignored with --sac).
-    #[arg(long)]
-    pub delta: Option<f64>,
-    /// Target entropy of the temperature loss (default −|A| = −14). During the approach the
-    /// eight finger actions are replaced by the open-hand hold, so their entropy costs the
-    /// policy nothing and they sit near the maximum (≈ 0.69 nats each); −14 then leaves the
-    /// six arm dimensions about −19.5 nats, i.e. almost no exploration of the arm.
-    #[arg(long, allow_hyphen_values = true)]
-    pub target_entropy: Option<f64>,
+    /// Overrides the preset's δ (ignored with --sac). Default 1, not the `oac-reference`
+    /// preset's 23.53: on the reacher δ = 23.53 left OAC 1.3 behind SAC and δ = 1 closed most
+    /// of the gap (`docs/experiments/README.md`); every capture run used 1.
+    #[arg(long, default_value_t = 1.0)]
+    pub delta: f64,
+    /// Target entropy of the temperature loss (the agent's default is −|A| = −14). During the
+    /// approach the eight finger actions are replaced by the open-hand hold, so their entropy
+    /// costs the policy nothing and they sit near the maximum (≈ 0.69 nats each); −14 then
+    /// leaves the six arm dimensions about −19.5 nats, i.e. almost no exploration of the arm
+    /// (`docs/training/README.md`, attempt v2). Default 0.
+    #[arg(long, allow_hyphen_values = true, default_value_t = 0.0)]
+    pub target_entropy: f64,
     /// What the arm part of the action commands: `torque` (the paper's end-to-end torques),
-    /// `joint-velocity` or `grasp-twist` (`capture_sim::task::action`); the config file's
-    /// `[task.action]` without it.
-    #[arg(long)]
-    pub arm_action: Option<capture_sim::task::action::ArmAction>,
+    /// `joint-velocity` or `grasp-twist` (`capture_sim::task::action`). It overrides the
+    /// config file's `[task.action].arm` (the file's gains stay). Default `grasp-twist`: in
+    /// 350k steps the torque runs captured nothing, the twist runs captured in training
+    /// (`docs/training/README.md`).
+    #[arg(long, default_value = "grasp-twist")]
+    pub arm_action: capture_sim::task::action::ArmAction,
     /// How many of the `--envs` environments act with the scripted controller instead of the
-    /// policy and stream its demonstrations into the replay (`ActorConfig::demonstrators`).
-    #[arg(long, default_value_t = 0)]
+    /// policy and stream its demonstrations into the replay (`ActorConfig::demonstrators`);
+    /// 0 is the paper's pure exploration.
+    #[arg(long, default_value_t = 1)]
     pub demonstrators: usize,
     /// Environments stepped by the embedded actor.
     #[arg(long, default_value_t = 4)]
     pub envs: usize,
-    /// Scenario the actor draws training episodes from.
-    #[arg(long, default_value = "random")]
+    /// Scenario the actor draws training episodes from. Default `random-curriculum`: half the
+    /// episodes start on the planned approach axis (a reverse curriculum), the rest and every
+    /// evaluation as `random` does.
+    #[arg(long, default_value = "random-curriculum")]
     pub scenario: String,
     /// Gradient steps per environment step (the replay's samples-per-insert ÷ batch size).
     #[arg(long, default_value_t = 0.25)]
@@ -158,11 +166,9 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         oac.delta = 0.0;
     } else {
         oac.beta_ub = args.beta_ub.unwrap_or(oac.beta_ub);
-        oac.delta = args.delta.unwrap_or(oac.delta);
+        oac.delta = args.delta;
     }
-    if let Some(target) = args.target_entropy {
-        oac.target_entropy = Some(target);
-    }
+    oac.target_entropy = Some(args.target_entropy);
     oac.validate()?;
     if args.out.exists() && !args.resume && args.out.join("metrics.jsonl").exists() {
         anyhow::bail!(
@@ -175,9 +181,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let checkpoints = args.out.join("checkpoints");
     let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
     let mut task = capture_config.task.clone();
-    if let Some(arm) = args.arm_action {
-        task.action.arm = arm;
-    }
+    task.action.arm = args.arm_action;
     let train_task = TaskConfig {
         end_on_success: false,
         ..task.clone()
