@@ -77,6 +77,13 @@ pub struct LearnArgs {
     /// Approach: the episode's time limit, s (the scripted controller needs about 12 s).
     #[arg(long, default_value_t = 20.0)]
     pub approach_time_limit_s: f64,
+    /// Approach: what the arm part of the action commands (`torque`, `joint-velocity`,
+    /// `grasp-twist`; `capture_sim::task::action`).
+    #[arg(long, default_value = "torque")]
+    pub arm_action: capture_sim::task::action::ArmAction,
+    /// Target entropy of the temperature loss (default −|A|).
+    #[arg(long, allow_hyphen_values = true)]
+    pub target_entropy: Option<f64>,
 }
 
 pub fn run(args: LearnArgs) -> anyhow::Result<()> {
@@ -106,6 +113,9 @@ fn agent_config(args: &LearnArgs, seed: u64) -> OacConfig {
         Task::Approach => cfg.warmup_steps,
     });
     cfg.buffer_capacity = cfg.buffer_capacity.min(args.steps.max(cfg.batch_size));
+    if let Some(target) = args.target_entropy {
+        cfg.target_entropy = Some(target);
+    }
     match args.algo {
         Algo::Sac => (cfg.beta_ub, cfg.delta) = (0.0, 0.0),
         Algo::Oac => {
@@ -120,10 +130,11 @@ fn make_env(args: &LearnArgs) -> anyhow::Result<Box<dyn Environment>> {
     Ok(match args.task {
         Task::Reacher => Box::new(Reacher::new(ReacherConfig::default())?),
         Task::Approach => {
-            let config = TaskConfig {
+            let mut config = TaskConfig {
                 time_limit_s: args.approach_time_limit_s,
                 ..TaskConfig::default()
             };
+            config.action.arm = args.arm_action;
             Box::new(ApproachEnv::new(
                 config,
                 scenario::find(&args.scenario, &[])?,
@@ -194,7 +205,8 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
             "steps": args.steps, "envs": args.envs, "eval_every": eval_every,
             "eval_episodes": eval_episodes, "refresh_every": args.refresh_every,
             "threads": args.threads, "scenario": args.scenario,
-            "approach_time_limit_s": args.approach_time_limit_s, "agent": cfg,
+            "approach_time_limit_s": args.approach_time_limit_s,
+            "arm_action": args.arm_action, "agent": cfg,
         }))?,
     )?;
     let mut metrics = Metrics(File::create(dir.join("metrics.jsonl"))?);
