@@ -203,7 +203,6 @@ pub async fn run(
                             truncated: result.truncated,
                         })
                         .map_err(ActorError::Replay)?;
-                    returns[i] += result.reward;
                     if i < config.demonstrators {
                         if let Some(end) = result.info.end {
                             demonstration_ends.add(
@@ -212,9 +211,9 @@ pub async fn run(
                                 result.info.captured_at.is_some(),
                             );
                             demonstrator_states[i] = ScriptedState::default();
-                            returns[i] = 0.0;
                         }
                     } else if result.terminated || result.truncated {
+                        returns[i] += result.reward;
                         episodes += 1;
                         window.2.push(returns[i]);
                         if result.info.end == Some(EndReason::Success)
@@ -233,6 +232,8 @@ pub async fn run(
                             );
                         }
                         returns[i] = 0.0;
+                    } else {
+                        returns[i] += result.reward;
                     }
                     let next = step.reset_observations[i]
                         .as_deref()

@@ -190,10 +190,6 @@ pub fn env(
         env_rates.push(per_round as f64 / elapsed);
         total_env_seconds += elapsed;
     }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     let physics_rate = median(raw_rates);
     let single = median(env_rates);
     let resets = 20;
@@ -299,13 +295,7 @@ fn variant_rows(
             rates.push(per_round as f64 / elapsed);
         }
     }
-    let medians: Vec<f64> = rates
-        .into_iter()
-        .map(|mut v| {
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        })
-        .collect();
+    let medians: Vec<f64> = rates.into_iter().map(median).collect();
     Ok(variants
         .iter()
         .zip(&medians)
@@ -352,12 +342,17 @@ fn planner_row(
         }
         rounds.push(start.elapsed().as_secs_f64() * 1e6 / poses.len().max(1) as f64);
     }
-    rounds.sort_by(f64::total_cmp);
-    let plan_us = rounds[ROUNDS / 2];
+    let plan_us = median(rounds);
     Ok(PlannerRow {
         planner: planner.name().to_string(),
         plan_us,
         env_steps_per_s,
         plan_share_of_step: plan_us * env_steps_per_s / 1e6,
     })
+}
+
+/// The median of timing rounds (the upper one of an even count).
+fn median(mut rounds: Vec<f64>) -> f64 {
+    rounds.sort_by(f64::total_cmp);
+    rounds[rounds.len() / 2]
 }

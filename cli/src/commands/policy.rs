@@ -41,10 +41,12 @@ impl std::fmt::Debug for Chosen {
     }
 }
 
-/// The network sizes a checkpoint was trained with: the `oac` section of the `config.json`
-/// that `capture train` wrote into the run directory above the checkpoint, else the
-/// `oac-reference` preset.
-pub fn oac_config_for(checkpoint: &Path) -> anyhow::Result<OacConfig> {
+/// The nearest `config.json` that `capture train` wrote in a directory above `checkpoint` and
+/// that has the section `pick` chooses: its path and that section.
+fn run_config_section(
+    checkpoint: &Path,
+    pick: impl Fn(&serde_json::Value) -> Option<&serde_json::Value>,
+) -> anyhow::Result<Option<(PathBuf, serde_json::Value)>> {
     for dir in checkpoint.ancestors().skip(1) {
         let path = dir.join("config.json");
         let Ok(text) = std::fs::read_to_string(&path) else {
@@ -52,39 +54,44 @@ pub fn oac_config_for(checkpoint: &Path) -> anyhow::Result<OacConfig> {
         };
         let value: serde_json::Value = serde_json::from_str(&text)
             .with_context(|| format!("{} is not JSON", path.display()))?;
-        if let Some(oac) = value.get("oac") {
-            return serde_json::from_value(oac.clone())
-                .with_context(|| format!("the `oac` section of {} is invalid", path.display()));
+        if let Some(section) = pick(&value) {
+            let section = section.clone();
+            return Ok(Some((path, section)));
         }
     }
-    Ok(OacConfig::oac_reference())
+    Ok(None)
+}
+
+/// The network sizes a checkpoint was trained with: the `oac` section of the `config.json`
+/// that `capture train` wrote into the run directory above the checkpoint, else the
+/// `oac-reference` preset.
+pub fn oac_config_for(checkpoint: &Path) -> anyhow::Result<OacConfig> {
+    match run_config_section(checkpoint, |v| v.get("oac"))? {
+        Some((path, oac)) => serde_json::from_value(oac)
+            .with_context(|| format!("the `oac` section of {} is invalid", path.display())),
+        None => Ok(OacConfig::oac_reference()),
+    }
 }
 
 /// The action space a checkpoint was trained in: `train_task.action` of the run's
 /// `config.json` above it (a run written before action spaces existed trained with torques);
 /// `None` without a run config.
 pub fn action_config_for(checkpoint: &Path) -> anyhow::Result<Option<ActionConfig>> {
-    for dir in checkpoint.ancestors().skip(1) {
-        let path = dir.join("config.json");
-        let Ok(text) = std::fs::read_to_string(&path) else {
-            continue;
-        };
-        let value: serde_json::Value = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not JSON", path.display()))?;
-        let Some(task) = value.get("train_task").or_else(|| value.get("task")) else {
-            continue;
-        };
-        return match task.get("action") {
-            Some(action) => serde_json::from_value(action.clone())
-                .map(Some)
-                .with_context(|| format!("the task action of {} is invalid", path.display())),
-            None => Ok(Some(ActionConfig {
-                arm: ArmAction::Torque,
-                ..ActionConfig::default()
-            })),
-        };
+    let Some((path, task)) = run_config_section(checkpoint, |v| {
+        v.get("train_task").or_else(|| v.get("task"))
+    })?
+    else {
+        return Ok(None);
+    };
+    match task.get("action") {
+        Some(action) => serde_json::from_value(action.clone())
+            .map(Some)
+            .with_context(|| format!("the task action of {} is invalid", path.display())),
+        None => Ok(Some(ActionConfig {
+            arm: ArmAction::Torque,
+            ..ActionConfig::default()
+        })),
     }
-    Ok(None)
 }
 
 /// Loads the deterministic policy of a checkpoint file.

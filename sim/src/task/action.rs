@@ -97,32 +97,57 @@ impl ActionConfig {
     }
 }
 
-/// The damped pseudo-inverse map of a grasp-centre twist to arm joint speeds, scaled down as
-/// a whole so that no joint exceeds `max_joint_speed`.
-pub fn twist_to_joint_speeds(
-    physics: &Physics,
-    linear: &Vector3<f64>,
-    angular: &Vector3<f64>,
-    damping: f64,
-    max_joint_speed: f64,
-) -> DVector<f64> {
+/// The grasp centre's 6×6 Jacobian over the arm joints: linear rows, then angular rows.
+pub fn arm_jacobian(physics: &Physics) -> DMatrix<f64> {
     let (jacp, jacr) = physics.grasp_center_jacobian();
     let mut j = DMatrix::zeros(6, N_ARM);
     j.rows_mut(0, 3).copy_from(&jacp.columns(0, N_ARM));
     j.rows_mut(3, 3).copy_from(&jacr.columns(0, N_ARM));
+    j
+}
+
+/// Resolved rate: the arm joint speeds q̇ = Jᵀ(JJᵀ + λ²I)⁻¹[v; ω] (damped pseudo-inverse) for
+/// the grasp-centre twist (`linear`, `angular`); zero where JJᵀ + λ²I is singular.
+pub fn resolve_twist(
+    jacobian: &DMatrix<f64>,
+    linear: &Vector3<f64>,
+    angular: &Vector3<f64>,
+    damping: f64,
+) -> DVector<f64> {
     let mut twist = DVector::zeros(6);
     twist.rows_mut(0, 3).copy_from(linear);
     twist.rows_mut(3, 3).copy_from(angular);
-    let jjt = &j * j.transpose() + DMatrix::identity(6, 6) * damping.powi(2);
-    let mut qdot = match jjt.try_inverse() {
-        Some(inverse) => j.transpose() * inverse * twist,
+    let jjt = jacobian * jacobian.transpose() + DMatrix::identity(6, 6) * damping.powi(2);
+    match jjt.try_inverse() {
+        Some(inverse) => jacobian.transpose() * inverse * twist,
         None => DVector::zeros(N_ARM),
-    };
+    }
+}
+
+/// Scales `qdot` down as a whole so that no joint exceeds `max_joint_speed`.
+pub fn cap_joint_speeds(qdot: &mut DVector<f64>, max_joint_speed: f64) {
     let largest = qdot.abs().max();
     if largest > max_joint_speed {
-        qdot *= max_joint_speed / largest;
+        *qdot *= max_joint_speed / largest;
     }
-    qdot
+}
+
+/// Gains of the open-hand hold (desired finger acceleration k(θ_open − θ) − d·θ̇), in 1/s²
+/// and 1/s.
+const OPEN_HOLD_STIFFNESS: f64 = 20.0;
+const OPEN_HOLD_DAMPING: f64 = 8.0;
+
+/// Desired finger accelerations that hold the hand open ([`crate::robot::OPEN_FINGER`]),
+/// k(θ_open − θ) − d·θ̇; the environment's hold during the approach and the scripted
+/// controller's use it.
+pub fn open_hand_qacc(physics: &Physics) -> [f64; NJ - N_ARM] {
+    let q = physics.joint_positions();
+    let qdot = physics.joint_velocities();
+    std::array::from_fn(|i| {
+        let k = N_ARM + i;
+        let open = crate::robot::OPEN_FINGER[i % 2];
+        OPEN_HOLD_STIFFNESS * (open - q[k]) - OPEN_HOLD_DAMPING * qdot[k]
+    })
 }
 
 /// The six arm torques for arm joint speeds `qdot_des`: computed torque
@@ -162,22 +187,19 @@ pub fn desired_joint_speeds(
         ArmAction::GraspTwist => {
             let linear = Vector3::new(a(0), a(1), a(2)) * config.max_linear_speed;
             let angular = Vector3::new(a(3), a(4), a(5)) * config.max_angular_speed;
-            Some(twist_to_joint_speeds(
-                physics,
-                &linear,
-                &angular,
-                config.damping,
-                config.max_joint_speed,
-            ))
+            let mut qdot = resolve_twist(&arm_jacobian(physics), &linear, &angular, config.damping);
+            cap_joint_speeds(&mut qdot, config.max_joint_speed);
+            Some(qdot)
         }
     }
 }
 
 /// The normalised arm action of `config.arm` that asks for the arm joint speeds `qdot_des`
-/// (the scripted controller uses it to act in any mode); `None` in torque mode.
+/// (the scripted controller uses it to act in any mode), with `jacobian` from
+/// [`arm_jacobian`]; `None` in torque mode.
 pub fn action_for_joint_speeds(
     config: &ActionConfig,
-    physics: &Physics,
+    jacobian: &DMatrix<f64>,
     qdot_des: &DVector<f64>,
 ) -> Option<[f32; N_ARM]> {
     match config.arm {
@@ -186,16 +208,14 @@ pub fn action_for_joint_speeds(
             (qdot_des[k] / config.max_joint_speed).clamp(-1.0, 1.0) as f32
         })),
         ArmAction::GraspTwist => {
-            let (jacp, jacr) = physics.grasp_center_jacobian();
-            let v = jacp.columns(0, N_ARM) * qdot_des;
-            let w = jacr.columns(0, N_ARM) * qdot_des;
+            let twist = jacobian * qdot_des;
             Some(std::array::from_fn(|k| {
-                let value = if k < 3 {
-                    v[k] / config.max_linear_speed
+                let scale = if k < 3 {
+                    config.max_linear_speed
                 } else {
-                    w[k - 3] / config.max_angular_speed
+                    config.max_angular_speed
                 };
-                value.clamp(-1.0, 1.0) as f32
+                (twist[k] / scale).clamp(-1.0, 1.0) as f32
             }))
         }
     }

@@ -25,6 +25,7 @@
 //! `max_relative_angular_speed_rad_per_s` for `hold_s` without a break; and the pose error when
 //! enclosing began was within the switch tolerances (recorded in `StepInfo`).
 
+use super::action;
 use super::config::TaskConfig;
 use super::observation::{self, ACT_DIM, OBS_DIM, ObservationParts};
 use super::reward::{self, RewardInputs, RewardTerms};
@@ -286,16 +287,16 @@ impl CaptureEnv {
             .collect();
         let hold =
             episode.stage == Stage::Approach && self.config.stage.hold_fingers_open_in_approach;
-        match super::action::desired_joint_speeds(&self.config.action, physics, action) {
+        match action::desired_joint_speeds(&self.config.action, physics, action) {
             None if hold => open_hand_hold(physics, &limits, &mut tau),
             None => {}
             Some(qdot_des) => {
                 let finger_qacc = if hold {
-                    open_hold_qacc(physics)
+                    action::open_hand_qacc(physics)
                 } else {
                     [0.0; NJ - N_ARM]
                 };
-                let tracked = super::action::track_joint_speeds(
+                let tracked = action::track_joint_speeds(
                     physics,
                     &qdot_des,
                     &finger_qacc,
@@ -541,33 +542,17 @@ fn observe(
     out
 }
 
-/// Gains of the open-hand hold during the approach (those of the scripted controller):
-/// desired finger acceleration k(θ_open − θ) − d·θ̇, in 1/s² and 1/s.
-const OPEN_HOLD_STIFFNESS: f64 = 20.0;
-const OPEN_HOLD_DAMPING: f64 = 8.0;
-
 /// Finger torques of a computed-torque hold of the open hand ([`crate::robot::OPEN_FINGER`]),
 /// τ_f = [M(q)·q̈_des + C(q, q̇)q̇ − τ_passive]_fingers with the arm's q̈_des = 0, so the
 /// arm's motion does not swing the fingers; within the torque limits, written over
 /// `tau[6..14]`.
 fn open_hand_hold(physics: &crate::physics::Physics, limits: &[f64], tau: &mut [f64]) {
     let mut qacc = nalgebra::DVector::zeros(NJ);
-    for (k, value) in open_hold_qacc(physics).into_iter().enumerate() {
+    for (k, value) in action::open_hand_qacc(physics).into_iter().enumerate() {
         qacc[N_ARM + k] = value;
     }
     let hold = physics.mass_matrix() * qacc + physics.bias_forces() - physics.passive_forces();
     for k in N_ARM..tau.len() {
         tau[k] = hold[k].clamp(-limits[k], limits[k]);
     }
-}
-
-/// Desired finger accelerations of the open-hand hold, k(θ_open − θ) − d·θ̇.
-fn open_hold_qacc(physics: &crate::physics::Physics) -> [f64; NJ - N_ARM] {
-    let q = physics.joint_positions();
-    let qdot = physics.joint_velocities();
-    std::array::from_fn(|i| {
-        let k = N_ARM + i;
-        let open = crate::robot::OPEN_FINGER[i % 2];
-        OPEN_HOLD_STIFFNESS * (open - q[k]) - OPEN_HOLD_DAMPING * qdot[k]
-    })
 }

@@ -6,11 +6,12 @@
 //! It proves the task solvable before any learning, gives the RL policy a baseline, and its
 //! success rate per target is reported by `capture env rollout`/`capture evaluate`.
 
+use super::action;
 use super::env::{CaptureEnv, Stage};
 use super::observation::ACT_DIM;
-use crate::physics::N_ARM;
+use crate::physics::{N_ARM, NJ};
 use crate::robot;
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::Vector3;
 
 /// Gains and limits of the controller.
 #[derive(Debug, Clone, Copy)]
@@ -172,18 +173,8 @@ impl ScriptedController {
             v *= self.max_speed / v.norm();
         }
         let w = (goal.rotation * ee.rotation.inverse()).scaled_axis() * self.k_orientation;
-        let (jacp, jacr) = physics.grasp_center_jacobian();
-        let mut j = DMatrix::zeros(6, N_ARM);
-        j.rows_mut(0, 3).copy_from(&jacp.columns(0, N_ARM));
-        j.rows_mut(3, 3).copy_from(&jacr.columns(0, N_ARM));
-        let mut twist = DVector::zeros(6);
-        twist.rows_mut(0, 3).copy_from(&v);
-        twist.rows_mut(3, 3).copy_from(&w);
-        let jjt = &j * j.transpose() + DMatrix::identity(6, 6) * self.damping.powi(2);
-        let mut qdot_des = match jjt.try_inverse() {
-            Some(inverse) => j.transpose() * inverse * twist,
-            None => DVector::zeros(N_ARM),
-        };
+        let j = action::arm_jacobian(physics);
+        let mut qdot_des = action::resolve_twist(&j, &v, &w, self.damping);
         while state.waypoints.len() > 1
             && (0..N_ARM).all(|k| (state.waypoints[0][k] - q[k]).abs() < WAYPOINT_TOLERANCE)
         {
@@ -195,37 +186,22 @@ impl ScriptedController {
                 qdot_des[k] = self.k_position * (waypoint[k] - q[k]);
             }
         }
-        let largest = qdot_des.abs().max();
-        if largest > self.max_joint_speed {
-            qdot_des *= self.max_joint_speed / largest;
-        }
+        action::cap_joint_speeds(&mut qdot_des, self.max_joint_speed);
 
         // Computed torque on the arm, with the fingers held open or closing.
-        let qdot = DVector::from_column_slice(&physics.joint_velocities());
-        let m = physics.mass_matrix();
-        let bias = physics.bias_forces();
-        let passive = physics.passive_forces();
-        let mut qacc = DVector::zeros(crate::physics::NJ);
-        for k in 0..N_ARM {
-            qacc[k] = self.k_velocity * (qdot_des[k] - qdot[k]);
-        }
-        for i in 0..4 {
-            let (a, b) = (N_ARM + 2 * i, N_ARM + 2 * i + 1);
-            if !enclosing {
-                // Hold the hand open.
-                qacc[a] = 20.0 * (robot::OPEN_FINGER[0] - q[a]) - 8.0 * qdot[a];
-                qacc[b] = 20.0 * (robot::OPEN_FINGER[1] - q[b]) - 8.0 * qdot[b];
-            }
-        }
-        let tau = m * qacc + bias - passive;
+        let finger_qacc = if enclosing {
+            [0.0; NJ - N_ARM]
+        } else {
+            action::open_hand_qacc(physics)
+        };
+        let tau =
+            action::track_joint_speeds(physics, &qdot_des, &finger_qacc, self.k_velocity, &limits);
         for k in 0..ACT_DIM {
-            action[k] = (tau[k] / limits[k]).clamp(-1.0, 1.0) as f32;
+            action[k] = (tau[k] / limits[k]) as f32;
         }
         // In a velocity action space the arm part asks for q̇_des itself; the environment
         // tracks it with the same computed-torque law.
-        if let Some(arm) =
-            super::action::action_for_joint_speeds(&env.config().action, physics, &qdot_des)
-        {
+        if let Some(arm) = action::action_for_joint_speeds(&env.config().action, &j, &qdot_des) {
             action[..N_ARM].copy_from_slice(&arm);
         }
         if enclosing {
