@@ -66,6 +66,18 @@ pub struct OacConfig {
     pub log_std_max: f64,
     /// Seed of parameter initialisation and of all noise the agent draws.
     pub seed: u64,
+    /// When set, the policy's output layer starts at zero weights with bias 0 for μ_T and this
+    /// value for log σ_T, so that the untrained policy is N(0, e^v) in every state and its
+    /// deterministic action tanh(μ_T) is exactly 0: a residual policy starts as its base
+    /// (Silver et al. 2018). `None` (the default) draws the layer like the others.
+    #[serde(default)]
+    pub initial_log_std: Option<f64>,
+    /// Updates at the start in which only the critics (and their targets) learn; the policy
+    /// and α stay as they are, so that the critics have learned the value of acting with it
+    /// before the policy follows their gradient (the critic burn-in of residual RL). 0 (the
+    /// default) updates everything from the first step.
+    #[serde(default)]
+    pub critic_burn_in_updates: u64,
 }
 
 /// The named hyperparameter sets.
@@ -141,6 +153,8 @@ impl OacConfig {
             log_std_min: -20.0,
             log_std_max: 2.0,
             seed: 0,
+            initial_log_std: None,
+            critic_burn_in_updates: 0,
         }
     }
 
@@ -212,6 +226,14 @@ impl OacConfig {
             && !entropy.is_finite()
         {
             return fail(format!("target_entropy = {entropy} must be finite"));
+        }
+        if let Some(v) = self.initial_log_std
+            && !(v.is_finite() && (self.log_std_min..=self.log_std_max).contains(&v))
+        {
+            return fail(format!(
+                "initial_log_std = {v} must be finite and within [{}, {}]",
+                self.log_std_min, self.log_std_max
+            ));
         }
         Ok(())
     }

@@ -93,6 +93,9 @@ impl Learner {
         )?;
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         weights::init_linear_uniform(&varmap, &mut rng)?;
+        if let Some(log_std) = cfg.initial_log_std {
+            weights::init_constant_policy_head(&varmap, act, log_std)?;
+        }
         let names = |networks: &[&str]| -> Vec<String> {
             networks
                 .iter()

@@ -37,7 +37,7 @@ fn scalar(t: &Tensor) -> Result<f64> {
 
 impl Learner {
     /// Validates `batch` (see [`Batch::validate`]), then one update of temperature, critics,
-    /// policy and targets.
+    /// policy and targets (critics and targets alone during `OacConfig::critic_burn_in_updates`).
     pub fn update(&mut self, batch: &Batch) -> Result<UpdateMetrics> {
         let tensors = batch.to_tensors(self.dims, &self.device)?;
         self.update_tensors(&tensors)
@@ -54,6 +54,8 @@ impl Learner {
         // a ~ π(·|s), reparameterised; its graph feeds the policy loss below.
         let sample = self.policy.sample(&batch.obs, &eps)?;
         let alpha = self.alpha()?;
+        // During the critic burn-in the policy and α stay as they are.
+        let train_policy = self.updates >= self.cfg.critic_burn_in_updates;
 
         // Temperature, eq. (14).
         let alpha_loss = losses::alpha_loss(
@@ -61,7 +63,9 @@ impl Learner {
             &sample.log_prob,
             self.target_entropy,
         )?;
-        self.alpha_opt.backward_step(&alpha_loss)?;
+        if train_policy {
+            self.alpha_opt.backward_step(&alpha_loss)?;
+        }
 
         // Bootstrap target, eqs. (10)/(13), with a' ~ π(·|s') and no gradient.
         let next = self.policy.sample_frozen(&batch.next_obs, &eps_next)?;
@@ -100,7 +104,9 @@ impl Learner {
         let policy_loss = losses::policy_loss(&sample.log_prob, &q_lb, alpha)?;
         let policy_grads = policy_loss.backward()?;
         let policy_grad_norm = losses::grad_norm(&policy_grads, &self.policy_vars)?;
-        self.policy_opt.step(&policy_grads)?;
+        if train_policy {
+            self.policy_opt.step(&policy_grads)?;
+        }
 
         // Targets, eq. (13'): w̄ ← τ w + (1 − τ) w̄.
         losses::polyak_update(&self.target_pairs, self.cfg.tau)?;

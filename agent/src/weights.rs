@@ -101,6 +101,34 @@ pub fn init_linear_uniform(varmap: &VarMap, rng: &mut ChaCha8Rng) -> Result<()> 
     Ok(())
 }
 
+/// Sets the policy's output layer (`policy.fc3`) to zero weights and the bias to 0 for the
+/// `act_dim` μ_T outputs and `log_std` for the log σ_T outputs (`OacConfig::initial_log_std`).
+pub fn init_constant_policy_head(varmap: &VarMap, act_dim: usize, log_std: f64) -> Result<()> {
+    let data = varmap
+        .data()
+        .lock()
+        .map_err(|_| AgentError::Weights("variable map lock poisoned".into()))?;
+    let find = |name: &str| {
+        data.get(name)
+            .ok_or_else(|| AgentError::Weights(format!("no variable {name}")))
+    };
+    let (weight, bias) = (find("policy.fc3.weight")?, find("policy.fc3.bias")?);
+    let (out, _) = weight.as_tensor().dims2()?;
+    if out != 2 * act_dim {
+        return Err(AgentError::Weights(format!(
+            "policy.fc3 has {out} outputs, expected 2 × {act_dim}"
+        )));
+    }
+    weight.set(&weight.as_tensor().zeros_like()?)?;
+    let values: Vec<f32> = (0..out)
+        .map(|k| if k < act_dim { 0.0 } else { log_std as f32 })
+        .collect();
+    let device = bias.as_tensor().device().clone();
+    let dtype = bias.as_tensor().dtype();
+    bias.set(&Tensor::from_vec(values, out, &device)?.to_dtype(dtype)?)?;
+    Ok(())
+}
+
 /// A tensor's bytes as float32 little-endian, for `safetensors::serialize`.
 #[derive(Debug)]
 struct F32View {

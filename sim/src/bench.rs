@@ -265,11 +265,16 @@ fn variant_rows(
     };
     let mut no_hold = with_arm(ArmAction::Torque);
     no_hold.stage.hold_fingers_open_in_approach = false;
+    // The residual pays for the scripted controller's command each step and its path plan at
+    // each episode's first step.
+    let mut residual = with_arm(ArmAction::GraspTwist);
+    residual.action.residual_scale = 0.5;
     let variants = [
         ("torque, open-hand hold", with_arm(ArmAction::Torque)),
         ("torque, no hold", no_hold),
         ("joint_velocity, hold", with_arm(ArmAction::JointVelocity)),
         ("grasp_twist, hold", with_arm(ArmAction::GraspTwist)),
+        ("grasp_twist residual on scripted (k 0.5), hold", residual),
     ];
     let mut envs = Vec::new();
     for (_, task) in &variants {

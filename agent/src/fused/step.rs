@@ -175,13 +175,17 @@ impl FusedLearner {
             || policy_pass(policy, &batch.next_obs, rows, act, bounds, next),
         );
         let alpha = (self.log_alpha as f64).exp();
+        // During the critic burn-in the policy and α stay as they are.
+        let train_policy = self.updates >= self.cfg.critic_burn_in_updates;
 
         // Temperature: ∂J/∂log α = −(mean log π + target entropy).
         let gap = mean(&b.current.log_prob) + self.target_entropy;
         let alpha_loss = -(self.log_alpha as f64) * gap;
-        let mut log_alpha = [self.log_alpha];
-        self.alpha_adam.step(&mut log_alpha, &[-gap as f32]);
-        self.log_alpha = log_alpha[0];
+        if train_policy {
+            let mut log_alpha = [self.log_alpha];
+            self.alpha_adam.step(&mut log_alpha, &[-gap as f32]);
+            self.log_alpha = log_alpha[0];
+        }
 
         // Bootstrap target y = r + γ (1 − terminated)(min(Q̄1, Q̄2)(s', a') − α log π(a'|s')).
         let (side1, side2) = (&mut b.side1, &mut b.side2);
@@ -345,7 +349,9 @@ impl FusedLearner {
             gemm_par,
         );
         let policy_grad_norm = sum_sq(&policy.grads).sqrt();
-        policy.adam.step(&mut policy.params, &policy.grads);
+        if train_policy {
+            policy.adam.step(&mut policy.params, &policy.grads);
+        }
 
         // Targets: w̄ ← τ w + (1 − τ) w̄.
         let tau = self.cfg.tau as f32;

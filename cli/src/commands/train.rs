@@ -57,6 +57,21 @@ pub struct TrainArgs {
     /// (`docs/training/README.md`).
     #[arg(long, default_value = "grasp-twist")]
     pub arm_action: capture_sim::task::action::ArmAction,
+    /// Makes the policy's action a residual on the scripted controller with this weight k:
+    /// the environment applies clamp(a_scripted + k·a, −1, 1), so a zero action is the
+    /// scripted baseline (`ActionConfig::residual_scale`). Overrides the config file's
+    /// `[task.action].residual_scale` (default 0: the policy acts alone, as in the paper).
+    #[arg(long)]
+    pub residual_scale: Option<f64>,
+    /// Starts the policy's output layer at zero with log σ_T = this value, so that the
+    /// untrained deterministic policy acts 0 (with `--residual-scale`, the scripted controller
+    /// exactly; `OacConfig::initial_log_std`). Default: drawn like the other layers.
+    #[arg(long, allow_hyphen_values = true)]
+    pub initial_log_std: Option<f64>,
+    /// Updates at the start in which only the critics learn and the policy and α stay
+    /// (`OacConfig::critic_burn_in_updates`). Default 0.
+    #[arg(long, default_value_t = 0)]
+    pub critic_burn_in_updates: u64,
     /// How many of the `--envs` environments act with the scripted controller instead of the
     /// policy and stream its demonstrations into the replay (`ActorConfig::demonstrators`);
     /// 0 is the paper's pure exploration.
@@ -169,6 +184,8 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         oac.delta = args.delta;
     }
     oac.target_entropy = Some(args.target_entropy);
+    oac.initial_log_std = args.initial_log_std;
+    oac.critic_burn_in_updates = args.critic_burn_in_updates;
     oac.validate()?;
     if args.out.exists() && !args.resume && args.out.join("metrics.jsonl").exists() {
         anyhow::bail!(
@@ -182,6 +199,9 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
     let mut task = capture_config.task.clone();
     task.action.arm = args.arm_action;
+    if let Some(k) = args.residual_scale {
+        task.action.residual_scale = k;
+    }
     let train_task = TaskConfig {
         end_on_success: false,
         ..task.clone()

@@ -17,6 +17,12 @@
 //! a[6..14] are always normalised finger torques (replaced by the open-hand hold during the
 //! approach when `StageConfig::hold_fingers_open_in_approach`). With zero action the arm
 //! holds still in the two velocity modes and drifts at its present speed in torque mode.
+//!
+//! With `residual_scale` k > 0 the policy's action is a residual on the scripted controller
+//! (residual reinforcement learning, Johannink et al. 2019; Silver et al. 2018): the
+//! environment applies clamp(a_scripted + k·a, −1, 1), where a_scripted is what
+//! [`super::scripted::ScriptedController`] commands in the same mode, so a zero action is the
+//! scripted controller and the policy learns corrections to it.
 
 use crate::physics::{N_ARM, NJ, Physics};
 use nalgebra::{DMatrix, DVector, Vector3};
@@ -61,6 +67,9 @@ pub struct ActionConfig {
     pub k_velocity: f64,
     /// Damping λ of the Jacobian pseudo-inverse in `grasp_twist`.
     pub damping: f64,
+    /// Weight k of the policy's action as a residual on the scripted controller's,
+    /// clamp(a_scripted + k·a, −1, 1); 0 (the default) is no base: the policy acts alone.
+    pub residual_scale: f64,
 }
 
 impl Default for ActionConfig {
@@ -72,13 +81,34 @@ impl Default for ActionConfig {
             max_angular_speed: 0.4,
             k_velocity: 8.0,
             damping: 0.05,
+            residual_scale: 0.0,
         }
     }
 }
 
 impl ActionConfig {
-    /// Checks the gains: every one positive and finite.
+    /// Whether the policy's action is a residual on the scripted controller.
+    pub fn residual(&self) -> bool {
+        self.residual_scale > 0.0
+    }
+
+    /// The action the environment applies: `policy` alone, or as a residual on `base`.
+    pub fn combine(&self, base: &[f32], policy: &[f32]) -> Vec<f32> {
+        let k = self.residual_scale as f32;
+        base.iter()
+            .zip(policy)
+            .map(|(b, a)| (b + k * a.clamp(-1.0, 1.0)).clamp(-1.0, 1.0))
+            .collect()
+    }
+
+    /// Checks the gains: every one positive and finite, the residual scale finite and ≥ 0.
     pub fn validate(&self) -> Result<(), String> {
+        if !(self.residual_scale.is_finite() && self.residual_scale >= 0.0) {
+            return Err(format!(
+                "action.residual_scale must be finite and at least 0, got {}",
+                self.residual_scale
+            ));
+        }
         let values = [
             ("max_joint_speed", self.max_joint_speed),
             ("max_linear_speed", self.max_linear_speed),

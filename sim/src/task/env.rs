@@ -30,6 +30,7 @@ use super::config::TaskConfig;
 use super::observation::{self, ACT_DIM, OBS_DIM, ObservationParts};
 use super::reward::{self, RewardInputs, RewardTerms};
 use super::scenario::{Scenario, ScenarioSpec, simulation};
+use super::scripted::{ScriptedController, ScriptedState};
 use crate::physics::{N_ARM, NJ, Physics, TargetContacts};
 use crate::planner::{AnalyticPlanner, CapturePlanner};
 use crate::pose::Pose;
@@ -135,6 +136,9 @@ pub struct CaptureEnv {
     /// Time spent inside MuJoCo's step over the environment's life (for the wrapper-cost
     /// benchmark: the rest of `step` is the wrapper).
     physics_time: std::time::Duration,
+    /// The scripted controller's memory in a residual action space
+    /// (`ActionConfig::residual_scale`), reset with each episode.
+    base: ScriptedState,
 }
 
 #[derive(Debug, Clone)]
@@ -181,6 +185,7 @@ impl CaptureEnv {
             simulations: BTreeMap::new(),
             episode: None,
             physics_time: std::time::Duration::ZERO,
+            base: ScriptedState::default(),
         })
     }
 
@@ -253,6 +258,7 @@ impl CaptureEnv {
         episode.last_observation = observe(physics, &episode.planned, false, contacts.finger);
         let observation = episode.last_observation.clone();
         self.episode = Some(episode);
+        self.base = ScriptedState::default();
         Ok(observation)
     }
 
@@ -265,6 +271,19 @@ impl CaptureEnv {
                 expected: ACT_DIM,
             });
         }
+        let residual;
+        let action = if self.config.action.residual()
+            && self.episode.as_ref().is_some_and(|e| !e.done)
+            && action.iter().all(|a| a.is_finite())
+        {
+            let mut base_state = std::mem::take(&mut self.base);
+            let base = ScriptedController::default().command(self, &mut base_state);
+            self.base = base_state;
+            residual = self.config.action.combine(&base, action);
+            &residual[..]
+        } else {
+            action
+        };
         let episode = self.episode.as_mut().ok_or(SimError::EpisodeOver)?;
         if episode.done {
             return Err(SimError::EpisodeOver);

@@ -136,8 +136,19 @@ fn plan_pre_grasp(env: &CaptureEnv, pre_grasp: &crate::pose::Pose) -> Vec<[f64; 
 const WAYPOINT_TOLERANCE: f64 = 0.02;
 
 impl ScriptedController {
-    /// The action for the environment's present state.
+    /// The action for the environment's present state. Where the environment's action space is
+    /// a residual on this controller (`ActionConfig::residual_scale`), the environment adds
+    /// this controller's command itself, so the action is zero.
     pub fn act(&self, env: &CaptureEnv, state: &mut ScriptedState) -> [f32; ACT_DIM] {
+        if env.config().action.residual() {
+            return [0.0; ACT_DIM];
+        }
+        self.command(env, state)
+    }
+
+    /// What the controller commands in the environment's action space (the base of a
+    /// residual action space).
+    pub fn command(&self, env: &CaptureEnv, state: &mut ScriptedState) -> [f32; ACT_DIM] {
         let mut action = [0.0f32; ACT_DIM];
         let (Some(physics), Some(goal), Some(stage)) =
             (env.physics(), env.planned_pose(), env.stage())
