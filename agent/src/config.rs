@@ -78,6 +78,12 @@ pub struct OacConfig {
     /// default) updates everything from the first step.
     #[serde(default)]
     pub critic_burn_in_updates: u64,
+    /// λ_a: weight of mean ‖a‖² added to the policy loss. In a residual action space a = 0 is
+    /// the base controller, so this keeps the policy near it unless the critics pay for the
+    /// difference (the behaviour-cloning term of TD3+BC, Fujimoto & Gu 2021, with the base as
+    /// the demonstrator). 0 (the default) is the plain loss of eq. (12).
+    #[serde(default)]
+    pub action_penalty: f64,
 }
 
 /// The named hyperparameter sets.
@@ -155,6 +161,7 @@ impl OacConfig {
             seed: 0,
             initial_log_std: None,
             critic_burn_in_updates: 0,
+            action_penalty: 0.0,
         }
     }
 
@@ -226,6 +233,12 @@ impl OacConfig {
             && !entropy.is_finite()
         {
             return fail(format!("target_entropy = {entropy} must be finite"));
+        }
+        if !(self.action_penalty.is_finite() && self.action_penalty >= 0.0) {
+            return fail(format!(
+                "action_penalty = {} must be finite and ≥ 0",
+                self.action_penalty
+            ));
         }
         if let Some(v) = self.initial_log_std
             && !(v.is_finite() && (self.log_std_min..=self.log_std_max).contains(&v))

@@ -34,6 +34,12 @@ pub fn policy_loss(log_prob: &Tensor, q_lb: &Tensor, alpha: f64) -> Result<Tenso
     Ok(((log_prob * alpha)? - q_lb)?.mean_all()?)
 }
 
+/// λ_a · mean ‖a‖² over the batch (`action` `[B, act]`; scalar): the pull of
+/// `OacConfig::action_penalty` towards a = 0, which in a residual action space is the base.
+pub fn action_penalty(action: &Tensor, weight: f64) -> Result<Tensor> {
+    Ok((action.sqr()?.sum_keepdim(1)?.mean_all()? * weight)?)
+}
+
 /// J(α) = −mean(log α · (log π + target_entropy)) with log π held constant; `log_alpha` `[1]`,
 /// `log_prob` `[B, 1]`; scalar. Its gradient in log α is −(mean log π + target_entropy).
 pub fn alpha_loss(log_alpha: &Tensor, log_prob: &Tensor, target_entropy: f64) -> Result<Tensor> {

@@ -15,7 +15,8 @@ use crate::noise::standard_normal;
 pub struct UpdateMetrics {
     /// J_Q = ½ (MSE(Q1, y) + MSE(Q2, y)) before the critic step.
     pub critic_loss: f64,
-    /// J_π = mean(α log π − Q_LB) before the policy step.
+    /// J_π = mean(α log π − Q_LB) (+ λ_a mean ‖a‖², `OacConfig::action_penalty`) before the
+    /// policy step.
     pub policy_loss: f64,
     /// J(α) before the temperature step.
     pub alpha_loss: f64,
@@ -101,7 +102,11 @@ impl Learner {
             .q1
             .forward_frozen(&batch.obs, &sample.action)?
             .minimum(&self.q2.forward_frozen(&batch.obs, &sample.action)?)?;
-        let policy_loss = losses::policy_loss(&sample.log_prob, &q_lb, alpha)?;
+        let mut policy_loss = losses::policy_loss(&sample.log_prob, &q_lb, alpha)?;
+        if self.cfg.action_penalty > 0.0 {
+            policy_loss =
+                (policy_loss + losses::action_penalty(&sample.action, self.cfg.action_penalty)?)?;
+        }
         let policy_grads = policy_loss.backward()?;
         let policy_grad_norm = losses::grad_norm(&policy_grads, &self.policy_vars)?;
         if train_policy {

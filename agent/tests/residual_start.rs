@@ -119,3 +119,51 @@ fn a_bad_initial_log_std_is_refused() {
         assert!(Learner::new(&cfg, CAPTURE_DIMS, &Device::Cpu).is_err());
     }
 }
+
+/// The action penalty λ_a mean ‖a‖² is in the policy loss of both learners alike, and it pulls
+/// the deterministic action towards 0 (the base of a residual space).
+#[test]
+fn the_action_penalty_pulls_the_policy_to_zero() -> TestResult {
+    let batch = random_batch(CAPTURE_DIMS, 32, 6)?;
+    let mean_action = |penalty: f64| -> Result<f64, Box<dyn std::error::Error>> {
+        let cfg = OacConfig {
+            initial_log_std: None,
+            critic_burn_in_updates: 0,
+            action_penalty: penalty,
+            ..config()
+        };
+        let mut reference = Learner::new(&cfg, CAPTURE_DIMS, &Device::Cpu)?;
+        let mut fused = FusedLearner::from_learner(&reference)?;
+        for step in 0..40 {
+            let want = reference.update(&batch)?;
+            let got = fused.update(&batch)?;
+            let gap = (want.policy_loss - got.policy_loss).abs();
+            assert!(
+                gap < 1e-3 * (1.0 + want.policy_loss.abs()),
+                "step {step}: {want:?} {got:?}"
+            );
+        }
+        assert!(
+            max_change(
+                &pick(
+                    &weights::collect(reference.varmap(), &learner_tensor_names())?,
+                    ""
+                ),
+                &pick(&fused.tensors()?, "")
+            )? < 1e-3
+        );
+        let actions = reference.actor(0)?.deterministic(&batch.obs)?;
+        Ok(actions.iter().map(|a| f64::from(a.abs())).sum::<f64>() / actions.len() as f64)
+    };
+    let (free, pulled) = (mean_action(0.0)?, mean_action(10.0)?);
+    assert!(
+        pulled < 0.5 * free,
+        "mean |a|: {pulled} with the penalty, {free} without"
+    );
+    let bad = OacConfig {
+        action_penalty: -1.0,
+        ..config()
+    };
+    assert!(bad.validate().is_err());
+    Ok(())
+}

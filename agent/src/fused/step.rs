@@ -301,10 +301,16 @@ impl FusedLearner {
         );
         b.d_action.resize(rows * act, 0.0);
         let width = layout.input();
+        // λ_a mean ‖a‖² adds 2 λ_a a / rows to ∂J/∂a.
+        let penalty = self.cfg.action_penalty as f32;
         for r in 0..rows {
             for j in 0..act {
                 let column = r * width + dims.obs_dim + j;
-                b.d_action[r * act + j] = b.side1.scratch.dx[column] + b.side2.scratch.dx[column];
+                let a = b.current.action[r * act + j];
+                b.d_action[r * act + j] = b.side1.scratch.dx[column]
+                    + b.side2.scratch.dx[column]
+                    + 2.0 * penalty * a * inv_rows;
+                policy_loss += f64::from(penalty * a * a * inv_rows);
             }
         }
 

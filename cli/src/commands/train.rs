@@ -72,6 +72,10 @@ pub struct TrainArgs {
     /// (`OacConfig::critic_burn_in_updates`). Default 0.
     #[arg(long, default_value_t = 0)]
     pub critic_burn_in_updates: u64,
+    /// Weight λ_a of mean ‖a‖² in the policy loss: with `--residual-scale` it keeps the policy
+    /// near the scripted controller (`OacConfig::action_penalty`). Default 0.
+    #[arg(long, default_value_t = 0.0)]
+    pub action_penalty: f64,
     /// How many of the `--envs` environments act with the scripted controller instead of the
     /// policy and stream its demonstrations into the replay (`ActorConfig::demonstrators`);
     /// 0 is the paper's pure exploration.
@@ -186,6 +190,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     oac.target_entropy = Some(args.target_entropy);
     oac.initial_log_std = args.initial_log_std;
     oac.critic_burn_in_updates = args.critic_burn_in_updates;
+    oac.action_penalty = args.action_penalty;
     oac.validate()?;
     if args.out.exists() && !args.resume && args.out.join("metrics.jsonl").exists() {
         anyhow::bail!(
