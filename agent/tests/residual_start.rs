@@ -18,6 +18,16 @@ fn config() -> OacConfig {
     }
 }
 
+/// Copies of a learner's tensors (a variable's tensor shares the storage its updates write).
+fn snapshot(
+    varmap: &candle_nn::VarMap,
+) -> Result<Vec<(String, Tensor)>, Box<dyn std::error::Error>> {
+    Ok(weights::collect(varmap, &learner_tensor_names())?
+        .into_iter()
+        .map(|(name, t)| Ok((name, t.copy()?)))
+        .collect::<Result<_, candle_core::Error>>()?)
+}
+
 /// The tensors whose names start with `prefix`.
 fn pick<'a>(all: &'a [(String, Tensor)], prefix: &str) -> Vec<&'a Tensor> {
     all.iter()
@@ -78,14 +88,14 @@ fn the_critic_burn_in_holds_the_policy_and_alpha() -> TestResult {
     let mut reference = Learner::new(&cfg, CAPTURE_DIMS, &Device::Cpu)?;
     let mut fused = FusedLearner::from_learner(&reference)?;
     let batch = random_batch(CAPTURE_DIMS, 32, 5)?;
-    let start = weights::collect(reference.varmap(), &learner_tensor_names())?;
+    let start = snapshot(reference.varmap())?;
     let alpha = reference.alpha()?;
     for step in 0..cfg.critic_burn_in_updates {
         reference.update(&batch)?;
         let metrics = fused.update(&batch)?;
         assert!(metrics.critic_loss.is_finite(), "step {step}");
     }
-    let burnt_in = weights::collect(reference.varmap(), &learner_tensor_names())?;
+    let burnt_in = snapshot(reference.varmap())?;
     assert_eq!(
         max_change(&pick(&start, "policy."), &pick(&burnt_in, "policy."))?,
         0.0
@@ -99,7 +109,7 @@ fn the_critic_burn_in_holds_the_policy_and_alpha() -> TestResult {
 
     reference.update(&batch)?;
     fused.update(&batch)?;
-    let after = weights::collect(reference.varmap(), &learner_tensor_names())?;
+    let after = snapshot(reference.varmap())?;
     assert!(max_change(&pick(&burnt_in, "policy."), &pick(&after, "policy."))? > 0.0);
     assert_ne!(reference.alpha()?, alpha);
     assert!(max_change(&pick(&after, ""), &pick(&fused.tensors()?, ""))? < 1e-4);
@@ -126,15 +136,18 @@ fn a_bad_initial_log_std_is_refused() {
 fn the_action_penalty_pulls_the_policy_to_zero() -> TestResult {
     let batch = random_batch(CAPTURE_DIMS, 32, 6)?;
     let mean_action = |penalty: f64| -> Result<f64, Box<dyn std::error::Error>> {
+        // A fast policy and a negligible entropy term, so that 60 updates show the pull.
         let cfg = OacConfig {
             initial_log_std: None,
             critic_burn_in_updates: 0,
             action_penalty: penalty,
+            policy_lr: 3e-3,
+            initial_alpha: 1e-6,
             ..config()
         };
         let mut reference = Learner::new(&cfg, CAPTURE_DIMS, &Device::Cpu)?;
         let mut fused = FusedLearner::from_learner(&reference)?;
-        for step in 0..40 {
+        for step in 0..60 {
             let want = reference.update(&batch)?;
             let got = fused.update(&batch)?;
             let gap = (want.policy_loss - got.policy_loss).abs();
@@ -155,7 +168,7 @@ fn the_action_penalty_pulls_the_policy_to_zero() -> TestResult {
         let actions = reference.actor(0)?.deterministic(&batch.obs)?;
         Ok(actions.iter().map(|a| f64::from(a.abs())).sum::<f64>() / actions.len() as f64)
     };
-    let (free, pulled) = (mean_action(0.0)?, mean_action(10.0)?);
+    let (free, pulled) = (mean_action(0.0)?, mean_action(100.0)?);
     assert!(
         pulled < 0.5 * free,
         "mean |a|: {pulled} with the penalty, {free} without"

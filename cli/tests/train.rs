@@ -45,6 +45,12 @@ fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched
             .expect("config.json is JSON");
     assert_eq!(config["train_task"]["action"]["arm"], "grasp_twist");
     assert_eq!(config["task"]["action"]["arm"], "grasp_twist");
+    // The default recipe: a residual on the scripted controller, started at zero, with a
+    // critic burn-in and the action penalty.
+    assert_eq!(config["train_task"]["action"]["residual_scale"], 0.2);
+    assert_eq!(config["oac"]["initial_log_std"], -1.0);
+    assert_eq!(config["oac"]["critic_burn_in_updates"], 20_000);
+    assert_eq!(config["oac"]["action_penalty"], 1.0);
 
     let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).expect("metrics");
     let last: serde_json::Value =
@@ -86,7 +92,7 @@ fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched
 
     let mismatched = train(
         &out,
-        &["--env-steps", "2000", "--arm-action", "torque", "--resume"],
+        &["--env-steps", "2000", "--residual-scale", "0", "--resume"],
     );
     assert!(!mismatched.status.success());
     let stderr = String::from_utf8_lossy(&mismatched.stderr);

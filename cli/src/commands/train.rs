@@ -57,37 +57,44 @@ pub struct TrainArgs {
     /// (`docs/training/README.md`).
     #[arg(long, default_value = "grasp-twist")]
     pub arm_action: capture_sim::task::action::ArmAction,
-    /// Makes the policy's action a residual on the scripted controller with this weight k:
-    /// the environment applies clamp(a_scripted + k·a, −1, 1), so a zero action is the
-    /// scripted baseline (`ActionConfig::residual_scale`). Overrides the config file's
-    /// `[task.action].residual_scale` (default 0: the policy acts alone, as in the paper).
-    #[arg(long)]
-    pub residual_scale: Option<f64>,
-    /// Starts the policy's output layer at zero with log σ_T = this value, so that the
-    /// untrained deterministic policy acts 0 (with `--residual-scale`, the scripted controller
-    /// exactly; `OacConfig::initial_log_std`). Default: drawn like the other layers.
-    #[arg(long, allow_hyphen_values = true)]
-    pub initial_log_std: Option<f64>,
+    /// Makes the policy's action a residual on the scripted controller with weight k: the
+    /// environment applies clamp(a_scripted + k·a, −1, 1), so a zero action is the scripted
+    /// baseline (`ActionConfig::residual_scale`); it overrides the config file's
+    /// `[task.action].residual_scale`. Default 0.2; 0 is the paper's policy acting alone. At
+    /// k = 0.5 a saturated correction held the hand beyond the 8 cm switch to the enclose
+    /// stage (`docs/training/README.md`, v9b).
+    #[arg(long, default_value_t = 0.2)]
+    pub residual_scale: f64,
+    /// How the policy's output layer starts: `drawn` like the other layers, or a number V:
+    /// zero weights and log σ_T = V, so that the untrained deterministic policy acts 0 (the
+    /// scripted controller, with a residual; `OacConfig::initial_log_std`). Default −1.
+    #[arg(long, allow_hyphen_values = true, default_value = "-1")]
+    pub initial_log_std: InitialLogStd,
     /// Updates at the start in which only the critics learn and the policy and α stay
-    /// (`OacConfig::critic_burn_in_updates`). Default 0.
-    #[arg(long, default_value_t = 0)]
+    /// (`OacConfig::critic_burn_in_updates`). Default 20 000 (80 000 env steps at 0.25
+    /// updates per step); 0 updates everything from the start.
+    #[arg(long, default_value_t = 20_000)]
     pub critic_burn_in_updates: u64,
-    /// Weight λ_a of mean ‖a‖² in the policy loss: with `--residual-scale` it keeps the policy
-    /// near the scripted controller (`OacConfig::action_penalty`). Default 0.
-    #[arg(long, default_value_t = 0.0)]
+    /// Weight λ_a of mean ‖a‖² in the policy loss: with a residual it keeps the policy near
+    /// the scripted controller unless the critics pay for the difference
+    /// (`OacConfig::action_penalty`). Default 1; without it the learned corrections lost
+    /// captures the base made (`docs/training/README.md`, v9c). 0 is eq. (12) alone.
+    #[arg(long, default_value_t = 1.0)]
     pub action_penalty: f64,
     /// How many of the `--envs` environments act with the scripted controller instead of the
     /// policy and stream its demonstrations into the replay (`ActorConfig::demonstrators`);
-    /// 0 is the paper's pure exploration.
+    /// 0 is the paper's pure exploration. With a residual a demonstrator sends a = 0, so its
+    /// environment is the scripted controller alone.
     #[arg(long, default_value_t = 1)]
     pub demonstrators: usize,
     /// Environments stepped by the embedded actor.
     #[arg(long, default_value_t = 4)]
     pub envs: usize,
-    /// Scenario the actor draws training episodes from. Default `random-curriculum`: half the
-    /// episodes start on the planned approach axis (a reverse curriculum), the rest and every
-    /// evaluation as `random` does.
-    #[arg(long, default_value = "random-curriculum")]
+    /// Scenario the actor draws training episodes from. Default `random`, the held-out
+    /// evaluations' distribution; `random-curriculum` starts half the episodes on the planned
+    /// approach axis (a reverse curriculum, which the policies acting alone needed to capture
+    /// at all; `docs/training/README.md`, v4–v8).
+    #[arg(long, default_value = "random")]
     pub scenario: String,
     /// Gradient steps per environment step (the replay's samples-per-insert ÷ batch size).
     #[arg(long, default_value_t = 0.25)]
@@ -114,6 +121,22 @@ pub struct TrainArgs {
 }
 
 /// The resolved configuration, written to `config.json` in the run directory.
+/// `--initial-log-std`: `drawn` (`None`) or log σ_T for a constant policy head.
+#[derive(Debug, Clone, Copy)]
+pub struct InitialLogStd(pub Option<f64>);
+
+impl std::str::FromStr for InitialLogStd {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "drawn" => Ok(Self(None)),
+            number => number.parse::<f64>().map(|v| Self(Some(v))).map_err(|_| {
+                format!("`{number}` is neither `drawn` nor a number (log σ_T of the head)")
+            }),
+        }
+    }
+}
+
 #[derive(Debug, Serialize)]
 struct RunConfig<'a> {
     preset: &'a str,
@@ -188,7 +211,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         oac.delta = args.delta;
     }
     oac.target_entropy = Some(args.target_entropy);
-    oac.initial_log_std = args.initial_log_std;
+    oac.initial_log_std = args.initial_log_std.0;
     oac.critic_burn_in_updates = args.critic_burn_in_updates;
     oac.action_penalty = args.action_penalty;
     oac.validate()?;
@@ -204,9 +227,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
     let mut task = capture_config.task.clone();
     task.action.arm = args.arm_action;
-    if let Some(k) = args.residual_scale {
-        task.action.residual_scale = k;
-    }
+    task.action.residual_scale = args.residual_scale;
     let train_task = TaskConfig {
         end_on_success: false,
         ..task.clone()
