@@ -43,6 +43,9 @@ pub struct TrainArgs {
     /// of the gap (`docs/experiments/README.md`); every capture run used 1.
     #[arg(long, default_value_t = 1.0)]
     pub delta: f64,
+    /// Overrides the preset's discount γ (0.99 in both presets).
+    #[arg(long)]
+    pub gamma: Option<f64>,
     /// Target entropy of the temperature loss (the agent's default is −|A| = −14). During the
     /// approach the eight finger actions are replaced by the open-hand hold, so their entropy
     /// costs the policy nothing and they sit near the maximum (≈ 0.69 nats each); −14 then
@@ -211,6 +214,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         oac.delta = args.delta;
     }
     oac.target_entropy = Some(args.target_entropy);
+    oac.gamma = args.gamma.unwrap_or(oac.gamma);
     oac.initial_log_std = args.initial_log_std.0;
     oac.critic_burn_in_updates = args.critic_burn_in_updates;
     oac.action_penalty = args.action_penalty;
