@@ -622,3 +622,16 @@ fn read_previous_env_steps(out: &std::path::Path) -> u64 {
         .and_then(|value| value.get("env_steps").and_then(serde_json::Value::as_u64))
         .unwrap_or(0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::InitialLogStd;
+
+    #[test]
+    fn initial_log_std_reads_drawn_or_a_number() {
+        assert_eq!("drawn".parse::<InitialLogStd>().map(|v| v.0), Ok(None));
+        assert_eq!("-1".parse::<InitialLogStd>().map(|v| v.0), Ok(Some(-1.0)));
+        let error = "wide".parse::<InitialLogStd>().expect_err("not a number");
+        assert!(error.contains("drawn"), "{error}");
+    }
+}
