@@ -123,7 +123,6 @@ pub struct TrainArgs {
     pub config: Option<PathBuf>,
 }
 
-/// The resolved configuration, written to `config.json` in the run directory.
 /// `--initial-log-std`: `drawn` (`None`) or log σ_T for a constant policy head.
 #[derive(Debug, Clone, Copy)]
 pub struct InitialLogStd(pub Option<f64>);
@@ -140,6 +139,7 @@ impl std::str::FromStr for InitialLogStd {
     }
 }
 
+/// The resolved configuration, written to `config.json` in the run directory.
 #[derive(Debug, Serialize)]
 struct RunConfig<'a> {
     preset: &'a str,

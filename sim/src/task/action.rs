@@ -24,6 +24,7 @@
 //! [`super::scripted::ScriptedController`] commands in the same mode, so a zero action is the
 //! scripted controller and the policy learns corrections to it.
 
+use super::observation::ACT_DIM;
 use crate::physics::{N_ARM, NJ, Physics};
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
@@ -92,13 +93,11 @@ impl ActionConfig {
         self.residual_scale > 0.0
     }
 
-    /// The action the environment applies: `policy` alone, or as a residual on `base`.
-    pub fn combine(&self, base: &[f32], policy: &[f32]) -> Vec<f32> {
+    /// The action the environment applies in a residual space: clamp(base + k·policy, −1, 1),
+    /// element by element (`policy` has `ACT_DIM` entries, checked by the caller).
+    pub fn combine(&self, base: &[f32; ACT_DIM], policy: &[f32]) -> [f32; ACT_DIM] {
         let k = self.residual_scale as f32;
-        base.iter()
-            .zip(policy)
-            .map(|(b, a)| (b + k * a.clamp(-1.0, 1.0)).clamp(-1.0, 1.0))
-            .collect()
+        std::array::from_fn(|i| (base[i] + k * policy[i].clamp(-1.0, 1.0)).clamp(-1.0, 1.0))
     }
 
     /// Checks the gains: every one positive and finite, the residual scale finite and ≥ 0.
