@@ -16,6 +16,10 @@ pub struct SceneOptions {
     pub damping: Damping,
     pub timestep: f64,
     pub integrator: Integrator,
+    /// Collision margin of the target's geoms, m (0 in every simulated scene). Above 0 MuJoCo
+    /// reports robot–target contacts from this distance on, with `gap` equal to it so that
+    /// they push nothing: a path checker's copy of the scene sees a near miss as a contact.
+    pub clearance: f64,
 }
 
 /// MuJoCo integrator of the scene. The task uses `implicitfast`, as MuJoCo recommends for
@@ -44,6 +48,7 @@ impl SceneOptions {
             damping: Damping::default(),
             timestep: TIMESTEP,
             integrator: Integrator::default(),
+            clearance: 0.0,
         }
     }
 
@@ -58,6 +63,12 @@ impl SceneOptions {
 
     pub fn with_integrator(mut self, integrator: Integrator) -> Self {
         self.integrator = integrator;
+        self
+    }
+
+    /// The scene for a path checker: robot–target contacts count from `clearance` metres.
+    pub fn with_clearance(mut self, clearance: f64) -> Self {
+        self.clearance = clearance;
         self
     }
 
@@ -84,7 +95,7 @@ impl SceneOptions {
   <statistic center="-1 -0.5 1" extent="4"/>
   <default>
 {defaults}    <default class="target">
-      <geom contype="2" conaffinity="1" friction="0.8 0.01 0.0001" condim="4" solref="0.005 1" solimp="0.95 0.99 0.001"/>
+      <geom contype="2" conaffinity="1" friction="0.8 0.01 0.0001" condim="4" solref="0.005 1" solimp="0.95 0.99 0.001"{clearance}/>
     </default>
   </default>
   <worldbody>
@@ -95,6 +106,11 @@ impl SceneOptions {
             target = self.target.name(),
             timestep = self.timestep,
             integrator = self.integrator.mjcf(),
+            clearance = if self.clearance > 0.0 {
+                format!(" margin=\"{c}\" gap=\"{c}\"", c = self.clearance)
+            } else {
+                String::new()
+            },
             defaults = robot::defaults_xml(self.damping),
             worldbody = robot::worldbody_xml(self.damping),
             target_body = self.target.body_xml(&self.target_pose),

@@ -8,7 +8,8 @@
 //! - [`reward`]: r = k_t r_t + k_p r_p + k_g r_g as a pure function;
 //! - [`env`]: `reset(seed, scenario)` and `step(action)`, two stages, termination vs truncation;
 //! - [`vec_env`]: N environments stepped together on worker threads;
-//! - [`scripted`]: a classical controller that solves the task without learning;
+//! - [`scripted`]: a classical controller that solves the task without learning, with
+//!   [`joint_path`] planning its way around the target;
 //! - [`evaluate`]: held-out scoring per scenario and target type ([`distribution`] holds the
 //!   statistics);
 //! - [`trajectory`]: one episode recorded step by step (Figs. 9–13), and [`strategy`]: the
@@ -19,6 +20,7 @@ pub mod config;
 pub mod distribution;
 pub mod env;
 pub mod evaluate;
+pub mod joint_path;
 pub mod observation;
 pub mod reward;
 pub mod scenario;

@@ -8,10 +8,13 @@
 
 use super::action;
 use super::env::{CaptureEnv, Stage};
+use super::joint_path::{PathChecker, RrtOptions, duration, rrt_connect, smooth};
 use super::observation::ACT_DIM;
 use crate::physics::{N_ARM, NJ};
+use crate::pose::Pose;
 use crate::robot;
-use nalgebra::Vector3;
+use crate::targets::PRE_GRASP_DISTANCE;
+use nalgebra::{DVector, Vector3};
 
 /// Gains and limits of the controller.
 #[derive(Debug, Clone, Copy)]
@@ -54,86 +57,276 @@ pub struct ScriptedState {
     /// straight path from the start is free of the target; empty when no free path was found.
     waypoints: Vec<[f64; N_ARM]>,
     planned: bool,
+    /// Distance of the pre-grasp point behind P along the approach axis, m.
+    standoff: f64,
+    /// Where the present segment of the path began (the arm's angles when it was planned,
+    /// then each waypoint as it is reached).
+    segment_start: Option<[f64; N_ARM]>,
 }
 
-/// Samples checked along a joint-space path.
-const PATH_SAMPLES: usize = 24;
+/// How far every part of the robot keeps from the target on a planned path, m: room for the
+/// tracking error of the computed-torque law between the checked samples.
+pub const PATH_CLEARANCE: f64 = 0.03;
+
+/// Random shortcuts tried on each path the sampler finds.
+const SMOOTHING_ATTEMPTS: usize = 200;
+
+/// Stand-offs of the pre-grasp pose tried in turn, m: the first at which the arm reaches it.
+const PRE_GRASP_FALLBACKS: [f64; 4] = [PRE_GRASP_DISTANCE, 0.2, 0.12, 0.06];
 
 /// Joint-space waypoints from the present angles to arm angles at the pre-grasp pose whose
-/// piecewise straight path does not touch the target: directly, or through the arm raised
-/// straight up (turning the base there), trying several IK starting points; failing that, the
-/// straight path to the first solution.
-fn plan_pre_grasp(env: &CaptureEnv, pre_grasp: &crate::pose::Pose) -> Vec<[f64; N_ARM]> {
+/// piecewise straight path keeps [`PATH_CLEARANCE`] from the target, trying several IK
+/// starting points: directly, through the arm raised straight up (turning the base there), or
+/// along a shortcut RRT-Connect path; failing all three, the straight path to the first
+/// solution.
+fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
     let Some(physics) = env.physics() else {
-        return Vec::new();
-    };
-    let Ok(mut planner) = crate::physics::Physics::new(physics.options()) else {
-        return Vec::new();
+        return Plan::default();
     };
     let target = physics.target_pose();
     let start_full = physics.joint_positions();
     let start: [f64; N_ARM] = std::array::from_fn(|k| start_full[k]);
-    let mut seeds = vec![start_full, crate::physics::ready_configuration()];
-    for k in 0..6 {
-        let mut q = crate::physics::ready_configuration();
-        q[0] = -std::f64::consts::PI + k as f64 * std::f64::consts::PI / 3.0;
-        seeds.push(q);
-    }
-    let mut free_segment = |from: &[f64; N_ARM], to: &[f64; N_ARM]| {
-        planner.set_target_pose(&target);
-        (0..=PATH_SAMPLES).all(|i| {
-            let s = i as f64 / PATH_SAMPLES as f64;
-            let arm: [f64; N_ARM] = std::array::from_fn(|k| from[k] + s * (to[k] - from[k]));
-            planner.reset_robot(&crate::ik::with_open_hand(&arm));
-            planner.forward();
-            planner.target_contacts().points == 0
-        })
+    // A start already inside the clearance (the hand begins near the target) is checked
+    // against the target itself, or no path would ever leave it.
+    let Ok(mut checker) = PathChecker::new(physics.options(), &target, PATH_CLEARANCE) else {
+        return Plan::default();
     };
-    let mut solutions = Vec::new();
+    if !checker.is_free(&start) {
+        match PathChecker::new(physics.options(), &target, 0.0) {
+            Ok(exact) => checker = exact,
+            Err(_) => return Plan::default(),
+        }
+    }
+    let mut seeds = vec![start_full, crate::physics::ready_configuration()];
+    for k in 0..IK_BASE_TURNS {
+        for elbow in [1.0, -1.0] {
+            let mut q = crate::physics::ready_configuration();
+            q[0] = -std::f64::consts::PI + k as f64 * std::f64::consts::TAU / IK_BASE_TURNS as f64;
+            q[1] *= elbow;
+            q[2] *= elbow;
+            seeds.push(q);
+        }
+    }
     let Ok(mut solver) = crate::physics::Physics::new(physics.options()) else {
-        return Vec::new();
+        return Plan::default();
     };
     solver.set_target_pose(&crate::pose::Pose::new(
         Vector3::new(50.0, 50.0, 50.0),
         target.rotation,
     ));
-    for seed in seeds {
-        solver.reset_robot(&seed);
-        match crate::ik::solve(
-            &mut solver,
-            pre_grasp,
-            false,
-            &crate::ik::IkOptions::default(),
-        ) {
-            Ok(solution) if solution.converged => solutions.push(solution.arm),
-            _ => {}
+    // The stand-off shrinks where the full one is out of reach (the capture pose is in reach:
+    // the scenario sampler checks that).
+    let mut standoff = PRE_GRASP_DISTANCE;
+    let mut solutions = Vec::new();
+    for distance in PRE_GRASP_FALLBACKS {
+        standoff = distance;
+        let pre_grasp = Pose::new(
+            goal.position - goal.rotation * Vector3::z() * distance,
+            goal.rotation,
+        );
+        for seed in &seeds {
+            solver.reset_robot(seed);
+            match crate::ik::solve(
+                &mut solver,
+                &pre_grasp,
+                false,
+                &crate::ik::IkOptions::default(),
+            ) {
+                Ok(solution)
+                    if solution.converged
+                        && approach_line_reachable(&mut solver, &solution.arm, goal, distance) =>
+                {
+                    solutions.push(solution.arm);
+                }
+                _ => {}
+            }
+        }
+        if !solutions.is_empty() {
+            break;
         }
     }
     tracing::debug!(
         ik_solutions = solutions.len(),
+        standoff,
         "pre-grasp inverse kinematics"
     );
-    for pre in &solutions {
-        if free_segment(&start, pre) {
-            return vec![*pre];
-        }
+    let speed = ScriptedController::default().max_joint_speed;
+    // The quickest free straight path, if there is one.
+    let direct = solutions
+        .iter()
+        .enumerate()
+        .map(|(k, pre)| (duration(&[start, *pre], speed), k))
+        .filter(|(_, k)| checker.segment_free(&start, &solutions[*k]))
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    if let Some((time, k)) = direct {
+        tracing::debug!(
+            path = "direct",
+            duration_s = time,
+            checks = checker.checks,
+            "pre-grasp path"
+        );
+        return Plan {
+            standoff,
+            waypoints: vec![solutions[k]],
+        };
     }
+    // Of the paths found, the quickest to run: through the raised arm, or along a shortcut
+    // RRT-Connect path (the sampler's seed comes from the start, so a replayed episode plans
+    // the same path).
+    let mut best: Option<(f64, &'static str, Vec<[f64; N_ARM]>)> = None;
+    let mut keep = |time: f64, kind: &'static str, path: Vec<[f64; N_ARM]>| {
+        if best.as_ref().is_none_or(|(t, _, _)| time < *t) {
+            best = Some((time, kind, path));
+        }
+    };
     for pre in &solutions {
         let up_here: [f64; N_ARM] = [start[0], 0.0, 0.0, 0.0, 0.0, 0.0];
         let up_there: [f64; N_ARM] = [pre[0], 0.0, 0.0, 0.0, 0.0, 0.0];
-        if free_segment(&start, &up_here)
-            && free_segment(&up_here, &up_there)
-            && free_segment(&up_there, pre)
+        if checker.segment_free(&start, &up_here)
+            && checker.segment_free(&up_here, &up_there)
+            && checker.segment_free(&up_there, pre)
         {
-            return vec![up_here, up_there, *pre];
+            let path = vec![start, up_here, up_there, *pre];
+            keep(duration(&path, speed), "raised", path);
         }
     }
+    let seed = start
+        .iter()
+        .fold(0xCAFE_u64, |h, q| h.rotate_left(17) ^ q.to_bits());
+    for (k, pre) in solutions.iter().enumerate() {
+        let options = RrtOptions {
+            seed: seed ^ k as u64,
+            ..RrtOptions::default()
+        };
+        if let Some(path) = rrt_connect(&mut checker, &start, pre, &options) {
+            let path = smooth(&mut checker, &path, SMOOTHING_ATTEMPTS, options.seed);
+            keep(duration(&path, speed), "rrt", path);
+        }
+    }
+    if let Some((time, kind, path)) = best {
+        tracing::debug!(
+            path = kind,
+            waypoints = path.len() - 1,
+            duration_s = time,
+            checks = checker.checks,
+            "pre-grasp path"
+        );
+        return Plan {
+            standoff,
+            waypoints: path[1..].to_vec(),
+        };
+    }
     // No free path found: go straight and accept the risk of touching the target.
-    solutions.first().map(|pre| vec![*pre]).unwrap_or_default()
+    tracing::debug!(path = "blocked", checks = checker.checks, "pre-grasp path");
+    Plan {
+        standoff,
+        waypoints: solutions.first().map(|pre| vec![*pre]).unwrap_or_default(),
+    }
+}
+
+/// What [`plan_pre_grasp`] found.
+#[derive(Debug, Clone)]
+struct Plan {
+    /// Distance of the pre-grasp point behind P, m.
+    standoff: f64,
+    /// Arm angles to pass through on the way to the pre-grasp angles (the last).
+    waypoints: Vec<[f64; N_ARM]>,
+}
+
+impl Default for Plan {
+    fn default() -> Self {
+        Self {
+            standoff: PRE_GRASP_DISTANCE,
+            waypoints: Vec::new(),
+        }
+    }
+}
+
+/// Base angles of the extra IK starting points (each with the elbow up and down).
+const IK_BASE_TURNS: usize = 6;
+
+/// Points on the approach line solved for, per metre of stand-off.
+const APPROACH_POINTS_PER_M: f64 = 20.0;
+
+/// Largest joint change between neighbouring points of the approach line, rad: more means the
+/// solver jumped to another branch of the arm's inverse kinematics.
+const APPROACH_MAX_JUMP: f64 = 0.3;
+
+/// Whether the arm can follow the approach axis from the pre-grasp angles `pre` to g within
+/// its joint ranges: points along the axis are solved for in turn, each from the one before,
+/// as the resolved-rate law of the final approach moves. Where this fails (a joint limit or
+/// another branch of the inverse kinematics in the way), that law would stall short of g.
+fn approach_line_reachable(
+    solver: &mut crate::physics::Physics,
+    pre: &[f64; N_ARM],
+    goal: &Pose,
+    standoff: f64,
+) -> bool {
+    let n = (standoff * APPROACH_POINTS_PER_M).ceil().max(1.0) as usize;
+    let mut previous = *pre;
+    for i in 1..=n {
+        let back = standoff * (1.0 - i as f64 / n as f64);
+        let point = Pose::new(
+            goal.position - goal.rotation * Vector3::z() * back,
+            goal.rotation,
+        );
+        solver.reset_robot(&crate::ik::with_open_hand(&previous));
+        let Ok(solution) =
+            crate::ik::solve(solver, &point, false, &crate::ik::IkOptions::default())
+        else {
+            return false;
+        };
+        let jump = (0..N_ARM)
+            .map(|k| (solution.arm[k] - previous[k]).abs())
+            .fold(0.0, f64::max);
+        if !solution.converged || jump > APPROACH_MAX_JUMP {
+            return false;
+        }
+        previous = solution.arm;
+    }
+    true
 }
 
 /// A waypoint counts as reached when every arm joint is this close, rad.
 const WAYPOINT_TOLERANCE: f64 = 0.02;
+
+/// Gain towards a waypoint that is not the last, 1/s: the arm keeps its capped speed until
+/// close, instead of slowing down at every corner of the path as it does at the pre-grasp.
+const VIA_GAIN: f64 = 4.0;
+
+/// Gain back onto the planned joint-space segment, 1/s.
+const LINE_GAIN: f64 = 4.0;
+
+/// Joint speeds along the piecewise straight path `path` (its reached waypoints are
+/// removed): towards the next waypoint at `gain_last` for the last one and [`VIA_GAIN`]
+/// otherwise, and back onto the segment from `segment_start`, since the checked path is the
+/// straight one and tracking errors would otherwise add up along it.
+fn follow(
+    path: &mut Vec<[f64; N_ARM]>,
+    segment_start: &mut Option<[f64; N_ARM]>,
+    q: &[f64; NJ],
+    gain_last: f64,
+) -> DVector<f64> {
+    while path.len() > 1 && (0..N_ARM).all(|k| (path[0][k] - q[k]).abs() < WAYPOINT_TOLERANCE) {
+        *segment_start = Some(path.remove(0));
+    }
+    let waypoint = path[0];
+    let gain = if path.len() > 1 { VIA_GAIN } else { gain_last };
+    let from = *segment_start.get_or_insert(std::array::from_fn(|k| q[k]));
+    let along: f64 = (0..N_ARM)
+        .map(|k| (q[k] - from[k]) * (waypoint[k] - from[k]))
+        .sum();
+    let length2: f64 = (0..N_ARM).map(|k| (waypoint[k] - from[k]).powi(2)).sum();
+    let s = if length2 > 0.0 {
+        (along / length2).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    DVector::from_fn(N_ARM, |k, _| {
+        let on_line = from[k] + s * (waypoint[k] - from[k]);
+        gain * (waypoint[k] - q[k]) + LINE_GAIN * (on_line - q[k])
+    })
+}
 
 impl ScriptedController {
     /// The action for the environment's present state. Where the environment's action space is
@@ -157,7 +350,18 @@ impl ScriptedController {
         };
         let limits = robot::torque_limits();
         let ee = physics.grasp_center_pose();
-        let pre_grasp = crate::targets::GraspRegion::pre_grasp_pose(&goal).position;
+        if !state.planned {
+            state.planned = true;
+            let plan = plan_pre_grasp(env, &goal);
+            state.standoff = plan.standoff;
+            state.waypoints = plan.waypoints;
+            tracing::debug!(
+                waypoints = state.waypoints.len(),
+                standoff = state.standoff,
+                "scripted pre-grasp plan"
+            );
+        }
+        let pre_grasp = goal.position - goal.rotation * Vector3::z() * state.standoff;
         if !state.reached_pre_grasp && (ee.position - pre_grasp).norm() < self.pre_grasp_tolerance {
             state.reached_pre_grasp = true;
         }
@@ -167,12 +371,6 @@ impl ScriptedController {
             pre_grasp
         };
         let enclosing = stage == Stage::Enclose;
-        if !state.planned {
-            state.planned = true;
-            let pre_grasp_pose = crate::pose::Pose::new(pre_grasp, goal.rotation);
-            state.waypoints = plan_pre_grasp(env, &pre_grasp_pose);
-            tracing::debug!(waypoints = state.waypoints.len(), "scripted pre-grasp plan");
-        }
         let q = physics.joint_positions();
 
         // Desired grasp-centre twist.
@@ -186,16 +384,15 @@ impl ScriptedController {
         let w = (goal.rotation * ee.rotation.inverse()).scaled_axis() * self.k_orientation;
         let j = action::arm_jacobian(physics);
         let mut qdot_des = action::resolve_twist(&j, &v, &w, self.damping);
-        while state.waypoints.len() > 1
-            && (0..N_ARM).all(|k| (state.waypoints[0][k] - q[k]).abs() < WAYPOINT_TOLERANCE)
-        {
-            state.waypoints.remove(0);
-        }
-        if let (false, Some(waypoint)) = (state.reached_pre_grasp, state.waypoints.first()) {
-            // Phase 1: piecewise straight joint-space motion to the planned pre-grasp angles.
-            for k in 0..N_ARM {
-                qdot_des[k] = self.k_position * (waypoint[k] - q[k]);
-            }
+        // Phase 1: piecewise straight joint-space motion to the planned pre-grasp angles (then
+        // the resolved-rate law above along the approach axis).
+        if !state.reached_pre_grasp && !state.waypoints.is_empty() {
+            qdot_des = follow(
+                &mut state.waypoints,
+                &mut state.segment_start,
+                &q,
+                self.k_position,
+            );
         }
         action::cap_joint_speeds(&mut qdot_des, self.max_joint_speed);
 
