@@ -1,5 +1,5 @@
-//! `capture train` through the real binary, tiny: 1700 environment steps in the grasp-twist
-//! action space with one demonstrator. The run directory records the action space and how
+//! `capture train` through the real binary, tiny: 1700 environment steps in the default
+//! (joint-velocity) action space with one demonstrator. The run directory records the action space and how
 //! every episode ended, and a resume in another action space is refused.
 
 use std::path::Path;
@@ -32,8 +32,6 @@ fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched
         &[
             "--env-steps",
             "1700",
-            "--arm-action",
-            "grasp-twist",
             "--sac",
         ],
     );
@@ -43,8 +41,8 @@ fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched
     let config: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).expect("config"))
             .expect("config.json is JSON");
-    assert_eq!(config["train_task"]["action"]["arm"], "grasp_twist");
-    assert_eq!(config["task"]["action"]["arm"], "grasp_twist");
+    assert_eq!(config["train_task"]["action"]["arm"], "joint_velocity");
+    assert_eq!(config["task"]["action"]["arm"], "joint_velocity");
     // The default recipe: a residual on the scripted controller, started at zero, with a
     // critic burn-in and the action penalty.
     assert_eq!(config["train_task"]["action"]["residual_scale"], 0.2);

@@ -55,10 +55,12 @@ pub struct TrainArgs {
     pub target_entropy: f64,
     /// What the arm part of the action commands: `torque` (the paper's end-to-end torques),
     /// `joint-velocity` or `grasp-twist` (`capture_sim::task::action`). It overrides the
-    /// config file's `[task.action].arm` (the file's gains stay). Default `grasp-twist`: in
-    /// 350k steps the torque runs captured nothing, the twist runs captured in training
-    /// (`docs/training/README.md`).
-    #[arg(long, default_value = "grasp-twist")]
+    /// config file's `[task.action].arm` (the file's gains stay). Default `joint-velocity`:
+    /// the residual's base, the scripted controller, plans and follows joint-space paths, and
+    /// it captures 98–100 % of held-out poses when it commands joint speeds but about 70 %
+    /// through a grasp-centre twist, whose speed limits bend those paths into the target
+    /// (`docs/training/README.md`, v10).
+    #[arg(long, default_value = "joint-velocity")]
     pub arm_action: capture_sim::task::action::ArmAction,
     /// Makes the policy's action a residual on the scripted controller with weight k: the
     /// environment applies clamp(a_scripted + k·a, −1, 1), so a zero action is the scripted
