@@ -27,14 +27,7 @@ fn train(out: &Path, extra: &[&str]) -> Output {
 fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched_resume() {
     let out = std::env::temp_dir().join(format!("capture-train-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let first = train(
-        &out,
-        &[
-            "--env-steps",
-            "1700",
-            "--sac",
-        ],
-    );
+    let first = train(&out, &["--env-steps", "1700", "--sac"]);
     let stderr = String::from_utf8_lossy(&first.stderr);
     assert!(first.status.success(), "{stderr}");
 

@@ -10,7 +10,9 @@
 //! The algorithm is `sac` when the run's `config.json` says `"sac": true` (or its β_UB and δ
 //! are 0), `oac` when it says otherwise, else the directory name. The y value is
 //! `train_return` (`capture train`: mean return of the episodes finished in each 5 s record)
-//! or, for files without it, `eval_return` of the `"kind": "eval"` records.
+//! or, for files without it, `eval_return` of the `"kind": "eval"` records. `train_return` is
+//! a mean over the few episodes that ended in 5 s, so each run's series is first smoothed by a
+//! trailing moving average over [`SMOOTHING_SHARE`] of its steps; evaluations are not.
 
 use super::plot::{self, Panel};
 use crate::commands::experiment::report::mean_std;
@@ -38,6 +40,26 @@ pub struct AlgoCurve {
     pub points: Vec<(f64, f64, f64)>,
 }
 
+/// Share of a run's environment steps that the trailing moving average of `train_return`
+/// spans.
+pub const SMOOTHING_SHARE: f64 = 1.0 / 30.0;
+
+/// The trailing moving average of sorted `points` over `window` steps: each point becomes the
+/// mean of the values in (x − window, x].
+pub fn moving_average(points: &[(f64, f64)], window: f64) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(points.len());
+    let (mut first, mut sum) = (0, 0.0);
+    for (k, &(x, y)) in points.iter().enumerate() {
+        sum += y;
+        while points[first].0 <= x - window && first < k {
+            sum -= points[first].1;
+            first += 1;
+        }
+        out.push((x, sum / (k + 1 - first) as f64));
+    }
+    out
+}
+
 /// A run's metric name and its (env steps, value) points.
 type Series = (&'static str, Vec<(f64, f64)>);
 
@@ -50,11 +72,16 @@ fn read_run(path: &Path) -> anyhow::Result<Option<Series>> {
         .collect();
     let train = records.iter().any(|r| r.get("train_return").is_some());
     let (metric, points) = if train {
-        let points = records
+        let mut points: Vec<(f64, f64)> = records
             .iter()
             .filter_map(|r| Some((r["env_steps"].as_f64()?, r["train_return"].as_f64()?)))
             .collect();
-        ("train_return", points)
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let span = points.last().map_or(0.0, |l| l.0) - points.first().map_or(0.0, |f| f.0);
+        (
+            "train_return",
+            moving_average(&points, span * SMOOTHING_SHARE),
+        )
     } else {
         let points = records
             .iter()
@@ -208,7 +235,7 @@ pub fn aggregate(runs: &[RunCurve]) -> Vec<AlgoCurve> {
 pub fn panel(curves: &[AlgoCurve]) -> Panel {
     let metric = curves.first().map_or("train_return", |c| c.metric);
     let y_desc = if metric == "train_return" {
-        "training episode return"
+        "training episode return (moving average, 1/30 of the run)"
     } else {
         "evaluation return"
     };
@@ -241,6 +268,28 @@ pub fn panel(curves: &[AlgoCurve]) -> Panel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_moving_average_keeps_a_constant_and_calms_noise() {
+        let constant: Vec<(f64, f64)> = (0..50).map(|k| (k as f64 * 10.0, 3.0)).collect();
+        assert!(
+            moving_average(&constant, 100.0)
+                .iter()
+                .all(|p| (p.1 - 3.0).abs() < 1e-12)
+        );
+        let noisy: Vec<(f64, f64)> = (0..50)
+            .map(|k| (k as f64 * 10.0, if k % 2 == 0 { 10.0 } else { -10.0 }))
+            .collect();
+        let smooth = moving_average(&noisy, 100.0);
+        assert_eq!(smooth.len(), noisy.len());
+        // Ten points per window from x = 90 on: five of each sign, mean 0.
+        assert!(smooth[10..].iter().all(|p| p.1.abs() < 1e-12), "{smooth:?}");
+        // The first point is itself, and x values are kept.
+        assert_eq!(smooth[0], noisy[0]);
+        assert!(smooth.iter().zip(&noisy).all(|(a, b)| a.0 == b.0));
+        // A zero window is the identity.
+        assert_eq!(moving_average(&noisy, 0.0), noisy);
+    }
 
     #[test]
     fn seeds_are_averaged_on_the_steps_they_share() {
