@@ -30,7 +30,7 @@ fn ready_arm() -> ArmAngles {
 /// Two free configurations whose straight segment is blocked, drawn with a fixed seed.
 fn blocked_pair(checker: &mut PathChecker) -> (ArmAngles, ArmAngles) {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let mut draw = |rng: &mut ChaCha8Rng| -> ArmAngles {
+    let draw = |rng: &mut ChaCha8Rng| -> ArmAngles {
         std::array::from_fn(|k| {
             let [lo, hi] = capture_sim::robot::ARM[k].range_deg;
             rng.random_range(lo.to_radians()..hi.to_radians())
