@@ -190,10 +190,17 @@ impl GraspRegion {
         target.compose(&Pose::new(self.point, self.rotation()))
     }
 
-    /// The pre-grasp pose: the capture pose backed off along the approach axis.
+    /// The pre-grasp pose: the capture pose backed off along the approach axis by
+    /// [`PRE_GRASP_DISTANCE`].
     pub fn pre_grasp_pose(capture: &Pose) -> Pose {
+        Self::backed_off(capture, PRE_GRASP_DISTANCE)
+    }
+
+    /// The capture pose backed off along its approach axis ({E} z) by `distance` metres, at
+    /// the same attitude.
+    pub fn backed_off(capture: &Pose, distance: f64) -> Pose {
         Pose::new(
-            capture.position - capture.rotation * Vector3::z() * PRE_GRASP_DISTANCE,
+            capture.position - capture.rotation * Vector3::z() * distance,
             capture.rotation,
         )
     }

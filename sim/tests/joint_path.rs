@@ -3,7 +3,7 @@
 //! them capturing held-out poses whose straight way in is blocked.
 
 use capture_sim::TargetKind;
-use capture_sim::physics::{N_ARM, ready_configuration};
+use capture_sim::physics::ready_configuration;
 use capture_sim::pose::Pose;
 use capture_sim::scene::SceneOptions;
 use capture_sim::task::action::ArmAction;
@@ -142,7 +142,6 @@ fn blocked_ends_and_free_straight_segments_are_answered_without_searching() {
         .expect("checker");
     let path = rrt_connect(&mut away, &ready_arm(), &goal, &options).expect("path");
     assert_eq!(path, vec![ready_arm(), goal]);
-    assert_eq!(path[0].len(), N_ARM);
 }
 
 /// Held-out poses (`capture evaluate --seed 1`) on which the controller of session 5, whose

@@ -57,8 +57,8 @@ pub struct TrainArgs {
     /// `joint-velocity` or `grasp-twist` (`capture_sim::task::action`). It overrides the
     /// config file's `[task.action].arm` (the file's gains stay). Default `joint-velocity`:
     /// the residual's base, the scripted controller, plans and follows joint-space paths, and
-    /// it captures 98–100 % of held-out poses when it commands joint speeds but about 70 %
-    /// through a grasp-centre twist, whose speed limits bend those paths into the target
+    /// it captures 97–100 % of held-out poses per target when it commands joint speeds but
+    /// 65 % through a grasp-centre twist, whose speed limits bend those paths into the target
     /// (`docs/training/README.md`, v10).
     #[arg(long, default_value = "joint-velocity")]
     pub arm_action: capture_sim::task::action::ArmAction,

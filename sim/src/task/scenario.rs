@@ -340,10 +340,9 @@ fn feasible_start(
     physics.reset_robot(&crate::physics::ready_configuration());
     let start_arm = match start {
         Start::OnAxis { back } => {
-            let pose = Pose::new(
-                goal.position
-                    - goal.rotation * Vector3::z() * (back * crate::targets::PRE_GRASP_DISTANCE),
-                goal.rotation,
+            let pose = crate::targets::GraspRegion::backed_off(
+                &goal,
+                back * crate::targets::PRE_GRASP_DISTANCE,
             );
             let start = ik::solve_with_restarts(physics, &pose, false, &IkOptions::default())?;
             if !start.converged {

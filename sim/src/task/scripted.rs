@@ -13,7 +13,7 @@ use super::observation::ACT_DIM;
 use crate::physics::{N_ARM, NJ};
 use crate::pose::Pose;
 use crate::robot;
-use crate::targets::PRE_GRASP_DISTANCE;
+use crate::targets::{GraspRegion, PRE_GRASP_DISTANCE};
 use nalgebra::{DVector, Vector3};
 
 /// Gains and limits of the controller.
@@ -54,7 +54,8 @@ impl Default for ScriptedController {
 pub struct ScriptedState {
     reached_pre_grasp: bool,
     /// Joint-space waypoints ending at the pre-grasp angles, chosen so that the piecewise
-    /// straight path from the start is free of the target; empty when no free path was found.
+    /// straight path from the start keeps its clearance from the target (the straight path
+    /// to the first IK solution when none was found; empty when the pre-grasp is out of reach).
     waypoints: Vec<[f64; N_ARM]>,
     planned: bool,
     /// Distance of the pre-grasp point behind P along the approach axis, m.
@@ -120,10 +121,7 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
     let mut solutions = Vec::new();
     for distance in PRE_GRASP_FALLBACKS {
         standoff = distance;
-        let pre_grasp = Pose::new(
-            goal.position - goal.rotation * Vector3::z() * distance,
-            goal.rotation,
-        );
+        let pre_grasp = GraspRegion::backed_off(goal, distance);
         for seed in &seeds {
             solver.reset_robot(seed);
             match crate::ik::solve(
@@ -154,11 +152,10 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
     // The quickest free straight path, if there is one.
     let direct = solutions
         .iter()
-        .enumerate()
-        .map(|(k, pre)| (duration(&[start, *pre], speed), k))
-        .filter(|(_, k)| checker.segment_free(&start, &solutions[*k]))
+        .filter(|pre| checker.segment_free(&start, pre))
+        .map(|pre| (duration(&[start, *pre], speed), *pre))
         .min_by(|a, b| a.0.total_cmp(&b.0));
-    if let Some((time, k)) = direct {
+    if let Some((time, pre)) = direct {
         tracing::debug!(
             path = "direct",
             duration_s = time,
@@ -167,7 +164,7 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
         );
         return Plan {
             standoff,
-            waypoints: vec![solutions[k]],
+            waypoints: vec![pre],
         };
     }
     // Of the paths found, the quickest to run: through the raised arm, or along a shortcut
@@ -266,10 +263,7 @@ fn approach_line_reachable(
     let mut previous = *pre;
     for i in 1..=n {
         let back = standoff * (1.0 - i as f64 / n as f64);
-        let point = Pose::new(
-            goal.position - goal.rotation * Vector3::z() * back,
-            goal.rotation,
-        );
+        let point = GraspRegion::backed_off(goal, back);
         solver.reset_robot(&crate::ik::with_open_hand(&previous));
         let Ok(solution) =
             crate::ik::solve(solver, &point, false, &crate::ik::IkOptions::default())
@@ -361,7 +355,7 @@ impl ScriptedController {
                 "scripted pre-grasp plan"
             );
         }
-        let pre_grasp = goal.position - goal.rotation * Vector3::z() * state.standoff;
+        let pre_grasp = GraspRegion::backed_off(&goal, state.standoff).position;
         if !state.reached_pre_grasp && (ee.position - pre_grasp).norm() < self.pre_grasp_tolerance {
             state.reached_pre_grasp = true;
         }
