@@ -1,8 +1,8 @@
 //! The residual action space (`ActionConfig::residual_scale`): the policy's action is a
 //! correction k·a added to the scripted controller's command, in the real MuJoCo model.
 
-use capture_sim::task::action::{ActionConfig, ArmAction};
-use capture_sim::task::env::EndReason;
+use capture_sim::task::action::{ActionConfig, ArmAction, ResidualBound};
+use capture_sim::task::env::{EndReason, Stage};
 use capture_sim::task::observation::ACT_DIM;
 use capture_sim::task::scenario::{self, ScenarioSpec};
 use capture_sim::task::scripted::{ScriptedController, ScriptedState};
@@ -138,4 +138,44 @@ fn bad_residual_scales_and_actions_are_refused() {
     );
     // The episode goes on after the refused step.
     assert!(env.step(&[0.0; ACT_DIM]).is_ok());
+}
+
+/// The worst correction, every arm entry pushed against the sign of the base's command, in the
+/// joint-speed space at k = 0.2: with an absolute bound it cancels the base where the base
+/// slows below k near the switch radius, so the hand never starts enclosing; bounded relative
+/// to the base's own command it only slows the base, which still brings the hand to the switch.
+#[test]
+fn a_relative_residual_bound_cannot_stall_the_base() {
+    let reaches_enclose = |bound: ResidualBound| {
+        let mut config = task(ArmAction::JointVelocity, 0.2);
+        config.action.residual_bound = bound;
+        let mut env = CaptureEnv::new(config).expect("env");
+        env.reset(0, &spec("fig11")).expect("reset");
+        let controller = ScriptedController::default();
+        let mut state = ScriptedState::default();
+        loop {
+            let base = controller.command(&env, &mut state);
+            let mut action = [0.0f32; ACT_DIM];
+            for (a, b) in action.iter_mut().zip(&base).take(6) {
+                *a = -b.signum();
+            }
+            let result = env.step(&action).expect("step");
+            if result.info.stage == Stage::Enclose {
+                return (true, result.info.time);
+            }
+            if result.terminated || result.truncated {
+                return (false, result.info.time);
+            }
+        }
+    };
+    let (relative, relative_time) = reaches_enclose(ResidualBound::Relative);
+    assert!(
+        relative,
+        "relative bound: no enclosing by {relative_time} s"
+    );
+    let (absolute, absolute_time) = reaches_enclose(ResidualBound::Absolute);
+    assert!(
+        !absolute,
+        "absolute bound: enclosing began at {absolute_time} s despite the opposing correction"
+    );
 }

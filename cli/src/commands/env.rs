@@ -2,6 +2,7 @@
 
 use super::planner::PlannerArgs;
 use crate::config::CaptureConfig;
+use capture_sim::task::evaluate::Controller;
 use capture_sim::task::scenario;
 use capture_sim::task::scripted::{ScriptedController, ScriptedState};
 use capture_sim::task::{ACT_DIM, CaptureEnv, EndReason, StepInfo};
@@ -9,7 +10,7 @@ use clap::{Args, Subcommand};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, Subcommand)]
 pub enum EnvCommand {
@@ -49,7 +50,9 @@ pub struct RolloutArgs {
     /// Scenario name (`capture env scenarios` lists them).
     #[arg(long, default_value = "fig11")]
     pub scenario: String,
-    /// `random`, `scripted`, or the path of a policy checkpoint (safetensors).
+    /// `random`, `scripted`, or the path of a policy checkpoint (safetensors; its deterministic
+    /// policy, in the action space its run's `config.json` records, as `capture evaluate` scores
+    /// it: `--seed` with an episode seed from an `evaluation.json` replays that episode).
     #[arg(long, default_value = "scripted")]
     pub policy: String,
     /// Seed of the scenario draw and of the random policy.
@@ -149,6 +152,7 @@ struct StepRecord<'a> {
 enum Policy {
     Random(Box<rand_chacha::ChaCha8Rng>),
     Scripted(Box<(ScriptedController, ScriptedState)>),
+    Checkpoint(Box<dyn Controller>),
 }
 
 fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
@@ -157,18 +161,29 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     let planner = args
         .planner
         .build(config.planner, config.planner_weights.clone())?;
-    let mut env = CaptureEnv::with_planner(config.task.clone(), planner)?;
-    let mut policy = match args.policy.as_str() {
-        "random" => Policy::Random(Box::new(rand_chacha::ChaCha8Rng::seed_from_u64(args.seed))),
-        "scripted" => Policy::Scripted(Box::new((
-            ScriptedController::default(),
-            ScriptedState::default(),
-        ))),
-        path => anyhow::bail!(
-            "policy `{path}`: checkpoint policies are loaded by `capture evaluate`; here use `random` or `scripted`"
+    let (mut policy, task) = match args.policy.as_str() {
+        "random" => (
+            Policy::Random(Box::new(rand_chacha::ChaCha8Rng::seed_from_u64(args.seed))),
+            config.task.clone(),
         ),
+        "scripted" => (
+            Policy::Scripted(Box::new((
+                ScriptedController::default(),
+                ScriptedState::default(),
+            ))),
+            config.task.clone(),
+        ),
+        path => {
+            let chosen = super::policy::checkpoint(Path::new(path))?;
+            let task = chosen.task_for(&config.task);
+            (Policy::Checkpoint(chosen.controller), task)
+        }
     };
-    env.reset(args.seed, &spec)?;
+    let mut env = CaptureEnv::with_planner(task, planner)?;
+    let mut observation = env.reset(args.seed, &spec)?;
+    if let Policy::Checkpoint(controller) = &mut policy {
+        controller.reset();
+    }
     let mut out = std::io::stdout().lock();
     let target = env.scenario().map(|s| s.target.name()).unwrap_or("unknown");
     let mut episode_return = 0.0;
@@ -184,6 +199,7 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
                 let (controller, state) = &mut **scripted;
                 controller.act(&env, state).to_vec()
             }
+            Policy::Checkpoint(controller) => controller.act(&env, &observation)?,
         };
         let result = env.step(&action)?;
         steps += 1;
@@ -216,6 +232,7 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
         if result.terminated || result.truncated {
             break result.info;
         }
+        observation = result.observation;
     };
     let summary = Summary {
         record: "summary",

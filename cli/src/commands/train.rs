@@ -70,6 +70,12 @@ pub struct TrainArgs {
     /// stage (`docs/training/README.md`, v9b).
     #[arg(long, default_value_t = 0.2)]
     pub residual_scale: f64,
+    /// How the arm part of the residual is bounded (`ActionConfig::residual_bound`):
+    /// `absolute`, k·a; or `relative`, k·a times the base's largest arm command (at least
+    /// 0.1), which can slow the scripted controller but not stop it. It overrides the config
+    /// file's `[task.action].residual_bound`.
+    #[arg(long, default_value = "absolute")]
+    pub residual_bound: capture_sim::task::action::ResidualBound,
     /// How the policy's output layer starts: `drawn` like the other layers, or a number V:
     /// zero weights and log σ_T = V, so that the untrained deterministic policy acts 0 (the
     /// scripted controller, with a residual; `OacConfig::initial_log_std`). Default −1.
@@ -234,6 +240,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let mut task = capture_config.task.clone();
     task.action.arm = args.arm_action;
     task.action.residual_scale = args.residual_scale;
+    task.action.residual_bound = args.residual_bound;
     let train_task = TaskConfig {
         end_on_success: false,
         ..task.clone()

@@ -23,6 +23,15 @@
 //! environment applies clamp(a_scripted + k·a, −1, 1), where a_scripted is what
 //! [`super::scripted::ScriptedController`] commands in the same mode, so a zero action is the
 //! scripted controller and the policy learns corrections to it.
+//!
+//! [`ResidualBound`] says how large the arm part of that correction may be. `Absolute` is
+//! k·a as above. `Relative` scales it by the base's own arm command, k·m·a with
+//! m = max(‖a_scripted[0..6]‖∞, [`RELATIVE_FLOOR`]): the correction then bends and slows the
+//! base's motion but cannot stop it, since for k < 1/√6 the applied arm command keeps a
+//! positive component along the base's, ⟨a, a_scripted⟩ ≥ (1 − k√6)·m·‖a_scripted‖ > 0
+//! wherever the base moves faster than the floor. With an absolute bound a correction of
+//! k opposite a base command slower than k cancels it: the policy can hold the hand still
+//! just outside the 8 cm switch to enclosing, where the base slows down.
 
 use super::observation::ACT_DIM;
 use crate::physics::{N_ARM, NJ, Physics};
@@ -52,6 +61,34 @@ impl std::str::FromStr for ArmAction {
     }
 }
 
+/// How large the arm part of a residual correction may be (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ResidualBound {
+    /// k·a: at most k, whatever the base commands.
+    #[default]
+    Absolute,
+    /// k·m·a with m the base's largest arm entry (at least [`RELATIVE_FLOOR`]).
+    Relative,
+}
+
+impl std::str::FromStr for ResidualBound {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "absolute" => Ok(Self::Absolute),
+            "relative" => Ok(Self::Relative),
+            other => Err(format!(
+                "unknown residual bound `{other}`: use absolute or relative"
+            )),
+        }
+    }
+}
+
+/// The least m of a relative residual bound: where the base's arm command is smaller (it holds
+/// the arm still), the correction may still be k·`RELATIVE_FLOOR`·a.
+pub const RELATIVE_FLOOR: f32 = 0.1;
+
 /// The action space and the gains of its velocity modes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -71,6 +108,8 @@ pub struct ActionConfig {
     /// Weight k of the policy's action as a residual on the scripted controller's,
     /// clamp(a_scripted + k·a, −1, 1); 0 (the default) is no base: the policy acts alone.
     pub residual_scale: f64,
+    /// How the arm part of the residual is bounded; the finger part is always k·a.
+    pub residual_bound: ResidualBound,
 }
 
 impl Default for ActionConfig {
@@ -83,6 +122,7 @@ impl Default for ActionConfig {
             k_velocity: 8.0,
             damping: 0.05,
             residual_scale: 0.0,
+            residual_bound: ResidualBound::Absolute,
         }
     }
 }
@@ -94,10 +134,21 @@ impl ActionConfig {
     }
 
     /// The action the environment applies in a residual space: clamp(base + k·policy, −1, 1),
-    /// element by element (`policy` has `ACT_DIM` entries, checked by the caller).
+    /// element by element, with the arm entries' k multiplied by m under
+    /// [`ResidualBound::Relative`] (`policy` has `ACT_DIM` entries, checked by the caller).
     pub fn combine(&self, base: &[f32; ACT_DIM], policy: &[f32]) -> [f32; ACT_DIM] {
         let k = self.residual_scale as f32;
-        std::array::from_fn(|i| (base[i] + k * policy[i].clamp(-1.0, 1.0)).clamp(-1.0, 1.0))
+        let arm_k = match self.residual_bound {
+            ResidualBound::Absolute => k,
+            ResidualBound::Relative => {
+                let m = base[..N_ARM].iter().fold(0.0f32, |m, b| m.max(b.abs()));
+                k * m.max(RELATIVE_FLOOR)
+            }
+        };
+        std::array::from_fn(|i| {
+            let k = if i < N_ARM { arm_k } else { k };
+            (base[i] + k * policy[i].clamp(-1.0, 1.0)).clamp(-1.0, 1.0)
+        })
     }
 
     /// Checks the gains: every one positive and finite, the residual scale finite and ≥ 0.
@@ -247,5 +298,94 @@ pub fn action_for_joint_speeds(
                 (twist[k] / scale).clamp(-1.0, 1.0) as f32
             }))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(bound: ResidualBound) -> ActionConfig {
+        ActionConfig {
+            arm: ArmAction::JointVelocity,
+            residual_scale: 0.2,
+            residual_bound: bound,
+            ..ActionConfig::default()
+        }
+    }
+
+    fn arm_dot(a: &[f32], b: &[f32]) -> f32 {
+        a[..N_ARM].iter().zip(&b[..N_ARM]).map(|(x, y)| x * y).sum()
+    }
+
+    /// The worst correction for a base command: every arm entry pushed against the base's sign.
+    fn against(base: &[f32; ACT_DIM]) -> [f32; ACT_DIM] {
+        std::array::from_fn(|i| if i < N_ARM { -base[i].signum() } else { 1.0 })
+    }
+
+    #[test]
+    fn an_absolute_residual_can_cancel_a_slow_base() {
+        let mut base = [0.0f32; ACT_DIM];
+        base[..N_ARM].copy_from_slice(&[0.2, -0.2, 0.1, 0.0, 0.05, -0.15]);
+        let applied = config(ResidualBound::Absolute).combine(&base, &against(&base));
+        assert!(arm_dot(&applied, &base) <= 0.0, "{applied:?}");
+        assert!(applied[..2].iter().all(|a| a.abs() < 1e-6), "{applied:?}");
+    }
+
+    #[test]
+    fn a_relative_residual_keeps_the_base_moving() {
+        let k = 0.2f32;
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        };
+        for case in 0..2000 {
+            let speed = [1.0f32, 0.5, 0.1, 0.02][case % 4];
+            let base: [f32; ACT_DIM] = std::array::from_fn(|_| speed * uniform());
+            let policy: Vec<f32> = if case % 2 == 0 {
+                (0..ACT_DIM).map(|_| 3.0 * uniform()).collect()
+            } else {
+                against(&base).to_vec()
+            };
+            let applied = config(ResidualBound::Relative).combine(&base, &policy);
+            let m = base[..N_ARM].iter().fold(0.0f32, |m, b| m.max(b.abs()));
+            let norm = arm_dot(&base, &base).sqrt();
+            for i in 0..ACT_DIM {
+                let bound = if i < N_ARM {
+                    k * m.max(RELATIVE_FLOOR)
+                } else {
+                    k
+                };
+                let unclamped = base[i] + bound * policy[i].clamp(-1.0, 1.0);
+                assert!(
+                    (applied[i] - unclamped.clamp(-1.0, 1.0)).abs() < 1e-6,
+                    "case {case}, entry {i}: {applied:?}"
+                );
+            }
+            if m >= RELATIVE_FLOOR {
+                let least = (1.0 - k * 6f32.sqrt()) * m * norm;
+                assert!(
+                    arm_dot(&applied, &base) >= least - 1e-5,
+                    "case {case}: {applied:?} against {base:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn residual_bounds_parse_and_default_to_absolute() {
+        assert_eq!("relative".parse(), Ok(ResidualBound::Relative));
+        assert_eq!("absolute".parse(), Ok(ResidualBound::Absolute));
+        assert!("sideways".parse::<ResidualBound>().is_err());
+        assert_eq!(
+            ActionConfig::default().residual_bound,
+            ResidualBound::Absolute
+        );
+        let parsed: ActionConfig =
+            serde_json::from_str(r#"{"residual_bound": "relative"}"#).expect("json");
+        assert_eq!(parsed.residual_bound, ResidualBound::Relative);
     }
 }
