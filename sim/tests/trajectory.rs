@@ -174,6 +174,14 @@ fn evaluation_json_names_its_units() {
     let back: evaluate::EvaluationReport = serde_json::from_value(json).expect("read back");
     assert_eq!(back.targets.len(), 1);
     assert_eq!(back.episodes[0].scenario, "fig11");
+    // Where the hand ended: within the enclosing hand's reach of g after a capture.
+    let end = back.episodes[0].end_d_p_mm.expect("end distance recorded");
+    assert!(back.episodes[0].success && end < 150.0, "{end} mm");
+    // A file written before the field existed still reads.
+    let mut old = serde_json::to_value(&back.episodes[0]).expect("json");
+    old.as_object_mut().expect("object").remove("end_d_p_mm");
+    let old: evaluate::EpisodeRecord = serde_json::from_value(old).expect("old record");
+    assert_eq!(old.end_d_p_mm, None);
 }
 
 #[test]

@@ -57,6 +57,11 @@ pub struct EpisodeRecord {
     pub peak_contact_force_n: f64,
     /// Simulated time to success, s.
     pub time_to_capture_s: Option<f64>,
+    /// d_p, the grasp centre's distance from g, when the episode ended, mm: with
+    /// `position_error_mm` empty it tells a hand held still outside the switch radius from one
+    /// that never came near (absent in files written before it was recorded).
+    #[serde(default)]
+    pub end_d_p_mm: Option<f64>,
 }
 
 /// The summary of one scenario and target type (units in the field names).
@@ -218,6 +223,7 @@ pub fn run_episode(
         max_arm_joint_speed_rad_per_s: 0.0,
         peak_contact_force_n: 0.0,
         time_to_capture_s: None,
+        end_d_p_mm: None,
     };
     loop {
         let action = controller.act(env, &observation)?;
@@ -238,6 +244,7 @@ pub fn run_episode(
         observation = result.observation;
         if result.terminated || result.truncated {
             record.end = info.end;
+            record.end_d_p_mm = Some(info.d_p * 1e3);
             record.success = info.end == Some(EndReason::Success);
             if record.success {
                 record.time_to_capture_s = Some(info.time);
