@@ -39,6 +39,7 @@ fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched
     // The default recipe: a residual on the scripted controller, started at zero, with a
     // critic burn-in and the action penalty.
     assert_eq!(config["train_task"]["action"]["residual_scale"], 0.2);
+    assert_eq!(config["train_task"]["action"]["residual_bound"], "relative");
     assert_eq!(config["oac"]["initial_log_std"], -1.0);
     assert_eq!(config["oac"]["critic_burn_in_updates"], 20_000);
     assert_eq!(config["oac"]["action_penalty"], 1.0);

@@ -73,8 +73,11 @@ pub struct TrainArgs {
     /// How the arm part of the residual is bounded (`ActionConfig::residual_bound`):
     /// `absolute`, k·a; or `relative`, k·a times the base's largest arm command (at least
     /// 0.1), which can slow the scripted controller but not stop it. It overrides the config
-    /// file's `[task.action].residual_bound`.
-    #[arg(long, default_value = "absolute")]
+    /// file's `[task.action].residual_bound`. Default `relative`: most of v10's held-out
+    /// failures under `absolute` were the hand held still just outside the switch radius, and
+    /// with `relative` the same recipe captured 389 (OAC) and 390 (SAC) of 400 held-out poses
+    /// against 361 and 385 (`docs/training/README.md`, v11).
+    #[arg(long, default_value = "relative")]
     pub residual_bound: capture_sim::task::action::ResidualBound,
     /// How the policy's output layer starts: `drawn` like the other layers, or a number V:
     /// zero weights and log σ_T = V, so that the untrained deterministic policy acts 0 (the
