@@ -1,0 +1,71 @@
+//! `capture env rollout --policy <checkpoint>` replays an evaluated episode exactly: the shipped
+//! OAC policy, on held-out episodes its `evaluation.json` records, ends the same way after the
+//! same number of steps.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn shipped() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../docs/training/oac/seed0")
+}
+
+#[test]
+fn a_checkpoint_rollout_replays_its_evaluated_episodes() {
+    let evaluation: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(shipped().join("evaluation/evaluation.json"))
+            .expect("the shipped evaluation"),
+    )
+    .expect("JSON");
+    let episodes = evaluation["episodes"].as_array().expect("episodes");
+    // The shortest capture and the shortest failure: both ways an episode can end.
+    let shortest = |success: bool| {
+        episodes
+            .iter()
+            .filter(|e| e["success"].as_bool() == Some(success))
+            .min_by_key(|e| e["steps"].as_u64())
+            .expect("such an episode")
+    };
+    let checkpoint = shipped().join("checkpoints/learner/learner.safetensors");
+    for episode in [shortest(true), shortest(false)] {
+        let seed = episode["seed"].as_u64().expect("seed").to_string();
+        let scenario = episode["scenario"].as_str().expect("scenario");
+        let output = Command::new(env!("CARGO_BIN_EXE_capture"))
+            .args([
+                "env",
+                "rollout",
+                "--scenario",
+                scenario,
+                "--seed",
+                &seed,
+                "--json",
+            ])
+            .arg("--policy")
+            .arg(&checkpoint)
+            .env("RUST_LOG", "error")
+            .output()
+            .expect("run capture");
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        let summary: serde_json::Value =
+            serde_json::from_str(stdout.lines().last().expect("a summary")).expect("JSON");
+        assert_eq!(summary["record"], "summary");
+        assert_eq!(summary["steps"], episode["steps"], "{scenario} {seed}");
+        assert_eq!(summary["end"], episode["end"], "{scenario} {seed}");
+        assert_eq!(summary["success"], episode["success"], "{scenario} {seed}");
+    }
+}
+
+#[test]
+fn a_rollout_refuses_a_missing_checkpoint() {
+    let output = Command::new(env!("CARGO_BIN_EXE_capture"))
+        .args(["env", "rollout", "--policy", "no/such/learner.safetensors"])
+        .output()
+        .expect("run capture");
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("no/such/learner.safetensors"), "{stderr}");
+}
