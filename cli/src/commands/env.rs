@@ -4,7 +4,6 @@ use super::planner::PlannerArgs;
 use crate::config::CaptureConfig;
 use capture_sim::task::evaluate::Controller;
 use capture_sim::task::scenario;
-use capture_sim::task::scripted::{ScriptedController, ScriptedState};
 use capture_sim::task::{ACT_DIM, CaptureEnv, EndReason, StepInfo};
 use clap::{Args, Subcommand};
 use rand::{Rng, SeedableRng};
@@ -151,8 +150,8 @@ struct StepRecord<'a> {
 
 enum Policy {
     Random(Box<rand_chacha::ChaCha8Rng>),
-    Scripted(Box<(ScriptedController, ScriptedState)>),
-    Checkpoint(Box<dyn Controller>),
+    /// The scripted baseline or a checkpoint's deterministic policy (`super::policy`).
+    Controller(Box<dyn Controller>),
 }
 
 fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
@@ -166,22 +165,18 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
             Policy::Random(Box::new(rand_chacha::ChaCha8Rng::seed_from_u64(args.seed))),
             config.task.clone(),
         ),
-        "scripted" => (
-            Policy::Scripted(Box::new((
-                ScriptedController::default(),
-                ScriptedState::default(),
-            ))),
-            config.task.clone(),
-        ),
-        path => {
-            let chosen = super::policy::checkpoint(Path::new(path))?;
+        name => {
+            let chosen = match name {
+                "scripted" => super::policy::scripted(),
+                path => super::policy::checkpoint(Path::new(path))?,
+            };
             let task = chosen.task_for(&config.task);
-            (Policy::Checkpoint(chosen.controller), task)
+            (Policy::Controller(chosen.controller), task)
         }
     };
     let mut env = CaptureEnv::with_planner(task, planner)?;
     let mut observation = env.reset(args.seed, &spec)?;
-    if let Policy::Checkpoint(controller) = &mut policy {
+    if let Policy::Controller(controller) = &mut policy {
         controller.reset();
     }
     let mut out = std::io::stdout().lock();
@@ -195,11 +190,7 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
             Policy::Random(rng) => (0..ACT_DIM)
                 .map(|_| rng.random_range(-1.0f32..1.0))
                 .collect(),
-            Policy::Scripted(scripted) => {
-                let (controller, state) = &mut **scripted;
-                controller.act(&env, state).to_vec()
-            }
-            Policy::Checkpoint(controller) => controller.act(&env, &observation)?,
+            Policy::Controller(controller) => controller.act(&env, &observation)?,
         };
         let result = env.step(&action)?;
         steps += 1;
