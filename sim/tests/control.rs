@@ -144,3 +144,140 @@ fn approach_only_terminates_with_success_at_the_switch() {
     );
     eprintln!("fig11 approach reached in {steps} control steps");
 }
+
+/// One step with the action held for n control periods is n plain steps: the same final
+/// observation, the rewards summed, and the time limit still a truncation, reached after
+/// ⌈max/n⌉ decisions.
+#[test]
+fn action_repeat_is_n_plain_steps_with_their_rewards_summed() {
+    let config = TaskConfig {
+        time_limit_s: 1.0,
+        ..TaskConfig::default()
+    };
+    let spec = scenario::find("fig11", &[]).expect("fig11");
+    let mut plain = ApproachEnv::new(config.clone(), spec.clone()).expect("env");
+    let mut held = ApproachEnv::new(config, spec.clone())
+        .expect("env")
+        .with_action_repeat(3)
+        .expect("repeat 3");
+    assert_eq!(plain.max_steps(), 20);
+    assert_eq!(held.max_steps(), 7, "20 periods in decisions of 3");
+    plain.reset(5).expect("reset");
+    held.reset(5).expect("reset");
+    let action = |k: usize| {
+        (0..14)
+            .map(|i| 0.2 * (((k * 7 + i * 3) % 11) as f32 / 5.0 - 1.0))
+            .collect::<Vec<f32>>()
+    };
+    for k in 0..7 {
+        let mut reward = 0.0;
+        let mut last = None;
+        for _ in 0..3 {
+            let t = plain.step(&action(k)).expect("plain step");
+            reward += t.reward;
+            let done = t.done();
+            last = Some(t);
+            if done {
+                break;
+            }
+        }
+        let last = last.expect("at least one step");
+        let t = held.step(&action(k)).expect("held step");
+        assert_eq!(t.observation, last.observation, "decision {k}");
+        assert!((t.reward - reward).abs() < 1e-9, "decision {k}");
+        assert_eq!(
+            (t.terminated, t.truncated),
+            (last.terminated, last.truncated)
+        );
+        if k < 6 {
+            assert!(!t.done(), "decision {k} ends early");
+        } else {
+            assert!(
+                t.truncated && !t.terminated,
+                "the 7th decision hits the limit"
+            );
+        }
+    }
+    assert!(
+        ApproachEnv::new(TaskConfig::default(), spec)
+            .expect("env")
+            .with_action_repeat(0)
+            .is_err()
+    );
+}
+
+/// The approach error read from the observation is the d_c + o_p the environment measures.
+#[test]
+fn approach_error_of_the_observation_is_the_measured_one() {
+    use capture_sim::control::approach::approach_error;
+    use capture_sim::task::CaptureEnv;
+    let config = TaskConfig {
+        approach_only: true,
+        ..TaskConfig::default()
+    };
+    let slope = config.reward.corridor_slope;
+    let spec = scenario::find("fig11", &[]).expect("fig11");
+    let mut env = CaptureEnv::new(config).expect("env");
+    env.reset(2, &spec).expect("reset");
+    for step in 0..10 {
+        let result = env.step(&action(step, 14)).expect("step");
+        let measured = result.info.d_c + result.info.o_p;
+        let read = approach_error(&result.observation, slope);
+        assert!(
+            (read - measured).abs() < 1e-4,
+            "step {step}: read {read}, measured {measured}"
+        );
+    }
+}
+
+/// The progress term adds w·(e(s) − e(s′)) to each reward and telescopes over the episode.
+#[test]
+fn progress_reward_pays_the_net_progress() {
+    use capture_sim::control::approach::approach_error;
+    let config = TaskConfig {
+        time_limit_s: 1.0,
+        ..TaskConfig::default()
+    };
+    let slope = config.reward.corridor_slope;
+    let spec = scenario::find("fig11", &[]).expect("fig11");
+    let w = 20.0;
+    let mut plain = ApproachEnv::new(config.clone(), spec.clone())
+        .expect("env")
+        .with_action_repeat(2)
+        .expect("repeat");
+    let mut shaped = ApproachEnv::new(config, spec.clone())
+        .expect("env")
+        .with_action_repeat(2)
+        .expect("repeat")
+        .with_progress_reward(w)
+        .expect("weight");
+    let first = plain.reset(8).expect("reset");
+    assert_eq!(shaped.reset(8).expect("reset"), first);
+    let (e0, mut previous, mut extra) = (
+        approach_error(&first, slope),
+        approach_error(&first, slope),
+        0.0,
+    );
+    let mut last = first;
+    for step in 0..10 {
+        let a = plain.step(&action(step, 14)).expect("plain");
+        let b = shaped.step(&action(step, 14)).expect("shaped");
+        assert_eq!(a.observation, b.observation);
+        let e = approach_error(&b.observation, slope);
+        assert!(((b.reward - a.reward) - w * (previous - e)).abs() < 1e-9);
+        extra += b.reward - a.reward;
+        previous = e;
+        let done = b.done();
+        last = b.observation;
+        if done {
+            break;
+        }
+    }
+    let net = w * (e0 - approach_error(&last, slope));
+    assert!((extra - net).abs() < 1e-9, "extra {extra}, net {net}");
+    assert!(extra.abs() > 1e-6, "the arm moved, so the term is not zero");
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        let env = ApproachEnv::new(TaskConfig::default(), spec.clone()).expect("env");
+        assert!(env.with_progress_reward(bad).is_err(), "weight {bad}");
+    }
+}

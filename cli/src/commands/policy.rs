@@ -63,10 +63,10 @@ fn run_config_section(
 }
 
 /// The network sizes a checkpoint was trained with: the `oac` section of the `config.json`
-/// that `capture train` wrote into the run directory above the checkpoint, else the
-/// `oac-reference` preset.
+/// that `capture train` wrote into the run directory above the checkpoint (`agent` in one
+/// that `capture experiment learn` wrote), else the `oac-reference` preset.
 pub fn oac_config_for(checkpoint: &Path) -> anyhow::Result<OacConfig> {
-    match run_config_section(checkpoint, |v| v.get("oac"))? {
+    match run_config_section(checkpoint, |v| v.get("oac").or_else(|| v.get("agent")))? {
         Some((path, oac)) => serde_json::from_value(oac)
             .with_context(|| format!("the `oac` section of {} is invalid", path.display())),
         None => Ok(OacConfig::oac_reference()),
@@ -74,15 +74,26 @@ pub fn oac_config_for(checkpoint: &Path) -> anyhow::Result<OacConfig> {
 }
 
 /// The action space a checkpoint was trained in: `train_task.action` of the run's
-/// `config.json` above it (a run written before action spaces existed trained with torques);
-/// `None` without a run config.
+/// `config.json` above it (a run written before action spaces existed trained with torques),
+/// or the `arm_action` of one that `capture experiment learn` wrote (its task is the
+/// library's default but for the arm action); `None` without a run config.
 pub fn action_config_for(checkpoint: &Path) -> anyhow::Result<Option<ActionConfig>> {
     let Some((path, task)) = run_config_section(checkpoint, |v| {
-        v.get("train_task").or_else(|| v.get("task"))
+        v.get("train_task")
+            .or_else(|| v.get("task").filter(|t| t.is_object()))
+            .or_else(|| v.get("arm_action"))
     })?
     else {
         return Ok(None);
     };
+    if !task.is_object() {
+        let arm: ArmAction = serde_json::from_value(task)
+            .with_context(|| format!("the arm_action of {} is invalid", path.display()))?;
+        return Ok(Some(ActionConfig {
+            arm,
+            ..ActionConfig::default()
+        }));
+    }
     match task.get("action") {
         Some(action) => serde_json::from_value(action.clone())
             .map(Some)
@@ -162,4 +173,39 @@ pub fn score_weights(
         episodes,
         seed,
     )?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A checkpoint of `capture experiment learn` is read in the action space and with the
+    /// agent config its `config.json` records (its `task` is a name, not a task section).
+    #[test]
+    fn an_experiment_checkpoint_keeps_its_action_space_and_agent() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let agent = OacConfig {
+            gamma: 0.95,
+            ..OacConfig::oac_reference()
+        };
+        let config = serde_json::json!({
+            "task": "approach", "algo": "sac", "arm_action": "joint_velocity",
+            "action_repeat": 4, "agent": agent,
+        });
+        std::fs::write(dir.path().join("config.json"), config.to_string()).expect("write");
+        let checkpoint = dir.path().join("learner.safetensors");
+        let action = action_config_for(&checkpoint)
+            .expect("readable")
+            .expect("an action space");
+        assert_eq!(action.arm, ArmAction::JointVelocity);
+        assert_eq!(oac_config_for(&checkpoint).expect("agent"), agent);
+
+        std::fs::write(
+            dir.path().join("config.json"),
+            serde_json::json!({"task": "approach", "arm_action": "warp_drive"}).to_string(),
+        )
+        .expect("write");
+        let error = action_config_for(&checkpoint).expect_err("an unknown arm action");
+        assert!(format!("{error:#}").contains("arm_action"), "{error:#}");
+    }
 }

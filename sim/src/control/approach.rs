@@ -7,17 +7,61 @@
 //! adapter therefore adds, once, the most the remaining steps to the time limit could have paid
 //! (k_t r_t + k_p per step, r_p ≤ 1): reaching the capture pose is never worse than hovering
 //! near it until the time limit.
+//!
+//! **Action repeat.** [`ApproachEnv::with_action_repeat`] holds each action for n control
+//! periods (the frame skip of Mnih et al. 2015 and of most MuJoCo benchmarks): one
+//! [`Environment::step`] runs up to n steps of the capture environment, each with its own
+//! computed-torque tracking, sums their rewards and stops early when the episode ends. The arm's
+//! joint speeds are capped at 0.15 rad/s, so one 50 ms control period moves the hand a few
+//! millimetres and the scripted approach takes about 240 of them: with n = 1 a single action
+//! changes the return by far less than the critic's error, and its value has to be carried back
+//! over hundreds of discounted steps. Repeating the action shortens that chain n-fold without
+//! changing the physics, the reward or the time limit.
+//!
+//! **Progress term.** [`ApproachEnv::with_progress_reward`] adds w·(e(s) − e(s′)) to each
+//! decision's reward, where e = d_c + o_p is the approach error that r_p = 1/(1 + e) measures
+//! ([`approach_error`], read from the observation). Over an episode the terms telescope to
+//! w·(e(s₀) − e(s_T)), the net progress, whatever the path; ending the episode early pays
+//! nothing for it (the error is not reset at a termination). Along the scripted approach of
+//! `fig11` e falls by about 0.02 per 0.2 s, which moves r_p by about 0.005: the progress term
+//! says at once, with w = 20, what the pose term only says through the critic's long
+//! bootstrap. It is off (w = 0) by default.
 
 use super::{Environment, Transition};
 use crate::Result;
+use crate::task::observation::{EE_POSITION, PLANNED_POSITION, PLANNED_ROTATION, ROTATION_ERROR};
 use crate::task::{ACT_DIM, CaptureEnv, EndReason, OBS_DIM, ScenarioSpec, TaskConfig};
+use nalgebra::Vector3;
+
+/// The approach error e = d_c + o_p of an observation: the corridor distance of the grasp
+/// centre (`RewardConfig::corridor_slope` = `slope`) plus the attitude error, as r_p = 1/(1 + e)
+/// measures it in the approach stage.
+pub fn approach_error(observation: &[f32], slope: f64) -> f64 {
+    let vector =
+        |at: usize| Vector3::from_iterator(observation[at..at + 3].iter().map(|&x| f64::from(x)));
+    let x_b = vector(EE_POSITION.start);
+    let p = vector(PLANNED_POSITION.start);
+    // R's first two columns; its z axis, the approach axis u, is their cross product.
+    let u = vector(PLANNED_ROTATION.start)
+        .cross(&vector(PLANNED_ROTATION.start + 3))
+        .normalize();
+    let d_c = crate::task::reward::corridor_distance(&x_b, &p, &u, slope);
+    d_c + vector(ROTATION_ERROR.start).norm()
+}
 
 /// The approach stage of one scenario.
 #[derive(Debug)]
 pub struct ApproachEnv {
     env: CaptureEnv,
     spec: ScenarioSpec,
+    /// Control steps of the capture environment in this episode.
     steps: usize,
+    /// Control periods each action is held for (≥ 1).
+    action_repeat: usize,
+    /// Weight w of the progress term (0: off).
+    progress_weight: f64,
+    /// The approach error after the last step (or the reset).
+    error: f64,
 }
 
 impl ApproachEnv {
@@ -32,7 +76,42 @@ impl ApproachEnv {
             env: CaptureEnv::new(config)?,
             spec,
             steps: 0,
+            action_repeat: 1,
+            progress_weight: 0.0,
+            error: 0.0,
         })
+    }
+
+    /// Adds the progress term w·(e(s) − e(s′)) to every reward (see the module notes). A
+    /// negative or non-finite `w` is an error.
+    pub fn with_progress_reward(mut self, w: f64) -> Result<Self> {
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(crate::SimError::Config(format!(
+                "progress reward weight {w} must be finite and non-negative"
+            )));
+        }
+        self.progress_weight = w;
+        Ok(self)
+    }
+
+    fn error_of(&self, observation: &[f32]) -> f64 {
+        approach_error(observation, self.env.config().reward.corridor_slope)
+    }
+
+    /// Holds every action for `n` control periods (see the module notes). `n` = 0 is an error.
+    pub fn with_action_repeat(mut self, n: usize) -> Result<Self> {
+        if n == 0 {
+            return Err(crate::SimError::Config(
+                "action_repeat must be at least 1".into(),
+            ));
+        }
+        self.action_repeat = n;
+        Ok(self)
+    }
+
+    /// Control periods each action is held for.
+    pub fn action_repeat(&self) -> usize {
+        self.action_repeat
     }
 
     /// The wrapped capture environment.
@@ -58,29 +137,43 @@ impl Environment for ApproachEnv {
     }
 
     fn max_steps(&self) -> usize {
-        self.env.config().max_steps()
+        self.env.config().max_steps().div_ceil(self.action_repeat)
     }
 
     fn reset(&mut self, seed: u64) -> Result<Vec<f32>> {
         self.steps = 0;
-        self.env.reset(seed, &self.spec)
+        let observation = self.env.reset(seed, &self.spec)?;
+        self.error = self.error_of(&observation);
+        Ok(observation)
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Transition> {
-        let result = self.env.step(action)?;
-        self.steps += 1;
-        let success = result.info.end == Some(EndReason::Success);
-        let bonus = if success {
-            self.success_bonus(self.steps)
-        } else {
-            0.0
-        };
-        Ok(Transition {
-            observation: result.observation,
-            reward: result.reward + bonus,
-            terminated: result.terminated,
-            truncated: result.truncated,
-            success: Some(success),
-        })
+        let mut reward = 0.0;
+        let mut repeat = 0;
+        loop {
+            let result = self.env.step(action)?;
+            self.steps += 1;
+            repeat += 1;
+            reward += result.reward;
+            let success = result.info.end == Some(EndReason::Success);
+            if success {
+                reward += self.success_bonus(self.steps);
+            }
+            if result.terminated || result.truncated || repeat == self.action_repeat {
+                let error = self.error_of(&result.observation);
+                // A diverged step's observation may not be finite: no progress is paid for it.
+                if self.progress_weight > 0.0 && error.is_finite() {
+                    reward += self.progress_weight * (self.error - error);
+                    self.error = error;
+                }
+                return Ok(Transition {
+                    observation: result.observation,
+                    reward,
+                    terminated: result.terminated,
+                    truncated: result.truncated,
+                    success: Some(success),
+                });
+            }
+        }
     }
 }

@@ -81,6 +81,17 @@ pub struct LearnArgs {
     /// `grasp-twist`; `capture_sim::task::action`).
     #[arg(long, default_value = "torque")]
     pub arm_action: capture_sim::task::action::ArmAction,
+    /// Approach: control periods each action is held for (frame skip; 1 = every 50 ms period
+    /// is a decision). Env steps, warm-up and evaluation spacing count decisions.
+    #[arg(long, default_value_t = 1)]
+    pub action_repeat: usize,
+    /// Approach: weight w of the progress term w·(e(s) − e(s′)), e = d_c + o_p
+    /// (`capture_sim::control::approach`; 0 = the reward of the capture task alone).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub progress_reward: f64,
+    /// Overrides the preset's discount γ (per decision).
+    #[arg(long)]
+    pub gamma: Option<f64>,
     /// Target entropy of the temperature loss (default −|A|).
     #[arg(long, allow_hyphen_values = true)]
     pub target_entropy: Option<f64>,
@@ -91,6 +102,15 @@ pub fn run(args: LearnArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.envs > 0 && args.steps > 0,
         "--envs and --steps must be positive"
+    );
+    anyhow::ensure!(
+        args.action_repeat >= 1,
+        "--action-repeat must be at least 1"
+    );
+    anyhow::ensure!(
+        (args.action_repeat == 1 && args.progress_reward == 0.0)
+            || matches!(args.task, Task::Approach),
+        "--action-repeat and --progress-reward apply to the approach task only"
     );
     for &seed in &args.seeds {
         let dir = args
@@ -113,6 +133,9 @@ fn agent_config(args: &LearnArgs, seed: u64) -> OacConfig {
         Task::Approach => cfg.warmup_steps,
     });
     cfg.buffer_capacity = cfg.buffer_capacity.min(args.steps.max(cfg.batch_size));
+    if let Some(gamma) = args.gamma {
+        cfg.gamma = gamma;
+    }
     if let Some(target) = args.target_entropy {
         cfg.target_entropy = Some(target);
     }
@@ -135,10 +158,11 @@ fn make_env(args: &LearnArgs) -> anyhow::Result<Box<dyn Environment>> {
                 ..TaskConfig::default()
             };
             config.action.arm = args.arm_action;
-            Box::new(ApproachEnv::new(
-                config,
-                scenario::find(&args.scenario, &[])?,
-            )?)
+            Box::new(
+                ApproachEnv::new(config, scenario::find(&args.scenario, &[])?)?
+                    .with_action_repeat(args.action_repeat)?
+                    .with_progress_reward(args.progress_reward)?,
+            )
         }
     })
 }
@@ -206,7 +230,8 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
             "eval_episodes": eval_episodes, "refresh_every": args.refresh_every,
             "threads": args.threads, "scenario": args.scenario,
             "approach_time_limit_s": args.approach_time_limit_s,
-            "arm_action": args.arm_action, "agent": cfg,
+            "arm_action": args.arm_action, "action_repeat": args.action_repeat,
+            "progress_reward": args.progress_reward, "agent": cfg,
         }))?,
     )?;
     let mut metrics = Metrics(File::create(dir.join("metrics.jsonl"))?);

@@ -15,7 +15,7 @@ use clap::{Subcommand, ValueEnum};
 #[derive(Debug, Subcommand)]
 pub enum ExperimentCommand {
     /// Train OAC or SAC on a task for several seeds; writes DIR/<task>/<algo>/seed<k>/.
-    Learn(learn::LearnArgs),
+    Learn(Box<learn::LearnArgs>),
     /// Summarise DIR: final evaluation return per task and algorithm, and one PNG per task.
     Report(report::ReportArgs),
 }
@@ -60,7 +60,7 @@ impl Algo {
 
 pub fn run(command: ExperimentCommand) -> anyhow::Result<()> {
     match command {
-        ExperimentCommand::Learn(args) => learn::run(args),
+        ExperimentCommand::Learn(args) => learn::run(*args),
         ExperimentCommand::Report(args) => report::run(args),
     }
 }

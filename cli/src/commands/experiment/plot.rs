@@ -17,13 +17,42 @@ pub fn load_font(path: &Path) -> anyhow::Result<()> {
         .map_err(|_| anyhow::anyhow!("{} is not a usable TrueType font", path.display()))
 }
 
-/// Colour of an algorithm's line: OAC blue, SAC red, anything else grey.
-fn colour(algo: &str) -> RGBColor {
-    match algo {
-        "oac" => RGBColor(31, 119, 180),
-        "sac" => RGBColor(214, 39, 40),
-        _ => RGBColor(90, 90, 90),
-    }
+/// Colours of the lines, by label: the algorithm's family (a label starts with the algorithm,
+/// such as `oac-delta1-held`) picks blues for OAC, reds for SAC and greys for anything else,
+/// and the k-th label of a family in the plot takes the family's k-th shade, so two variants of
+/// one algorithm in one plot never share a colour.
+fn colours(labels: &[&str]) -> Vec<RGBColor> {
+    const OAC: [RGBColor; 3] = [
+        RGBColor(31, 119, 180),
+        RGBColor(23, 190, 207),
+        RGBColor(148, 103, 189),
+    ];
+    const SAC: [RGBColor; 3] = [
+        RGBColor(214, 39, 40),
+        RGBColor(255, 127, 14),
+        RGBColor(140, 86, 75),
+    ];
+    const OTHER: [RGBColor; 3] = [
+        RGBColor(90, 90, 90),
+        RGBColor(150, 150, 150),
+        RGBColor(40, 40, 40),
+    ];
+    let mut used = [0usize; 3];
+    labels
+        .iter()
+        .map(|label| {
+            let (family, shades) = if label.starts_with("oac") {
+                (0, &OAC)
+            } else if label.starts_with("sac") {
+                (1, &SAC)
+            } else {
+                (2, &OTHER)
+            };
+            let shade = shades[used[family] % shades.len()];
+            used[family] += 1;
+            shade
+        })
+        .collect()
 }
 
 /// Draws the learning curves of `task` into `path` (800 × 500 px).
@@ -67,8 +96,8 @@ pub fn draw_titled(path: &Path, title: &str, y_desc: &str, curves: &[Curve]) -> 
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| plot_error(e.to_string()))?;
-    for c in curves {
-        let col = colour(&c.algo);
+    let labels: Vec<&str> = curves.iter().map(|c| c.algo.as_str()).collect();
+    for (c, col) in curves.iter().zip(colours(&labels)) {
         let mut band: Vec<(f64, f64)> = c.points.iter().map(|p| (p.0, p.1 + p.2)).collect();
         band.extend(c.points.iter().rev().map(|p| (p.0, p.1 - p.2)));
         chart
@@ -97,4 +126,21 @@ pub fn draw_titled(path: &Path, title: &str, y_desc: &str, curves: &[Curve]) -> 
         .map_err(|e| plot_error(e.to_string()))?;
     root.present().map_err(|e| plot_error(e.to_string()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::colours;
+
+    #[test]
+    fn each_line_has_its_own_colour_within_its_algorithms_family() {
+        let c = colours(&["oac", "oac-delta1", "sac", "sac-held", "random"]);
+        assert_eq!(c[0], colours(&["oac-delta1-held"])[0], "OAC's first shade");
+        assert_eq!(c[2], colours(&["sac-held"])[0], "SAC's first shade");
+        for i in 0..c.len() {
+            for j in i + 1..c.len() {
+                assert_ne!(c[i], c[j], "lines {i} and {j}");
+            }
+        }
+    }
 }

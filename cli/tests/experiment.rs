@@ -1,0 +1,116 @@
+//! `capture experiment learn` on the approach stage, as a real process: a few hundred
+//! decisions with the action held for four control periods and the progress term, one
+//! evaluation before and one after, every metric finite and the options recorded.
+
+use std::process::Command;
+
+fn learn(out: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_capture"))
+        .args(["experiment", "learn", "--seeds", "0", "--out"])
+        .arg(out)
+        .args(extra)
+        .output()
+        .expect("run capture")
+}
+
+#[test]
+fn the_approach_experiment_runs_with_held_actions_and_the_progress_term() {
+    let out = tempfile::tempdir().expect("tempdir");
+    let output = learn(
+        out.path(),
+        &[
+            "--task",
+            "approach",
+            "--algo",
+            "oac",
+            "--delta",
+            "1",
+            "--label",
+            "smoke",
+            "--arm-action",
+            "joint-velocity",
+            "--action-repeat",
+            "4",
+            "--progress-reward",
+            "20",
+            "--gamma",
+            "0.95",
+            "--target-entropy",
+            "0",
+            "--steps",
+            "400",
+            "--warmup",
+            "200",
+            "--eval-every",
+            "200",
+        ],
+    );
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let dir = out.path().join("approach/smoke/seed0");
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).expect("config"))
+            .expect("JSON");
+    assert_eq!(config["action_repeat"], 4);
+    assert_eq!(config["progress_reward"], 20.0);
+    assert_eq!(config["agent"]["gamma"], 0.95);
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(dir.join("metrics.jsonl"))
+        .expect("metrics")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    let evals: Vec<&serde_json::Value> = lines.iter().filter(|l| l["kind"] == "eval").collect();
+    assert_eq!(evals.len(), 3, "at 0, 200 and the final one at 400");
+    let last = evals.last().expect("final");
+    assert_eq!(last["final"], true);
+    assert_eq!(last["env_steps"], 400);
+    // Updates start once the replay holds a batch of 256: 145 of them by step 400.
+    assert!(last["updates"].as_u64().expect("updates") >= 100);
+    for key in ["eval_return", "critic_loss", "alpha", "mean_q", "entropy"] {
+        let value = last[key].as_f64().unwrap_or(f64::NAN);
+        assert!(value.is_finite(), "{key} = {value}");
+    }
+    // A 20 s episode is 400 control periods: at most 100 decisions of four.
+    for episode in lines.iter().filter(|l| l["kind"] == "episode") {
+        assert!(episode["episode_length"].as_u64().expect("length") <= 100);
+    }
+    assert!(dir.join("learner.safetensors").is_file());
+}
+
+#[test]
+fn held_actions_and_the_progress_term_are_refused_where_they_mean_nothing() {
+    let out = tempfile::tempdir().expect("tempdir");
+    for extra in [
+        &["--action-repeat", "2"][..],
+        &["--progress-reward", "1"][..],
+    ] {
+        let mut args = vec!["--task", "reacher", "--algo", "sac", "--steps", "10"];
+        args.extend_from_slice(extra);
+        let output = learn(out.path(), &args);
+        assert!(!output.status.success(), "{extra:?} accepted");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(stderr.contains("approach task only"), "{stderr}");
+    }
+    let output = learn(
+        out.path(),
+        &[
+            "--task",
+            "approach",
+            "--algo",
+            "sac",
+            "--steps",
+            "10",
+            "--progress-reward",
+            "-1",
+        ],
+    );
+    assert!(!output.status.success());
+    assert!(
+        String::from_utf8_lossy(&output.stderr).contains("non-negative"),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
