@@ -69,10 +69,21 @@ fn the_approach_experiment_runs_with_held_actions_and_the_progress_term() {
     assert_eq!(last["env_steps"], 400);
     // Updates start once the replay holds a batch of 256: 145 of them by step 400.
     assert!(last["updates"].as_u64().expect("updates") >= 100);
-    for key in ["eval_return", "critic_loss", "alpha", "mean_q", "entropy"] {
+    for key in [
+        "eval_return",
+        "critic_loss",
+        "alpha",
+        "mean_q",
+        "entropy",
+        "eval_end_d_p_m",
+        "eval_end_o_p_rad",
+    ] {
         let value = last[key].as_f64().unwrap_or(f64::NAN);
         assert!(value.is_finite(), "{key} = {value}");
     }
+    // fig11 starts 1.54 m from P, and a barely trained policy's episode ends far from it.
+    let d_p = last["eval_end_d_p_m"].as_f64().expect("d_p");
+    assert!(d_p > 0.1 && d_p < 5.0, "end d_p {d_p}");
     // A 20 s episode is 400 control periods: at most 100 decisions of four.
     for episode in lines.iter().filter(|l| l["kind"] == "episode") {
         assert!(episode["episode_length"].as_u64().expect("length") <= 100);

@@ -206,7 +206,8 @@ fn action_repeat_is_n_plain_steps_with_their_rewards_summed() {
     );
 }
 
-/// The approach error read from the observation is the d_c + o_p the environment measures.
+/// The approach error read from the observation is the d_c + o_p the environment measures,
+/// and its goal errors the measured d_p and o_p.
 #[test]
 fn approach_error_of_the_observation_is_the_measured_one() {
     use capture_sim::control::approach::approach_error;
@@ -217,6 +218,7 @@ fn approach_error_of_the_observation_is_the_measured_one() {
     };
     let slope = config.reward.corridor_slope;
     let spec = scenario::find("fig11", &[]).expect("fig11");
+    let approach = ApproachEnv::new(config.clone(), spec.clone()).expect("approach env");
     let mut env = CaptureEnv::new(config).expect("env");
     env.reset(2, &spec).expect("reset");
     for step in 0..10 {
@@ -227,7 +229,15 @@ fn approach_error_of_the_observation_is_the_measured_one() {
             (read - measured).abs() < 1e-4,
             "step {step}: read {read}, measured {measured}"
         );
+        let (d_p, o_p) = approach
+            .goal_errors(&result.observation)
+            .expect("the approach has a goal");
+        assert!((d_p - result.info.d_p).abs() < 1e-4, "step {step}: d_p");
+        assert!((o_p - result.info.o_p).abs() < 1e-4, "step {step}: o_p");
     }
+    let mut reacher = Reacher::new(ReacherConfig::default()).expect("reacher");
+    let first = reacher.reset(0).expect("reset");
+    assert_eq!(reacher.goal_errors(&first), None);
 }
 
 /// The progress term adds w·(e(s) − e(s′)) to each reward and telescopes over the episode.

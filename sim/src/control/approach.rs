@@ -29,7 +29,9 @@
 
 use super::{Environment, Transition};
 use crate::Result;
-use crate::task::observation::{EE_POSITION, PLANNED_POSITION, PLANNED_ROTATION, ROTATION_ERROR};
+use crate::task::observation::{
+    EE_POSITION, PLANNED_POSITION, PLANNED_ROTATION, POSITION_ERROR, ROTATION_ERROR,
+};
 use crate::task::{ACT_DIM, CaptureEnv, EndReason, OBS_DIM, ScenarioSpec, TaskConfig};
 use nalgebra::Vector3;
 
@@ -145,6 +147,18 @@ impl Environment for ApproachEnv {
         let observation = self.env.reset(seed, &self.spec)?;
         self.error = self.error_of(&observation);
         Ok(observation)
+    }
+
+    /// (d_p, o_p): the grasp centre's distance from P and the attitude error.
+    fn goal_errors(&self, observation: &[f32]) -> Option<(f64, f64)> {
+        let norm = |range: std::ops::Range<usize>| {
+            observation[range]
+                .iter()
+                .map(|&x| f64::from(x).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        (observation.len() == OBS_DIM).then(|| (norm(POSITION_ERROR), norm(ROTATION_ERROR)))
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Transition> {

@@ -50,6 +50,11 @@ pub trait Environment: std::fmt::Debug + Send {
     fn reset(&mut self, seed: u64) -> Result<Vec<f32>>;
     /// Applies `action` for one control period.
     fn step(&mut self, action: &[f32]) -> Result<Transition>;
+    /// For tasks with a goal pose, how far `observation` is from it: (position error in m,
+    /// attitude error in rad). `None` for tasks without one.
+    fn goal_errors(&self, _observation: &[f32]) -> Option<(f64, f64)> {
+        None
+    }
 }
 
 /// Checks an action's length and finiteness.

@@ -345,6 +345,8 @@ fn eval_line(
         "kind": "eval", "env_steps": env_steps, "updates": learner.updates(),
         "eval_return": eval.mean_return, "eval_success_rate": eval.success_rate,
         "eval_length": eval.mean_length,
+        "eval_end_d_p_m": eval.end_errors.map(|e| e.0),
+        "eval_end_o_p_rad": eval.end_errors.map(|e| e.1),
         "critic_loss": totals.mean(totals.critic_loss),
         "policy_loss": totals.mean(totals.policy_loss),
         "alpha": totals.mean(totals.alpha).unwrap_or(learner.alpha()),
@@ -360,6 +362,9 @@ struct Evaluation {
     mean_length: f64,
     /// Fraction of successful episodes, for tasks with a goal.
     success_rate: Option<f64>,
+    /// Mean (position, attitude) error from the goal pose where the episodes ended, for tasks
+    /// with one.
+    end_errors: Option<(f64, f64)>,
 }
 
 /// Deterministic episodes tanh(μ_T) of the learner's current policy on fixed seeds.
@@ -378,6 +383,7 @@ fn evaluate(
         0,
     )?;
     let (mut total, mut steps, mut successes, mut has_goal) = (0.0, 0usize, 0usize, false);
+    let mut end_errors: Option<(f64, f64)> = None;
     for episode in 0..episodes {
         let mut obs = env.reset(EVAL_SEED_BASE + episode as u64)?;
         loop {
@@ -387,6 +393,10 @@ fn evaluate(
             if t.done() {
                 has_goal |= t.success.is_some();
                 successes += usize::from(t.success == Some(true));
+                if let Some((d, o)) = env.goal_errors(&t.observation) {
+                    let sum = end_errors.unwrap_or_default();
+                    end_errors = Some((sum.0 + d, sum.1 + o));
+                }
                 break;
             }
             obs = t.observation;
@@ -397,5 +407,6 @@ fn evaluate(
         mean_return: total / n,
         mean_length: steps as f64 / n,
         success_rate: has_goal.then(|| successes as f64 / n),
+        end_errors: end_errors.map(|(d, o)| (d / n, o / n)),
     })
 }
