@@ -23,7 +23,7 @@
 //! ([`approach_error`], read from the observation). Over an episode the terms telescope to
 //! w·(e(s₀) − e(s_T)), the net progress, whatever the path; ending the episode early pays
 //! nothing for it (the error is not reset at a termination). Along the scripted approach of
-//! `fig11` e falls by about 0.02 per 0.2 s, which moves r_p by about 0.005: the progress term
+//! `fig11` e falls by about 0.04 per 0.2 s, which raises r_p by about 0.01: the progress term
 //! says at once, with w = 20, what the pose term only says through the critic's long
 //! bootstrap. It is off (w = 0) by default.
 
