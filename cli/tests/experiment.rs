@@ -105,23 +105,18 @@ fn held_actions_and_the_progress_term_are_refused_where_they_mean_nothing() {
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert!(stderr.contains("approach task only"), "{stderr}");
     }
-    let output = learn(
-        out.path(),
-        &[
-            "--task",
-            "approach",
-            "--algo",
-            "sac",
-            "--steps",
-            "10",
-            "--progress-reward",
-            "-1",
-        ],
-    );
-    assert!(!output.status.success());
-    assert!(
-        String::from_utf8_lossy(&output.stderr).contains("non-negative"),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    for (flag, value, message) in [
+        ("--progress-reward", "-1", "non-negative"),
+        ("--action-repeat", "0", "at least 1"),
+    ] {
+        let output = learn(
+            out.path(),
+            &[
+                "--task", "approach", "--algo", "sac", "--steps", "10", flag, value,
+            ],
+        );
+        assert!(!output.status.success(), "{flag} {value} accepted");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(stderr.contains(message), "{flag} {value}: {stderr}");
+    }
 }

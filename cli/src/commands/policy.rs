@@ -67,8 +67,12 @@ fn run_config_section(
 /// that `capture experiment learn` wrote), else the `oac-reference` preset.
 pub fn oac_config_for(checkpoint: &Path) -> anyhow::Result<OacConfig> {
     match run_config_section(checkpoint, |v| v.get("oac").or_else(|| v.get("agent")))? {
-        Some((path, oac)) => serde_json::from_value(oac)
-            .with_context(|| format!("the `oac` section of {} is invalid", path.display())),
+        Some((path, oac)) => serde_json::from_value(oac).with_context(|| {
+            format!(
+                "the agent section (`oac` or `agent`) of {} is invalid",
+                path.display()
+            )
+        }),
         None => Ok(OacConfig::oac_reference()),
     }
 }

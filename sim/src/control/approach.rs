@@ -62,7 +62,7 @@ pub struct ApproachEnv {
     action_repeat: usize,
     /// Weight w of the progress term (0: off).
     progress_weight: f64,
-    /// The approach error after the last step (or the reset).
+    /// The approach error after the last step (or the reset); kept only with the progress term.
     error: f64,
 }
 
@@ -111,11 +111,6 @@ impl ApproachEnv {
         Ok(self)
     }
 
-    /// Control periods each action is held for.
-    pub fn action_repeat(&self) -> usize {
-        self.action_repeat
-    }
-
     /// The wrapped capture environment.
     pub fn capture_env(&self) -> &CaptureEnv {
         &self.env
@@ -145,7 +140,9 @@ impl Environment for ApproachEnv {
     fn reset(&mut self, seed: u64) -> Result<Vec<f32>> {
         self.steps = 0;
         let observation = self.env.reset(seed, &self.spec)?;
-        self.error = self.error_of(&observation);
+        if self.progress_weight > 0.0 {
+            self.error = self.error_of(&observation);
+        }
         Ok(observation)
     }
 
@@ -174,11 +171,13 @@ impl Environment for ApproachEnv {
                 reward += self.success_bonus(self.steps);
             }
             if result.terminated || result.truncated || repeat == self.action_repeat {
-                let error = self.error_of(&result.observation);
-                // A diverged step's observation may not be finite: no progress is paid for it.
-                if self.progress_weight > 0.0 && error.is_finite() {
-                    reward += self.progress_weight * (self.error - error);
-                    self.error = error;
+                if self.progress_weight > 0.0 {
+                    let error = self.error_of(&result.observation);
+                    // A diverged step's observation may not be finite: no progress is paid for it.
+                    if error.is_finite() {
+                        reward += self.progress_weight * (self.error - error);
+                        self.error = error;
+                    }
                 }
                 return Ok(Transition {
                     observation: result.observation,

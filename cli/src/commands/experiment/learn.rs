@@ -104,10 +104,6 @@ pub fn run(args: LearnArgs) -> anyhow::Result<()> {
         "--envs and --steps must be positive"
     );
     anyhow::ensure!(
-        args.action_repeat >= 1,
-        "--action-repeat must be at least 1"
-    );
-    anyhow::ensure!(
         (args.action_repeat == 1 && args.progress_reward == 0.0)
             || matches!(args.task, Task::Approach),
         "--action-repeat and --progress-reward apply to the approach task only"
