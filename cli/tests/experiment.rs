@@ -33,6 +33,8 @@ fn the_approach_experiment_runs_with_held_actions_and_the_progress_term() {
             "4",
             "--progress-reward",
             "20",
+            "--corridor",
+            "path",
             "--gamma",
             "0.95",
             "--target-entropy",
@@ -56,6 +58,7 @@ fn the_approach_experiment_runs_with_held_actions_and_the_progress_term() {
             .expect("JSON");
     assert_eq!(config["action_repeat"], 4);
     assert_eq!(config["progress_reward"], 20.0);
+    assert_eq!(config["corridor"], "path");
     assert_eq!(config["agent"]["gamma"], 0.95);
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(dir.join("metrics.jsonl"))
         .expect("metrics")
@@ -97,6 +100,7 @@ fn held_actions_and_the_progress_term_are_refused_where_they_mean_nothing() {
     for extra in [
         &["--action-repeat", "2"][..],
         &["--progress-reward", "1"][..],
+        &["--corridor", "path"][..],
     ] {
         let mut args = vec!["--task", "reacher", "--algo", "sac", "--steps", "10"];
         args.extend_from_slice(extra);
@@ -108,6 +112,7 @@ fn held_actions_and_the_progress_term_are_refused_where_they_mean_nothing() {
     for (flag, value, message) in [
         ("--progress-reward", "-1", "non-negative"),
         ("--action-repeat", "0", "at least 1"),
+        ("--corridor", "point", "use goal or path"),
     ] {
         let output = learn(
             out.path(),

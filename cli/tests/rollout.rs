@@ -69,3 +69,35 @@ fn a_rollout_refuses_a_missing_checkpoint() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("no/such/learner.safetensors"), "{stderr}");
 }
+
+/// A reader that stops early (`capture env rollout --json | head -1`) ends the rollout by
+/// SIGPIPE, as it would `cat`, not by a panic on the closed pipe.
+#[test]
+fn a_closed_pipe_ends_the_rollout_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_capture"))
+        .args(["env", "rollout", "--policy", "scripted", "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("capture starts");
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut first)
+        .expect("a line");
+    let record: serde_json::Value = serde_json::from_str(&first).expect("a JSON record");
+    assert_eq!(record["record"], "step");
+    // The reader is gone (a whole rollout is far more than a pipe's 64 KiB), so a later line
+    // finds the pipe closed.
+    let output = child.wait_with_output().expect("capture ends");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(
+        output.status.signal(),
+        Some(13), // SIGPIPE
+        "{:?}: {stderr}",
+        output.status
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -212,28 +212,32 @@ fn action_repeat_is_n_plain_steps_with_their_rewards_summed() {
 fn approach_error_of_the_observation_is_the_measured_one() {
     use capture_sim::control::approach::approach_error;
     use capture_sim::task::CaptureEnv;
-    let config = TaskConfig {
-        approach_only: true,
-        ..TaskConfig::default()
-    };
-    let slope = config.reward.corridor_slope;
-    let spec = scenario::find("fig11", &[]).expect("fig11");
-    let approach = ApproachEnv::new(config.clone(), spec.clone()).expect("approach env");
-    let mut env = CaptureEnv::new(config).expect("env");
-    env.reset(2, &spec).expect("reset");
-    for step in 0..10 {
-        let result = env.step(&action(step, 14)).expect("step");
-        let measured = result.info.d_c + result.info.o_p;
-        let read = approach_error(&result.observation, slope);
-        assert!(
-            (read - measured).abs() < 1e-4,
-            "step {step}: read {read}, measured {measured}"
-        );
-        let (d_p, o_p) = approach
-            .goal_errors(&result.observation)
-            .expect("the approach has a goal");
-        assert!((d_p - result.info.d_p).abs() < 1e-4, "step {step}: d_p");
-        assert!((o_p - result.info.o_p).abs() < 1e-4, "step {step}: o_p");
+    use capture_sim::task::config::CorridorMeasure;
+    for measure in [CorridorMeasure::Goal, CorridorMeasure::Path] {
+        let mut config = TaskConfig {
+            approach_only: true,
+            ..TaskConfig::default()
+        };
+        config.reward.corridor_measure = measure;
+        let reward = config.reward.clone();
+        let spec = scenario::find("fig11", &[]).expect("fig11");
+        let approach = ApproachEnv::new(config.clone(), spec.clone()).expect("approach env");
+        let mut env = CaptureEnv::new(config).expect("env");
+        env.reset(2, &spec).expect("reset");
+        for step in 0..10 {
+            let result = env.step(&action(step, 14)).expect("step");
+            let measured = result.info.d_c + result.info.o_p;
+            let read = approach_error(&result.observation, &reward);
+            assert!(
+                (read - measured).abs() < 1e-4,
+                "{measure:?}, step {step}: read {read}, measured {measured}"
+            );
+            let (d_p, o_p) = approach
+                .goal_errors(&result.observation)
+                .expect("the approach has a goal");
+            assert!((d_p - result.info.d_p).abs() < 1e-4, "step {step}: d_p");
+            assert!((o_p - result.info.o_p).abs() < 1e-4, "step {step}: o_p");
+        }
     }
     let mut reacher = Reacher::new(ReacherConfig::default()).expect("reacher");
     let first = reacher.reset(0).expect("reset");
@@ -248,7 +252,7 @@ fn progress_reward_pays_the_net_progress() {
         time_limit_s: 1.0,
         ..TaskConfig::default()
     };
-    let slope = config.reward.corridor_slope;
+    let reward = config.reward.clone();
     let spec = scenario::find("fig11", &[]).expect("fig11");
     let w = 20.0;
     let mut plain = ApproachEnv::new(config.clone(), spec.clone())
@@ -264,8 +268,8 @@ fn progress_reward_pays_the_net_progress() {
     let first = plain.reset(8).expect("reset");
     assert_eq!(shaped.reset(8).expect("reset"), first);
     let (e0, mut previous, mut extra) = (
-        approach_error(&first, slope),
-        approach_error(&first, slope),
+        approach_error(&first, &reward),
+        approach_error(&first, &reward),
         0.0,
     );
     let mut last = first;
@@ -273,7 +277,7 @@ fn progress_reward_pays_the_net_progress() {
         let a = plain.step(&action(step, 14)).expect("plain");
         let b = shaped.step(&action(step, 14)).expect("shaped");
         assert_eq!(a.observation, b.observation);
-        let e = approach_error(&b.observation, slope);
+        let e = approach_error(&b.observation, &reward);
         assert!(((b.reward - a.reward) - w * (previous - e)).abs() < 1e-9);
         extra += b.reward - a.reward;
         previous = e;
@@ -283,7 +287,7 @@ fn progress_reward_pays_the_net_progress() {
             break;
         }
     }
-    let net = w * (e0 - approach_error(&last, slope));
+    let net = w * (e0 - approach_error(&last, &reward));
     assert!((extra - net).abs() < 1e-9, "extra {extra}, net {net}");
     assert!(extra.abs() > 1e-6, "the arm moved, so the term is not zero");
     for bad in [-1.0, f64::NAN, f64::INFINITY] {

@@ -64,6 +64,15 @@ enum Command {
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    if writes_to_stdout_only(&cli.command) {
+        // Rust ignores SIGPIPE, so `println!` into a closed pipe (`capture env rollout --json |
+        // head`) panics. Commands that only print and open no socket get the default action
+        // back and end quietly, as `cat` does; the roles and the clients keep it ignored.
+        // SAFETY: at this point the process has one thread and no signal handlers of its own.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
     match cli.command {
         Command::Train(args) => train::run(args),
         Command::Replay(args) => roles::replay(args),
@@ -80,6 +89,16 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Report(args) => report::run(args),
         Command::Render(args) => render::run(args),
     }
+}
+
+/// The commands whose output is text for a pipe and that talk to no server.
+fn writes_to_stdout_only(command: &Command) -> bool {
+    matches!(
+        command,
+        Command::Env(_)
+            | Command::Report(_)
+            | Command::Experiment(experiment::ExperimentCommand::Report(_))
+    )
 }
 
 /// The command line of this process, to be written next to what it produced.

@@ -32,13 +32,14 @@ use crate::Result;
 use crate::task::observation::{
     EE_POSITION, PLANNED_POSITION, PLANNED_ROTATION, POSITION_ERROR, ROTATION_ERROR,
 };
+use crate::task::config::RewardConfig;
 use crate::task::{ACT_DIM, CaptureEnv, EndReason, OBS_DIM, ScenarioSpec, TaskConfig};
 use nalgebra::Vector3;
 
 /// The approach error e = d_c + o_p of an observation: the corridor distance of the grasp
-/// centre (`RewardConfig::corridor_slope` = `slope`) plus the attitude error, as r_p = 1/(1 + e)
-/// measures it in the approach stage.
-pub fn approach_error(observation: &[f32], slope: f64) -> f64 {
+/// centre (`RewardConfig::corridor_slope` and `corridor_measure` of `reward`) plus the attitude
+/// error, as r_p = 1/(1 + e) measures it in the approach stage.
+pub fn approach_error(observation: &[f32], reward: &RewardConfig) -> f64 {
     let vector =
         |at: usize| Vector3::from_iterator(observation[at..at + 3].iter().map(|&x| f64::from(x)));
     let x_b = vector(EE_POSITION.start);
@@ -47,7 +48,7 @@ pub fn approach_error(observation: &[f32], slope: f64) -> f64 {
     let u = vector(PLANNED_ROTATION.start)
         .cross(&vector(PLANNED_ROTATION.start + 3))
         .normalize();
-    let d_c = crate::task::reward::corridor_distance(&x_b, &p, &u, slope);
+    let d_c = crate::task::reward::corridor_distance(&x_b, &p, &u, reward);
     d_c + vector(ROTATION_ERROR.start).norm()
 }
 
@@ -97,7 +98,7 @@ impl ApproachEnv {
     }
 
     fn error_of(&self, observation: &[f32]) -> f64 {
-        approach_error(observation, self.env.config().reward.corridor_slope)
+        approach_error(observation, &self.env.config().reward)
     }
 
     /// Holds every action for `n` control periods (see the module notes). `n` = 0 is an error.

@@ -43,6 +43,9 @@ pub struct RewardConfig {
     /// it starts on, and both OAC and SAC learnt to shove the target that way (0/80 captures
     /// after 340k steps, docs/training). In the enclose stage r_p uses d_p.
     pub corridor_slope: f64,
+    /// What d_c measures: the distance to the corridor goal G (`goal`, the default, which the
+    /// shipped runs used) or the length of the path still to go through G to P (`path`).
+    pub corridor_measure: CorridorMeasure,
     /// Paid (subtracted) on an approach-stage control step in which a finger touched the
     /// target (the last step when `end_on_finger_contact_in_approach` ends the episode
     /// there): the open fingers brushing it are what pushes an uncaptured target away.
@@ -61,7 +64,36 @@ impl Default for RewardConfig {
             grasp_term_in_approach: false,
             grasp_term_from_open_hand: true,
             corridor_slope: 3.0,
+            corridor_measure: CorridorMeasure::Goal,
             approach_contact_penalty: 1.0,
+        }
+    }
+}
+
+/// What the approach-stage distance d_c of `RewardConfig::corridor_slope` measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CorridorMeasure {
+    /// d_c = |x_b − G|. On the axis G is P, beside it G is the pre-grasp point 0.3 m back, so
+    /// as the hand comes onto the axis at the pre-grasp point its goal jumps forward to P and
+    /// d_c rises from about 0 to 0.3 m: a ridge in r_p just before the final, straight entry.
+    #[default]
+    Goal,
+    /// d_c = |x_b − G| + |G − P|, the length of the path still to go through G to P. It is
+    /// continuous and falls all the way along the corridor to P: at the pre-grasp point on the
+    /// axis it is 0.3 m, and entering along the axis takes it to 0.
+    Path,
+}
+
+impl std::str::FromStr for CorridorMeasure {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "goal" => Ok(Self::Goal),
+            "path" => Ok(Self::Path),
+            other => Err(format!(
+                "unknown corridor measure `{other}`: use goal or path"
+            )),
         }
     }
 }

@@ -366,7 +366,7 @@ impl CaptureEnv {
             &ee.position,
             &planned.position,
             &(planned.rotation * nalgebra::Vector3::z()),
-            config.reward.corridor_slope,
+            &config.reward,
         );
         let o_p = ee.rotation.angle_to(&planned.rotation);
         let contacts = physics.target_contacts();

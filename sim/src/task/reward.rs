@@ -1,7 +1,7 @@
 //! The reward of §3.6 as a pure function of measured quantities, so that anyone can
 //! recompute it from the terms `StepInfo` carries.
 
-use super::config::RewardConfig;
+use super::config::{CorridorMeasure, RewardConfig};
 use serde::Serialize;
 
 /// Inputs of one step's reward.
@@ -86,20 +86,25 @@ pub fn compute(config: &RewardConfig, inputs: &RewardInputs) -> RewardTerms {
     }
 }
 
-/// The approach-corridor distance d_c of `RewardConfig::corridor_slope`: from the grasp centre
-/// `x_b` to G = P − u·min(c·l, `PRE_GRASP_DISTANCE`), where u is the approach axis (unit, into
-/// the target) and l the distance of `x_b` from the line through P along u. `slope` 0 gives d_p.
+/// The approach-corridor distance d_c of `RewardConfig::corridor_slope` and
+/// `RewardConfig::corridor_measure`, from the grasp centre `x_b` with corridor goal
+/// G = P − u·min(c·l, `PRE_GRASP_DISTANCE`), where u is the approach axis (unit, into the
+/// target) and l the distance of `x_b` from the line through P along u. Slope 0 gives d_p.
 pub fn corridor_distance(
     x_b: &nalgebra::Vector3<f64>,
     p: &nalgebra::Vector3<f64>,
     u: &nalgebra::Vector3<f64>,
-    slope: f64,
+    config: &RewardConfig,
 ) -> f64 {
     let e = x_b - p;
     let lateral = (e - u * e.dot(u)).norm();
-    let back = (slope * lateral).min(crate::targets::PRE_GRASP_DISTANCE);
+    let back = (config.corridor_slope * lateral).min(crate::targets::PRE_GRASP_DISTANCE);
     let goal = p - u * back;
-    (x_b - goal).norm()
+    let to_goal = (x_b - goal).norm();
+    match config.corridor_measure {
+        CorridorMeasure::Goal => to_goal,
+        CorridorMeasure::Path => to_goal + back,
+    }
 }
 
 #[cfg(test)]
@@ -168,19 +173,66 @@ mod tests {
         let p = Vector3::new(1.0, 2.0, 3.0);
         let u = Vector3::z();
         let pre = crate::targets::PRE_GRASP_DISTANCE;
+        let goal = RewardConfig::default();
         // On the axis behind P the goal is P itself.
         let on_axis = p - u * 0.2;
-        assert!((corridor_distance(&on_axis, &p, &u, 3.0) - 0.2).abs() < 1e-12);
+        assert!((corridor_distance(&on_axis, &p, &u, &goal) - 0.2).abs() < 1e-12);
         // Beside P the goal is the pre-grasp point, so d_c exceeds d_p.
         let beside = p + Vector3::x() * 0.3;
-        let d_c = corridor_distance(&beside, &p, &u, 3.0);
+        let d_c = corridor_distance(&beside, &p, &u, &goal);
         assert!((d_c - (0.3f64.powi(2) + pre * pre).sqrt()).abs() < 1e-12);
         assert!(d_c > (beside - p).norm());
         // At the pre-grasp point itself, off by less than pre/c, the goal has moved in.
         let near_axis = p - u * pre + Vector3::y() * 0.05;
         let expected = (0.05f64.powi(2) + (pre - 0.15).powi(2)).sqrt();
-        assert!((corridor_distance(&near_axis, &p, &u, 3.0) - expected).abs() < 1e-12);
+        assert!((corridor_distance(&near_axis, &p, &u, &goal) - expected).abs() < 1e-12);
         // Slope 0 is the paper's d_p.
-        assert!((corridor_distance(&beside, &p, &u, 0.0) - 0.3).abs() < 1e-12);
+        let flat = RewardConfig {
+            corridor_slope: 0.0,
+            ..goal
+        };
+        assert!((corridor_distance(&beside, &p, &u, &flat) - 0.3).abs() < 1e-12);
+    }
+
+    /// Sliding sideways onto the axis at the pre-grasp point, then in along it: the goal
+    /// measure rises on the way (the ridge), the path measure falls at every step, to 0 at P.
+    #[test]
+    fn the_path_measure_falls_all_the_way_to_p() {
+        use nalgebra::Vector3;
+        let p = Vector3::new(0.5, -1.0, 2.0);
+        let u = Vector3::new(1.0, 1.0, 0.0).normalize();
+        let side = Vector3::z();
+        let pre = crate::targets::PRE_GRASP_DISTANCE;
+        let goal = RewardConfig::default();
+        let path = RewardConfig {
+            corridor_measure: CorridorMeasure::Path,
+            ..goal.clone()
+        };
+        let mut points: Vec<Vector3<f64>> = (0..=40)
+            .map(|i| p - u * pre + side * (0.4 * (1.0 - f64::from(i) / 40.0)))
+            .collect();
+        points.extend((1..=30).map(|i| p - u * (pre * (1.0 - f64::from(i) / 30.0))));
+        let measure = |config: &RewardConfig| -> Vec<f64> {
+            points
+                .iter()
+                .map(|x| corridor_distance(x, &p, &u, config))
+                .collect()
+        };
+        let by_path = measure(&path);
+        for (i, pair) in by_path.windows(2).enumerate() {
+            assert!(pair[1] < pair[0], "path measure rose at point {i}: {pair:?}");
+        }
+        assert!(by_path.last().expect("points").abs() < 1e-12);
+        // On the axis at the pre-grasp point both are d_p = 0.3 m; far beside it the path
+        // measure is the goal measure plus the 0.3 m still to go.
+        assert!((by_path[40] - pre).abs() < 1e-12);
+        let by_goal = measure(&goal);
+        assert!((by_path[0] - (by_goal[0] + pre)).abs() < 1e-12);
+        let lowest = by_goal[..=40].iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(
+            by_goal[40] > lowest + 0.15,
+            "the goal measure has its ridge: {lowest} before {}",
+            by_goal[40]
+        );
     }
 }

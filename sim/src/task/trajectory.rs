@@ -134,7 +134,7 @@ impl TrajectoryStep {
                 &ee.position,
                 &planned.position,
                 &(planned.rotation * nalgebra::Vector3::z()),
-                env.config().reward.corridor_slope,
+                &env.config().reward,
             ),
             o_p: ee.rotation.angle_to(&planned.rotation),
             contacts: physics.target_contacts(),

@@ -16,6 +16,7 @@ use std::time::Instant;
 use anyhow::Context;
 use capture_agent::{Actor, Batch, Dims, FusedActor, FusedLearner, OacConfig};
 use capture_sim::control::{ApproachEnv, Environment, Reacher, ReacherConfig};
+use capture_sim::task::config::CorridorMeasure;
 use capture_sim::task::{TaskConfig, scenario};
 use clap::Args;
 use rand::{Rng, SeedableRng};
@@ -89,6 +90,11 @@ pub struct LearnArgs {
     /// (`capture_sim::control::approach`; 0 = the reward of the capture task alone).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub progress_reward: f64,
+    /// Approach: what the corridor distance d_c measures, `goal` (|x_b − G|, with a ridge just
+    /// before the final entry) or `path` (|x_b − G| + |G − P|, falling all the way to P);
+    /// `capture_sim::task::config::CorridorMeasure`.
+    #[arg(long, default_value = "goal")]
+    pub corridor: CorridorMeasure,
     /// Overrides the preset's discount γ (per decision).
     #[arg(long)]
     pub gamma: Option<f64>,
@@ -104,9 +110,11 @@ pub fn run(args: LearnArgs) -> anyhow::Result<()> {
         "--envs and --steps must be positive"
     );
     anyhow::ensure!(
-        (args.action_repeat == 1 && args.progress_reward == 0.0)
+        (args.action_repeat == 1
+            && args.progress_reward == 0.0
+            && args.corridor == CorridorMeasure::Goal)
             || matches!(args.task, Task::Approach),
-        "--action-repeat and --progress-reward apply to the approach task only"
+        "--action-repeat, --progress-reward and --corridor apply to the approach task only"
     );
     for &seed in &args.seeds {
         let dir = args
@@ -154,6 +162,7 @@ fn make_env(args: &LearnArgs) -> anyhow::Result<Box<dyn Environment>> {
                 ..TaskConfig::default()
             };
             config.action.arm = args.arm_action;
+            config.reward.corridor_measure = args.corridor;
             Box::new(
                 ApproachEnv::new(config, scenario::find(&args.scenario, &[])?)?
                     .with_action_repeat(args.action_repeat)?
@@ -227,7 +236,8 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
             "threads": args.threads, "scenario": args.scenario,
             "approach_time_limit_s": args.approach_time_limit_s,
             "arm_action": args.arm_action, "action_repeat": args.action_repeat,
-            "progress_reward": args.progress_reward, "agent": cfg,
+            "progress_reward": args.progress_reward, "corridor": args.corridor,
+            "agent": cfg,
         }))?,
     )?;
     let mut metrics = Metrics(File::create(dir.join("metrics.jsonl"))?);
