@@ -59,6 +59,7 @@ fn the_approach_experiment_runs_with_held_actions_and_the_progress_term() {
     assert_eq!(config["action_repeat"], 4);
     assert_eq!(config["progress_reward"], 20.0);
     assert_eq!(config["corridor"], "path");
+    assert_eq!(config["finger_contact"], "end");
     assert_eq!(config["agent"]["gamma"], 0.95);
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(dir.join("metrics.jsonl"))
         .expect("metrics")
@@ -101,6 +102,7 @@ fn held_actions_and_the_progress_term_are_refused_where_they_mean_nothing() {
         &["--action-repeat", "2"][..],
         &["--progress-reward", "1"][..],
         &["--corridor", "path"][..],
+        &["--finger-contact", "penalty"][..],
     ] {
         let mut args = vec!["--task", "reacher", "--algo", "sac", "--steps", "10"];
         args.extend_from_slice(extra);

@@ -95,6 +95,10 @@ pub struct LearnArgs {
     /// `capture_sim::task::config::CorridorMeasure`.
     #[arg(long, default_value = "goal")]
     pub corridor: CorridorMeasure,
+    /// Approach: what a finger touching the target does, `end` the episode (a termination, as
+    /// in the capture task) or only cost `reward.approach_contact_penalty` on that step.
+    #[arg(long, value_enum, default_value_t = FingerContact::End)]
+    pub finger_contact: FingerContact,
     /// Overrides the preset's discount γ (per decision).
     #[arg(long)]
     pub gamma: Option<f64>,
@@ -112,9 +116,10 @@ pub fn run(args: LearnArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         (args.action_repeat == 1
             && args.progress_reward == 0.0
-            && args.corridor == CorridorMeasure::Goal)
+            && args.corridor == CorridorMeasure::Goal
+            && args.finger_contact == FingerContact::End)
             || matches!(args.task, Task::Approach),
-        "--action-repeat, --progress-reward and --corridor apply to the approach task only"
+        "--action-repeat, --progress-reward, --corridor and --finger-contact apply to the approach task only"
     );
     for &seed in &args.seeds {
         let dir = args
@@ -126,6 +131,16 @@ pub fn run(args: LearnArgs) -> anyhow::Result<()> {
         train_seed(&args, seed, &dir).with_context(|| format!("seed {seed}"))?;
     }
     Ok(())
+}
+
+/// What a finger touching the target during the approach does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FingerContact {
+    /// Ends the episode (a termination).
+    End,
+    /// Costs the contact penalty on that control step; the episode goes on.
+    Penalty,
 }
 
 /// The hyperparameters: the `oac-reference` preset, SAC with the shift off, the task's warm-up.
@@ -163,6 +178,8 @@ fn make_env(args: &LearnArgs) -> anyhow::Result<Box<dyn Environment>> {
             };
             config.action.arm = args.arm_action;
             config.reward.corridor_measure = args.corridor;
+            config.stage.end_on_finger_contact_in_approach =
+                args.finger_contact == FingerContact::End;
             Box::new(
                 ApproachEnv::new(config, scenario::find(&args.scenario, &[])?)?
                     .with_action_repeat(args.action_repeat)?
@@ -237,7 +254,7 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
             "approach_time_limit_s": args.approach_time_limit_s,
             "arm_action": args.arm_action, "action_repeat": args.action_repeat,
             "progress_reward": args.progress_reward, "corridor": args.corridor,
-            "agent": cfg,
+            "finger_contact": args.finger_contact, "agent": cfg,
         }))?,
     )?;
     let mut metrics = Metrics(File::create(dir.join("metrics.jsonl"))?);
