@@ -29,10 +29,10 @@
 
 use super::{Environment, Transition};
 use crate::Result;
+use crate::task::config::RewardConfig;
 use crate::task::observation::{
     EE_POSITION, PLANNED_POSITION, PLANNED_ROTATION, POSITION_ERROR, ROTATION_ERROR,
 };
-use crate::task::config::RewardConfig;
 use crate::task::{ACT_DIM, CaptureEnv, EndReason, OBS_DIM, ScenarioSpec, TaskConfig};
 use nalgebra::Vector3;
 

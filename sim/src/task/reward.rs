@@ -220,7 +220,10 @@ mod tests {
         };
         let by_path = measure(&path);
         for (i, pair) in by_path.windows(2).enumerate() {
-            assert!(pair[1] < pair[0], "path measure rose at point {i}: {pair:?}");
+            assert!(
+                pair[1] < pair[0],
+                "path measure rose at point {i}: {pair:?}"
+            );
         }
         assert!(by_path.last().expect("points").abs() < 1e-12);
         // On the axis at the pre-grasp point both are d_p = 0.3 m; far beside it the path
