@@ -11,6 +11,15 @@ fn action(step: usize, dim: usize) -> Vec<f32> {
         .collect()
 }
 
+/// The default task with a 1 s time limit (20 control periods), on `fig11`.
+fn one_second_of_fig11() -> (TaskConfig, capture_sim::task::ScenarioSpec) {
+    let config = TaskConfig {
+        time_limit_s: 1.0,
+        ..TaskConfig::default()
+    };
+    (config, scenario::find("fig11", &[]).expect("fig11"))
+}
+
 fn rollout(env: &mut dyn Environment, seed: u64, steps: usize) -> (Vec<f32>, Vec<Transition>) {
     let first = env.reset(seed).expect("reset");
     let mut out = Vec::new();
@@ -81,11 +90,7 @@ fn reacher_rejects_bad_actions() {
 
 #[test]
 fn approach_stage_truncates_at_its_time_limit_and_is_deterministic() {
-    let config = TaskConfig {
-        time_limit_s: 1.0,
-        ..TaskConfig::default()
-    };
-    let spec = scenario::find("fig11", &[]).expect("fig11");
+    let (config, spec) = one_second_of_fig11();
     let mut a = ApproachEnv::new(config.clone(), spec.clone()).expect("env");
     let mut b = ApproachEnv::new(config, spec).expect("env");
     assert!(a.capture_env().config().approach_only);
@@ -150,11 +155,7 @@ fn approach_only_terminates_with_success_at_the_switch() {
 /// ⌈max/n⌉ decisions.
 #[test]
 fn action_repeat_is_n_plain_steps_with_their_rewards_summed() {
-    let config = TaskConfig {
-        time_limit_s: 1.0,
-        ..TaskConfig::default()
-    };
-    let spec = scenario::find("fig11", &[]).expect("fig11");
+    let (config, spec) = one_second_of_fig11();
     let mut plain = ApproachEnv::new(config.clone(), spec.clone()).expect("env");
     let mut held = ApproachEnv::new(config, spec.clone())
         .expect("env")
@@ -248,12 +249,8 @@ fn approach_error_of_the_observation_is_the_measured_one() {
 #[test]
 fn progress_reward_pays_the_net_progress() {
     use capture_sim::control::approach::approach_error;
-    let config = TaskConfig {
-        time_limit_s: 1.0,
-        ..TaskConfig::default()
-    };
+    let (config, spec) = one_second_of_fig11();
     let reward = config.reward.clone();
-    let spec = scenario::find("fig11", &[]).expect("fig11");
     let w = 20.0;
     let mut plain = ApproachEnv::new(config.clone(), spec.clone())
         .expect("env")

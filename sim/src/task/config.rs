@@ -76,7 +76,7 @@ impl Default for RewardConfig {
 pub enum CorridorMeasure {
     /// d_c = |x_b − G|. On the axis G is P, beside it G is the pre-grasp point 0.3 m back, so
     /// as the hand comes onto the axis at the pre-grasp point its goal jumps forward to P and
-    /// d_c rises from about 0 to 0.3 m: a ridge in r_p just before the final, straight entry.
+    /// d_c rises from about 0.1 to 0.3 m: a ridge in r_p just before the final, straight entry.
     #[default]
     Goal,
     /// d_c = |x_b − G| + |G − P|, the length of the path still to go through G to P. It is
