@@ -192,12 +192,14 @@ pub fn from_safetensors(bytes: &[u8], device: &Device) -> Result<HashMap<String,
 }
 
 /// Copies `tensors[name]` into each variable of `varmap` named in `names`; every name must be
-/// present with the variable's shape.
+/// present with the variable's shape. Everything is checked before anything is copied, so a
+/// blob that does not fit leaves `varmap` as it was.
 pub fn assign(varmap: &VarMap, tensors: &HashMap<String, Tensor>, names: &[String]) -> Result<()> {
     let data = varmap
         .data()
         .lock()
         .map_err(|_| AgentError::Weights("variable map lock poisoned".into()))?;
+    let mut pairs = Vec::with_capacity(names.len());
     for name in names {
         let var = data
             .get(name)
@@ -212,7 +214,10 @@ pub fn assign(varmap: &VarMap, tensors: &HashMap<String, Tensor>, names: &[Strin
                 var.as_tensor().dims()
             )));
         }
-        var.set(&value.to_dtype(var.as_tensor().dtype())?)?;
+        pairs.push((var, value.to_dtype(var.as_tensor().dtype())?));
+    }
+    for (var, value) in pairs {
+        var.set(&value)?;
     }
     Ok(())
 }

@@ -148,3 +148,33 @@ fn wrong_shape_and_garbage_are_clear_errors() -> TestResult {
     assert!(matches!(err, AgentError::Io { .. }), "{err}");
     Ok(())
 }
+
+/// A blob whose first layers fit and a later one does not is refused before anything is
+/// copied: the learner keeps every weight it had.
+#[test]
+fn a_blob_that_fits_only_in_part_changes_nothing() -> TestResult {
+    let narrow = Learner::new(
+        &OacConfig {
+            hidden_sizes: [32, 24],
+            ..config(7)
+        },
+        CAPTURE_DIMS,
+        &Device::Cpu,
+    )?;
+    let mut learner = Learner::new(
+        &OacConfig {
+            hidden_sizes: [32, 30],
+            ..config(8)
+        },
+        CAPTURE_DIMS,
+        &Device::Cpu,
+    )?;
+    let before = learner.to_bytes()?;
+    let err = learner
+        .load_bytes(&narrow.to_bytes()?)
+        .err()
+        .ok_or("the second layer does not fit")?;
+    assert!(err.to_string().contains("fc2"), "{err}");
+    assert_eq!(learner.to_bytes()?, before);
+    Ok(())
+}
