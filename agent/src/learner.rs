@@ -207,6 +207,25 @@ impl Learner {
         weights::assign(&self.varmap, &tensors, &weights::learner_tensor_names())
     }
 
+    /// A checkpoint blob: the learner blob with `metadata` in its header. candle's `AdamW`
+    /// keeps its moments to itself, so a resume from this blob starts them afresh (the fused
+    /// learner's checkpoint carries them).
+    pub fn checkpoint_bytes(
+        &self,
+        metadata: std::collections::HashMap<String, String>,
+    ) -> Result<Vec<u8>> {
+        weights::to_safetensors_with_metadata(
+            &weights::collect(&self.varmap, &weights::learner_tensor_names())?,
+            Some(metadata),
+        )
+    }
+
+    /// Sets the count of updates done, for a learner resumed from a checkpoint (it decides
+    /// when the critic burn-in ends).
+    pub fn set_updates(&mut self, updates: u64) {
+        self.updates = updates;
+    }
+
     /// Writes the learner blob to `path` with `VarMap::save`.
     pub fn save(&self, path: &Path) -> Result<()> {
         self.varmap

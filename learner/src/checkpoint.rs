@@ -7,8 +7,14 @@
 //! moment leaves either the old checkpoint or the new one, never a mix. `learner.json` repeats
 //! the counters for people and tools; it is written after the weights and never read back,
 //! except from a checkpoint written before the optimiser state was saved.
+//!
+//! With the `candle` backend ([`save_engine`], [`restore_engine`]) the file holds the same 31
+//! tensors and the counters, but no Adam moments (candle's optimiser keeps them private), so a
+//! resume restarts Adam. Either backend resumes the other's checkpoint, weights and counters.
 
 use crate::LearnerError;
+use crate::engine::Engine;
+use capture_agent::Learner;
 use capture_agent::fused::{AGENT_STATE_KEY, FusedLearner, checkpoint_metadata};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -64,62 +70,130 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LearnerError> {
 
 /// Writes the checkpoint of `learner` and `counters` into `dir`.
 pub fn save(dir: &Path, learner: &FusedLearner, counters: &Counters) -> Result<(), LearnerError> {
+    save_with(dir, counters, |metadata| learner.checkpoint_bytes(metadata))
+}
+
+/// Writes the checkpoint of whichever learner `engine` runs.
+pub fn save_engine(dir: &Path, engine: &Engine, counters: &Counters) -> Result<(), LearnerError> {
+    match engine {
+        Engine::Fused(learner) => save(dir, learner, counters),
+        Engine::Candle(learner) => {
+            save_with(dir, counters, |metadata| learner.checkpoint_bytes(metadata))
+        }
+    }
+}
+
+/// Writes `learner.safetensors` from `bytes_of(header metadata)`, then `learner.json`.
+fn save_with(
+    dir: &Path,
+    counters: &Counters,
+    bytes_of: impl FnOnce(HashMap<String, String>) -> capture_agent::Result<Vec<u8>>,
+) -> Result<(), LearnerError> {
     std::fs::create_dir_all(dir).map_err(|e| error(dir, e))?;
     let json = serde_json::to_string(counters).map_err(|e| error(dir, e))?;
     let metadata = HashMap::from([(COUNTERS_KEY.to_owned(), json)]);
     let weights = weights_path(dir);
-    let bytes = learner
-        .checkpoint_bytes(metadata)
-        .map_err(|e| error(&weights, e))?;
+    let bytes = bytes_of(metadata).map_err(|e| error(&weights, e))?;
     write_atomically(&weights, &bytes)?;
     let pretty = serde_json::to_vec_pretty(counters).map_err(|e| error(dir, e))?;
     write_atomically(&counters_path(dir), &pretty)
 }
 
-/// Restores `learner` from the checkpoint in `dir` and returns its counters; `None` (and the
-/// learner untouched) when `dir` holds none. A checkpoint that does not fit `learner` (other
-/// network sizes, a missing or malformed tensor, a corrupt file) is an error naming the file.
-pub fn restore(dir: &Path, learner: &mut FusedLearner) -> Result<Option<Counters>, LearnerError> {
+/// Restores whichever learner `engine` runs from the checkpoint in `dir` (see [`restore`]).
+pub fn restore_engine(dir: &Path, engine: &mut Engine) -> Result<Option<Counters>, LearnerError> {
+    match engine {
+        Engine::Fused(learner) => restore(dir, learner),
+        Engine::Candle(learner) => restore_candle(dir, learner),
+    }
+}
+
+/// A checkpoint as read from its folder.
+struct Saved {
+    weights: PathBuf,
+    bytes: Vec<u8>,
+    metadata: HashMap<String, String>,
+    counters: Counters,
+}
+
+impl Saved {
+    /// Whether the file holds the fused learner's Adam moments and noise state.
+    fn has_optimizer_state(&self) -> bool {
+        self.metadata.contains_key(AGENT_STATE_KEY)
+    }
+}
+
+/// Reads the checkpoint in `dir`, `None` when it holds none. The counters come from the header,
+/// or from `learner.json` for a file written before the header held them.
+fn read_saved(dir: &Path) -> Result<Option<Saved>, LearnerError> {
     let weights = weights_path(dir);
     if !weights.exists() {
         return Ok(None);
     }
     let bytes = std::fs::read(&weights).map_err(|e| error(&weights, e))?;
     let metadata = checkpoint_metadata(&bytes).map_err(|e| error(&weights, e))?;
-    let Some(record) = metadata.get(COUNTERS_KEY) else {
-        return restore_weights_only(dir, &bytes, &metadata, learner).map(Some);
+    let counters = match metadata.get(COUNTERS_KEY) {
+        Some(record) => serde_json::from_str(record)
+            .map_err(|e| error(&weights, format!("{COUNTERS_KEY}: {e}")))?,
+        None if metadata.contains_key(AGENT_STATE_KEY) => {
+            return Err(error(
+                &weights,
+                format!("has the optimiser state but no {COUNTERS_KEY} record"),
+            ));
+        }
+        None => {
+            let counters_file = counters_path(dir);
+            let text = std::fs::read(&counters_file).map_err(|e| error(&counters_file, e))?;
+            serde_json::from_slice(&text).map_err(|e| error(&counters_file, e))?
+        }
     };
-    let counters: Counters = serde_json::from_str(record)
-        .map_err(|e| error(&weights, format!("{COUNTERS_KEY}: {e}")))?;
-    learner
-        .restore_checkpoint(&bytes)
-        .map_err(|e| error(&weights, e))?;
-    Ok(Some(counters))
+    Ok(Some(Saved {
+        weights,
+        bytes,
+        metadata,
+        counters,
+    }))
 }
 
-/// A checkpoint from before the optimiser state was saved: weights from `learner.safetensors`,
-/// counters from `learner.json`; the Adam moments and the noise stream start afresh.
-fn restore_weights_only(
-    dir: &Path,
-    bytes: &[u8],
-    metadata: &HashMap<String, String>,
-    learner: &mut FusedLearner,
-) -> Result<Counters, LearnerError> {
-    let weights = weights_path(dir);
-    if metadata.contains_key(AGENT_STATE_KEY) {
-        return Err(error(
-            &weights,
-            format!("has the optimiser state but no {COUNTERS_KEY} record"),
-        ));
+/// The candle learner's resume: weights and counters; Adam starts afresh.
+fn restore_candle(dir: &Path, learner: &mut Learner) -> Result<Option<Counters>, LearnerError> {
+    let Some(saved) = read_saved(dir)? else {
+        return Ok(None);
+    };
+    learner
+        .load_bytes(&saved.bytes)
+        .map_err(|e| error(&saved.weights, e))?;
+    learner.set_updates(saved.counters.updates);
+    if saved.has_optimizer_state() {
+        warn!(
+            path = %saved.weights.display(),
+            "the fused learner's Adam moments and noise stream are not carried over to the candle backend"
+        );
     }
-    let counters_file = counters_path(dir);
-    let text = std::fs::read(&counters_file).map_err(|e| error(&counters_file, e))?;
-    let counters: Counters = serde_json::from_slice(&text).map_err(|e| error(&counters_file, e))?;
-    learner.load_bytes(bytes).map_err(|e| error(&weights, e))?;
-    warn!(
-        path = %weights.display(),
-        "checkpoint without optimiser state (written by an older version): \
-         Adam moments and the noise stream start afresh"
-    );
-    Ok(counters)
+    Ok(Some(saved.counters))
+}
+
+/// Restores `learner` from the checkpoint in `dir` and returns its counters; `None` (and the
+/// learner untouched) when `dir` holds none. A checkpoint that does not fit `learner` (other
+/// network sizes, a missing or malformed tensor, a corrupt file) is an error naming the file.
+/// One without the optimiser state (the candle backend's, or one written by an older version)
+/// resumes its weights and counters, and the Adam moments and noise stream start afresh.
+pub fn restore(dir: &Path, learner: &mut FusedLearner) -> Result<Option<Counters>, LearnerError> {
+    let Some(saved) = read_saved(dir)? else {
+        return Ok(None);
+    };
+    if saved.has_optimizer_state() {
+        learner
+            .restore_checkpoint(&saved.bytes)
+            .map_err(|e| error(&saved.weights, e))?;
+    } else {
+        learner
+            .load_bytes(&saved.bytes)
+            .map_err(|e| error(&saved.weights, e))?;
+        warn!(
+            path = %saved.weights.display(),
+            "checkpoint without optimiser state (the candle backend's, or an older version's): \
+             Adam moments and the noise stream start afresh"
+        );
+    }
+    Ok(Some(saved.counters))
 }

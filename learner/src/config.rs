@@ -11,6 +11,40 @@ pub const PARAMETERS_WRITE_TOKEN_ENV: &str = "CAPTURE_PARAMETERS_WRITE_TOKEN";
 /// Environment variable that overrides [`AuthConfig::read_token`] of `parameters_auth`.
 pub const PARAMETERS_READ_TOKEN_ENV: &str = "CAPTURE_PARAMETERS_READ_TOKEN";
 
+/// What runs the updates.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backend {
+    /// `capture_agent::FusedLearner`: the hand-fused CPU kernels, the fastest on a CPU
+    /// (`agent/PERF.md`); its checkpoints carry the Adam moments for an exact resume.
+    #[default]
+    Fused,
+    /// `capture_agent::Learner`: candle's autograd on `capture_agent::default_device()`, that is
+    /// CUDA device 0 in a build with the `cuda` feature on a machine with a GPU, the CPU
+    /// otherwise. Its checkpoints hold the weights and counters; Adam restarts on a resume.
+    Candle,
+}
+
+impl Backend {
+    /// The name in config files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Fused => "fused",
+            Backend::Candle => "candle",
+        }
+    }
+}
+
+impl std::str::FromStr for Backend {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        [Backend::Fused, Backend::Candle]
+            .into_iter()
+            .find(|b| b.name() == s)
+            .ok_or_else(|| format!("unknown learner backend `{s}`: use fused or candle"))
+    }
+}
+
 /// Everything the learner needs; every field has a typed default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -30,6 +64,9 @@ pub struct LearnerConfig {
     /// write token; a read token needs a write token, as in the replay server's `[auth]`.
     /// Default none: no authentication.
     pub parameters_auth: AuthConfig,
+    /// What runs the updates: `fused` (the default) or `candle` (on a GPU where the build
+    /// has the `cuda` feature).
+    pub backend: Backend,
     /// OAC hyperparameters.
     pub oac: OacConfig,
     /// Observation and action lengths.
@@ -57,6 +94,7 @@ impl Default for LearnerConfig {
             replay_tls: None,
             parameters_tls: None,
             parameters_auth: AuthConfig::default(),
+            backend: Backend::default(),
             oac: OacConfig::oac_reference(),
             obs_dim: capture_agent::CAPTURE_DIMS.obs_dim,
             act_dim: capture_agent::CAPTURE_DIMS.act_dim,

@@ -5,17 +5,20 @@
 //! exactly where it stopped.
 //!
 //! - the [`config`] module holds [`LearnerConfig`];
+//! - the [`engine`] module runs the updates on the configured [`Backend`](config::Backend): the
+//!   fused CPU kernels, or candle's autograd, on CUDA with the `cuda` feature;
 //! - the [`checkpoint`] module puts weights and counters on disk;
 //! - [`run`] is the loop and [`serve_parameters`] the weights server.
 
 pub mod checkpoint;
 pub mod config;
+pub mod engine;
 mod error;
 mod run;
 mod serve;
 
 pub use capture_replay::parameters::ParameterStore;
-pub use config::LearnerConfig;
+pub use config::{Backend, LearnerConfig};
 pub use error::LearnerError;
 pub use run::{LearnerStatus, run};
 pub use serve::serve_parameters;

@@ -2,9 +2,9 @@
 //! the CPU-heavy OAC updates, so the next batch is in flight during the current update.
 
 use crate::checkpoint::{self, Counters};
+use crate::engine::Engine;
 use crate::{LearnerConfig, LearnerError};
 use bytes::Bytes;
-use capture_agent::fused::FusedLearner;
 use capture_agent::{Batch, Dims};
 use capture_replay::batch::{BatchLimits, Transitions};
 use capture_replay::client::{ClientConfig, ReplayClient};
@@ -40,14 +40,19 @@ pub async fn run(
         obs_dim: config.obs_dim,
         act_dim: config.act_dim,
     };
-    let mut learner = FusedLearner::new(&config.oac, dims)?;
+    let mut learner = Engine::new(config.backend, &config.oac, dims)?;
+    info!(
+        backend = learner.backend().name(),
+        device = learner.device(),
+        "learner started"
+    );
     let mut counters = Counters {
         updates: 0,
         version: 0,
         seed: config.oac.seed,
     };
     if let Some(dir) = &config.checkpoint_dir
-        && let Some(saved) = checkpoint::restore(dir, &mut learner)?
+        && let Some(saved) = checkpoint::restore_engine(dir, &mut learner)?
     {
         counters = saved;
         info!(
@@ -165,7 +170,7 @@ pub async fn run(
                         .updates
                         .is_multiple_of(thread_config.checkpoint_every.max(1))
                 {
-                    checkpoint::save(dir, &learner, &counters)?;
+                    checkpoint::save_engine(dir, &learner, &counters)?;
                 }
                 let elapsed = window_start.elapsed();
                 if elapsed >= Duration::from_secs(1) {
@@ -189,7 +194,7 @@ pub async fn run(
                 }
             }
             if let Some(dir) = &thread_config.checkpoint_dir {
-                checkpoint::save(dir, &learner, &counters)?;
+                checkpoint::save_engine(dir, &learner, &counters)?;
                 info!(updates = counters.updates, "learner checkpoint written");
             }
             status.send_modify(|s| {

@@ -147,3 +147,44 @@ fn checkpoint_without_optimizer_state_still_resumes_its_weights() -> TestResult 
     assert_eq!(fresh.to_bytes()?, old.to_bytes()?);
     Ok(())
 }
+
+/// The candle backend's checkpoint: weights and counters come back, in the candle learner and
+/// in the fused one; one of other network sizes is refused by both and changes nothing.
+#[test]
+fn candle_checkpoints_resume_in_either_backend_and_refuse_other_sizes() -> TestResult {
+    use capture_learner::Backend;
+    use capture_learner::engine::Engine;
+    let dir = tempfile::tempdir()?;
+    let mut candle = Engine::new(Backend::Candle, &config(), CAPTURE_DIMS)?;
+    for batch in batches(3)? {
+        candle.update(&batch)?;
+    }
+    checkpoint::save_engine(dir.path(), &candle, &counters(3))?;
+    let trained = candle.actor_bytes()?;
+    for backend in [Backend::Candle, Backend::Fused] {
+        let mut fresh = Engine::new(backend, &config(), CAPTURE_DIMS)?;
+        assert_ne!(fresh.actor_bytes()?, trained);
+        assert_eq!(
+            checkpoint::restore_engine(dir.path(), &mut fresh)?,
+            Some(counters(3))
+        );
+        assert_eq!(fresh.actor_bytes()?, trained, "{backend:?}");
+    }
+    let other_sizes = OacConfig {
+        hidden_sizes: [32, 30],
+        ..config()
+    };
+    for backend in [Backend::Candle, Backend::Fused] {
+        let mut other = Engine::new(backend, &other_sizes, CAPTURE_DIMS)?;
+        let before = other.actor_bytes()?;
+        let error = checkpoint::restore_engine(dir.path(), &mut other)
+            .expect_err("a checkpoint of other network sizes")
+            .to_string();
+        assert!(
+            error.contains("learner.safetensors"),
+            "{backend:?}: {error}"
+        );
+        assert_eq!(other.actor_bytes()?, before, "{backend:?}");
+    }
+    Ok(())
+}

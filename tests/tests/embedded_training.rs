@@ -1,10 +1,13 @@
 //! Replay server, learner (with its parameters server) and an actor, in one process over real
 //! gRPC on 127.0.0.1:0: the learner trains for a few hundred updates on transitions the actor
-//! streams, and an evaluator fetches a weights version newer than the first.
+//! streams, and an evaluator fetches a weights version newer than the first. Once with each
+//! learner backend; the candle one's final checkpoint resumes in the fused learner.
 
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::OacConfig;
-use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
+use capture_learner::checkpoint;
+use capture_learner::engine::Engine;
+use capture_learner::{Backend, LearnerConfig, LearnerStatus, ParameterStore};
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM};
 use std::sync::Arc;
@@ -12,6 +15,45 @@ use tokio::sync::watch;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn learner_trains_on_streamed_transitions_and_publishes_weights() {
+    trains_and_publishes(Backend::Fused, 300).await;
+}
+
+/// The candle backend (on the CPU in this build; on CUDA with the `cuda` feature and a GPU)
+/// through the same services; candle's autograd is slower, so fewer updates.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_candle_backend_trains_publishes_and_checkpoints() {
+    let checkpoints = trains_and_publishes(Backend::Candle, 120).await;
+    let dir = checkpoints.path();
+    let counters = serde_json::from_slice::<checkpoint::Counters>(
+        &std::fs::read(checkpoint::counters_path(dir)).expect("learner.json"),
+    )
+    .expect("counters");
+    assert_eq!(counters.updates, 120);
+    let dims = capture_agent::Dims {
+        obs_dim: OBS_DIM,
+        act_dim: ACT_DIM,
+    };
+    let mut candle =
+        Engine::new(Backend::Candle, &OacConfig::oac_reference(), dims).expect("candle");
+    let mut fused = Engine::new(Backend::Fused, &OacConfig::oac_reference(), dims).expect("fused");
+    let fresh = fused.actor_bytes().expect("actor blob");
+    for engine in [&mut candle, &mut fused] {
+        assert_eq!(
+            checkpoint::restore_engine(dir, engine).expect("restore"),
+            Some(counters),
+            "{:?}",
+            engine.backend()
+        );
+    }
+    let restored = fused.actor_bytes().expect("actor blob");
+    assert_ne!(restored, fresh, "the trained weights were restored");
+    assert_eq!(restored, candle.actor_bytes().expect("actor blob"));
+}
+
+/// Runs the services with the learner on `backend` for `updates` updates; returns its
+/// checkpoint folder.
+async fn trains_and_publishes(backend: Backend, updates: u64) -> tempfile::TempDir {
+    let checkpoints = tempfile::tempdir().expect("tempdir");
     let mut oac = OacConfig::oac_reference();
     oac.warmup_steps = 512;
     oac.batch_size = 64;
@@ -67,7 +109,9 @@ async fn learner_trains_on_streamed_transitions_and_publishes_weights() {
         obs_dim: OBS_DIM,
         act_dim: ACT_DIM,
         publish_every: 50,
-        max_updates: Some(300),
+        max_updates: Some(updates),
+        backend,
+        checkpoint_dir: Some(checkpoints.path().to_owned()),
         ..LearnerConfig::default()
     };
     let (learner_tx, mut learner_status) = watch::channel(LearnerStatus::default());
@@ -91,13 +135,13 @@ async fn learner_trains_on_streamed_transitions_and_publishes_weights() {
     let (actor_tx, _actor_status) = watch::channel(ActorStatus::default());
     let actor_task = tokio::spawn(capture_actor::run(actor_config, actor_tx, stopped()));
 
-    // The learner stops by itself after 300 updates; wait for that, not for time.
+    // The learner stops by itself after `updates` updates; wait for that, not for time.
     learner_task
         .await
         .expect("learner task")
         .expect("learner ran");
     let status = learner_status.borrow_and_update().clone();
-    assert!(status.updates >= 300, "{status:?}");
+    assert!(status.updates >= updates, "{status:?}");
     let metrics = status.last.expect("metrics");
     assert!(
         metrics.critic_loss.is_finite()
@@ -134,4 +178,5 @@ async fn learner_trains_on_streamed_transitions_and_publishes_weights() {
         .await
         .expect("parameters task")
         .expect("parameters ran");
+    checkpoints
 }

@@ -7,7 +7,7 @@ use super::planner::PlannerArgs;
 use anyhow::Context;
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::{OacConfig, Preset};
-use capture_learner::{LearnerConfig, LearnerStatus};
+use capture_learner::{Backend, LearnerConfig, LearnerStatus};
 use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
@@ -104,6 +104,11 @@ pub struct TrainArgs {
     /// Environments stepped by the embedded actor.
     #[arg(long, default_value_t = 4)]
     pub envs: usize,
+    /// What runs the learner's updates: `fused` (the CPU kernels, fastest on a CPU) or
+    /// `candle` (candle's autograd, on CUDA in a build with the `cuda` feature on a machine
+    /// with a GPU; `capture_learner::Backend`).
+    #[arg(long, default_value = "fused")]
+    pub learner_backend: Backend,
     /// Scenario the actor draws training episodes from. Default `random`, the held-out
     /// evaluations' distribution; `random-curriculum` starts half the episodes on the planned
     /// approach axis (a reverse curriculum, which the policies acting alone needed to capture
@@ -163,6 +168,7 @@ struct RunConfig<'a> {
     updates_per_step: f64,
     seed: u64,
     oac: &'a OacConfig,
+    learner_backend: Backend,
     /// The task the evaluations score.
     task: &'a TaskConfig,
     /// The task the actor trains on.
@@ -283,6 +289,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         updates_per_step: args.updates_per_step,
         seed: args.seed,
         oac: &oac,
+        learner_backend: args.learner_backend,
         task: &task,
         train_task: &train_task,
         planner: planner_kind,
@@ -301,6 +308,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         obs_dim: OBS_DIM,
         act_dim: ACT_DIM,
         checkpoint_dir: Some(checkpoints.join("learner")),
+        backend: args.learner_backend,
         ..LearnerConfig::default()
     };
     let services = Services::start(replay.clone(), learner_config, &shutdown).await?;
@@ -538,6 +546,7 @@ fn write_plots(out: &std::path::Path, algo: &str) -> anyhow::Result<()> {
             seeds: vec!["run".into()],
             points: series(key),
             final_success_rate: None,
+            per_seed: Vec::new(),
         };
         if !curve.points.is_empty() {
             plot::draw_titled(&out.join("plots").join(file), title, y, &[curve])?;
