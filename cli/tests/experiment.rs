@@ -1,6 +1,7 @@
 //! `capture experiment learn` on the approach stage, as a real process: a few hundred
-//! decisions with the action held for four control periods and the progress term, one
-//! evaluation before and one after, every metric finite and the options recorded.
+//! decisions with the action held for four control periods and the progress term, one of two
+//! environments demonstrating, one evaluation before and one after, every metric finite and
+//! the options recorded.
 
 use std::process::Command;
 
@@ -45,6 +46,10 @@ fn the_approach_experiment_runs_with_held_actions_and_the_progress_term() {
             "200",
             "--eval-every",
             "200",
+            "--envs",
+            "2",
+            "--demonstrators",
+            "1",
         ],
     );
     assert!(
@@ -60,6 +65,7 @@ fn the_approach_experiment_runs_with_held_actions_and_the_progress_term() {
     assert_eq!(config["progress_reward"], 20.0);
     assert_eq!(config["corridor"], "path");
     assert_eq!(config["finger_contact"], "end");
+    assert_eq!(config["demonstrators"], 1);
     assert_eq!(config["agent"]["gamma"], 0.95);
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(dir.join("metrics.jsonl"))
         .expect("metrics")
@@ -89,10 +95,40 @@ fn the_approach_experiment_runs_with_held_actions_and_the_progress_term() {
     let d_p = last["eval_end_d_p_m"].as_f64().expect("d_p");
     assert!(d_p > 0.1 && d_p < 5.0, "end d_p {d_p}");
     // A 20 s episode is 400 control periods: at most 100 decisions of four.
-    for episode in lines.iter().filter(|l| l["kind"] == "episode") {
+    let episodes: Vec<_> = lines.iter().filter(|l| l["kind"] == "episode").collect();
+    assert!(
+        !episodes.is_empty(),
+        "200 decisions hold at least two episodes"
+    );
+    for episode in episodes {
         assert!(episode["episode_length"].as_u64().expect("length") <= 100);
     }
+    // The demonstrator's 200 decisions: scripted approaches, each ending at the switch.
+    let demonstrations: Vec<_> = lines
+        .iter()
+        .filter(|l| l["kind"] == "demonstration")
+        .collect();
+    assert!(!demonstrations.is_empty(), "no demonstration ended");
+    for demonstration in demonstrations {
+        assert_eq!(demonstration["success"], true, "{demonstration}");
+        assert_eq!(demonstration["terminated"], true);
+    }
     assert!(dir.join("learner.safetensors").is_file());
+    // The first evaluation is the best so far by definition; the kept learner is the one of
+    // the last evaluation that beat every earlier one.
+    assert_eq!(evals[0]["best"], true);
+    let best = evals
+        .iter()
+        .filter(|e| e["best"] == true)
+        .map(|e| e["eval_return"].as_f64().expect("return"))
+        .collect::<Vec<_>>();
+    assert!(best.windows(2).all(|w| w[1] > w[0]), "{best:?}");
+    let top = evals
+        .iter()
+        .map(|e| e["eval_return"].as_f64().expect("return"))
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert_eq!(best.last().copied(), Some(top));
+    assert!(dir.join("best.safetensors").is_file());
 }
 
 #[test]
@@ -125,5 +161,28 @@ fn held_actions_and_the_progress_term_are_refused_where_they_mean_nothing() {
         assert!(!output.status.success(), "{flag} {value} accepted");
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert!(stderr.contains(message), "{flag} {value}: {stderr}");
+    }
+    for (task, envs, message) in [
+        ("reacher", "2", "no scripted expert"),
+        ("approach", "1", "must be fewer than --envs"),
+    ] {
+        let output = learn(
+            out.path(),
+            &[
+                "--task",
+                task,
+                "--algo",
+                "sac",
+                "--steps",
+                "10",
+                "--envs",
+                envs,
+                "--demonstrators",
+                "1",
+            ],
+        );
+        assert!(!output.status.success(), "{task} with {envs} envs accepted");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(stderr.contains(message), "{task}: {stderr}");
     }
 }

@@ -150,6 +150,47 @@ fn approach_only_terminates_with_success_at_the_switch() {
     eprintln!("fig11 approach reached in {steps} control steps");
 }
 
+/// The approach task's demonstration is the scripted controller's action: stepping with it,
+/// one decision held for four periods in the joint-speed action space (the setting of the
+/// learning experiments), reaches the switch; the next episode plans afresh and gets there
+/// again. The reacher has no demonstrator.
+#[test]
+fn demonstrations_reach_the_switch_with_held_joint_speeds() {
+    let spec = scenario::find("fig11", &[]).expect("fig11");
+    let mut config = TaskConfig::default();
+    config.action.arm = capture_sim::task::action::ArmAction::JointVelocity;
+    let mut env = ApproachEnv::new(config, spec)
+        .expect("env")
+        .with_action_repeat(4)
+        .expect("repeat");
+    let mut lengths = Vec::new();
+    for episode in 0..2 {
+        env.reset(episode).expect("reset");
+        let mut decisions = 0;
+        let last = loop {
+            let action = env
+                .demonstration()
+                .expect("the approach has a demonstrator");
+            assert_eq!(action.len(), env.act_dim());
+            assert!(action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
+            let t = env.step(&action).expect("step");
+            decisions += 1;
+            if t.done() {
+                break t;
+            }
+        };
+        assert_eq!(last.success, Some(true), "episode {episode}: {last:?}");
+        assert!(last.terminated && !last.truncated);
+        lengths.push(decisions);
+    }
+    assert!(lengths[0] < env.max_steps(), "{lengths:?}");
+    assert_eq!(lengths[0], lengths[1], "fig11 is one fixed scenario");
+    eprintln!("demonstrated approach: {lengths:?} decisions");
+    let mut reacher = Reacher::new(ReacherConfig::default()).expect("reacher");
+    reacher.reset(0).expect("reset");
+    assert_eq!(reacher.demonstration(), None);
+}
+
 /// One step with the action held for n control periods is n plain steps: the same final
 /// observation, the rewards summed, and the time limit still a truncation, reached after
 /// ⌈max/n⌉ decisions.

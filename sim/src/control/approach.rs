@@ -26,6 +26,10 @@
 //! `fig11` e falls by about 0.04 per 0.2 s, which raises r_p by about 0.01: the progress term
 //! says at once, with w = 20, what the pose term only says through the critic's long
 //! bootstrap. It is off (w = 0) by default.
+//!
+//! **Demonstrations.** [`Environment::demonstration`] is the [`ScriptedController`]'s action
+//! for the present state (its plan is made at the episode's first call and dropped at reset),
+//! so that a learner can fill part of its replay with approaches that end at the switch.
 
 use super::{Environment, Transition};
 use crate::Result;
@@ -33,6 +37,7 @@ use crate::task::config::RewardConfig;
 use crate::task::observation::{
     EE_POSITION, PLANNED_POSITION, PLANNED_ROTATION, POSITION_ERROR, ROTATION_ERROR,
 };
+use crate::task::scripted::{ScriptedController, ScriptedState};
 use crate::task::{ACT_DIM, CaptureEnv, EndReason, OBS_DIM, ScenarioSpec, TaskConfig};
 use nalgebra::Vector3;
 
@@ -65,6 +70,9 @@ pub struct ApproachEnv {
     progress_weight: f64,
     /// The approach error after the last step (or the reset); kept only with the progress term.
     error: f64,
+    /// The scripted expert of [`Environment::demonstration`] and its state in this episode.
+    demonstrator: ScriptedController,
+    demonstration: ScriptedState,
 }
 
 impl ApproachEnv {
@@ -82,6 +90,8 @@ impl ApproachEnv {
             action_repeat: 1,
             progress_weight: 0.0,
             error: 0.0,
+            demonstrator: ScriptedController::default(),
+            demonstration: ScriptedState::default(),
         })
     }
 
@@ -140,6 +150,7 @@ impl Environment for ApproachEnv {
 
     fn reset(&mut self, seed: u64) -> Result<Vec<f32>> {
         self.steps = 0;
+        self.demonstration = ScriptedState::default();
         let observation = self.env.reset(seed, &self.spec)?;
         if self.progress_weight > 0.0 {
             self.error = self.error_of(&observation);
@@ -157,6 +168,14 @@ impl Environment for ApproachEnv {
                 .sqrt()
         };
         (observation.len() == OBS_DIM).then(|| (norm(POSITION_ERROR), norm(ROTATION_ERROR)))
+    }
+
+    fn demonstration(&mut self) -> Option<Vec<f32>> {
+        Some(
+            self.demonstrator
+                .act(&self.env, &mut self.demonstration)
+                .to_vec(),
+        )
     }
 
     fn step(&mut self, action: &[f32]) -> Result<Transition> {

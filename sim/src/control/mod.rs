@@ -55,6 +55,12 @@ pub trait Environment: std::fmt::Debug + Send {
     fn goal_errors(&self, _observation: &[f32]) -> Option<(f64, f64)> {
         None
     }
+    /// For tasks with a scripted expert, the action it would take in the present state, in
+    /// this task's action space: what a demonstrator environment steps with (learning from
+    /// demonstrations). `None` for tasks without one.
+    fn demonstration(&mut self) -> Option<Vec<f32>> {
+        None
+    }
 }
 
 /// Checks an action's length and finiteness.

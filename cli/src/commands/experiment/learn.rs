@@ -5,8 +5,13 @@
 //! [`FusedActor`] refreshed from the learner every `--refresh-every` updates; a local replay
 //! ring; one [`FusedLearner`] update per environment step once the warm-up is over (UTD 1).
 //! Terminations mask the bootstrap, truncations do not (`next_obs` is the true final
-//! observation either way). Every `--eval-every` steps, deterministic episodes tanh(μ) on fixed
-//! evaluation seeds. Every line of `metrics.jsonl` is flushed as it is written.
+//! observation either way). With `--demonstrators N`, the first N environments act with the
+//! task's scripted expert from the first step on (`Environment::demonstration`), and their
+//! transitions go into the same replay: learning from demonstrations, as the distributed
+//! actors' `demonstrators` do. Every `--eval-every` steps, deterministic episodes tanh(μ) on fixed
+//! evaluation seeds; the learner of the best one so far is kept in `best.safetensors` (its line
+//! says `"best":true`), the final one in `learner.safetensors`. Every line of `metrics.jsonl`
+//! is flushed as it is written.
 
 use std::fs::File;
 use std::io::Write;
@@ -50,6 +55,11 @@ pub struct LearnArgs {
     /// K: environments stepped side by side.
     #[arg(long, default_value_t = 1)]
     pub envs: usize,
+    /// How many of the K environments (the first ones) act with the task's scripted expert
+    /// and stream its demonstrations into the replay; fewer than K, so that some explore.
+    /// Their episodes are `"kind":"demonstration"` lines. 0: none.
+    #[arg(long, default_value_t = 0)]
+    pub demonstrators: usize,
     /// Environment steps between evaluations (default: 1000 reacher, 2000 approach).
     #[arg(long)]
     pub eval_every: Option<usize>,
@@ -112,6 +122,12 @@ pub fn run(args: LearnArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.envs > 0 && args.steps > 0,
         "--envs and --steps must be positive"
+    );
+    anyhow::ensure!(
+        args.demonstrators < args.envs,
+        "--demonstrators ({}) must be fewer than --envs ({}): some environments must explore",
+        args.demonstrators,
+        args.envs
     );
     anyhow::ensure!(
         (args.action_repeat == 1
@@ -254,7 +270,8 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
             "approach_time_limit_s": args.approach_time_limit_s,
             "arm_action": args.arm_action, "action_repeat": args.action_repeat,
             "progress_reward": args.progress_reward, "corridor": args.corridor,
-            "finger_contact": args.finger_contact, "agent": cfg,
+            "finger_contact": args.finger_contact, "demonstrators": args.demonstrators,
+            "agent": cfg,
         }))?,
     )?;
     let mut metrics = Metrics(File::create(dir.join("metrics.jsonl"))?);
@@ -274,25 +291,41 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
     let mut obs = Vec::with_capacity(k * dims.obs_dim);
     for (index, env) in envs.iter_mut().enumerate() {
         obs.extend(env.reset(episode_seed(seed, index, 0))?);
+        if index < args.demonstrators {
+            anyhow::ensure!(
+                env.demonstration().is_some(),
+                "the {} task has no scripted expert for --demonstrators",
+                args.task.name()
+            );
+        }
     }
     let mut env_steps = 0usize;
     let mut next_eval = 0usize;
+    let mut best = Best::new(dir);
     while env_steps < args.steps {
         if env_steps >= next_eval {
             let eval = evaluate(eval_env.as_mut(), &learner, &cfg, dims, eval_episodes)?;
+            let is_best = best.offer(eval.mean_return, &learner)?;
             metrics.write(eval_line(
-                &eval, env_steps, &learner, &totals, &start, false,
+                &eval, env_steps, &learner, &totals, &start, false, is_best,
             ))?;
             totals = UpdateTotals::default();
             next_eval += eval_every;
         }
-        let actions = if env_steps < cfg.warmup_steps {
+        let mut actions = if env_steps < cfg.warmup_steps {
             (0..k * dims.act_dim)
                 .map(|_| rng.random_range(-1.0f32..1.0))
                 .collect()
         } else {
             actor.explore(&obs)?
         };
+        for (index, env) in envs.iter_mut().enumerate().take(args.demonstrators) {
+            let demonstration = env
+                .demonstration()
+                .context("the scripted expert gave no action")?;
+            actions[index * dims.act_dim..(index + 1) * dims.act_dim]
+                .copy_from_slice(&demonstration);
+        }
         for (index, env) in envs.iter_mut().enumerate() {
             let (o, a) = (index * dims.obs_dim, index * dims.act_dim);
             let action = &actions[a..a + dims.act_dim];
@@ -308,8 +341,13 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
             lengths[index] += 1;
             env_steps += 1;
             let next = if t.done() {
+                let kind = if index < args.demonstrators {
+                    "demonstration"
+                } else {
+                    "episode"
+                };
                 metrics.write(json!({
-                    "kind": "episode", "env_steps": env_steps, "episode_return": returns[index],
+                    "kind": kind, "env_steps": env_steps, "episode_return": returns[index],
                     "episode_length": lengths[index], "success": t.success,
                     "terminated": t.terminated, "wall_s": start.elapsed().as_secs_f64(),
                 }))?;
@@ -341,7 +379,10 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
         }
     }
     let eval = evaluate(eval_env.as_mut(), &learner, &cfg, dims, eval_episodes)?;
-    metrics.write(eval_line(&eval, env_steps, &learner, &totals, &start, true))?;
+    let is_best = best.offer(eval.mean_return, &learner)?;
+    metrics.write(eval_line(
+        &eval, env_steps, &learner, &totals, &start, true, is_best,
+    ))?;
     learner.save(&dir.join("learner.safetensors"))?;
     tracing::info!(
         task = args.task.name(),
@@ -355,6 +396,37 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The learner of the best evaluation so far, kept in `best.safetensors`: the evaluation return
+/// of a policy near a goal can swing from one evaluation to the next, so the final learner is
+/// not always the one to keep.
+struct Best {
+    path: PathBuf,
+    return_: f64,
+}
+
+impl Best {
+    fn new(dir: &Path) -> Self {
+        Self {
+            path: dir.join("best.safetensors"),
+            return_: f64::NEG_INFINITY,
+        }
+    }
+
+    /// Saves `learner` when `eval_return` beats every earlier one; says whether it did.
+    fn offer(&mut self, eval_return: f64, learner: &FusedLearner) -> anyhow::Result<bool> {
+        // False for NaN too: a non-finite return is never kept.
+        let better = eval_return > self.return_;
+        if !better {
+            return Ok(false);
+        }
+        learner
+            .save(&self.path)
+            .with_context(|| format!("writing {}", self.path.display()))?;
+        self.return_ = eval_return;
+        Ok(true)
+    }
+}
+
 /// The metrics line of an evaluation, with the update metrics averaged since the last one.
 fn eval_line(
     eval: &Evaluation,
@@ -363,6 +435,7 @@ fn eval_line(
     totals: &UpdateTotals,
     start: &Instant,
     last: bool,
+    best: bool,
 ) -> serde_json::Value {
     json!({
         "kind": "eval", "env_steps": env_steps, "updates": learner.updates(),
@@ -374,7 +447,7 @@ fn eval_line(
         "policy_loss": totals.mean(totals.policy_loss),
         "alpha": totals.mean(totals.alpha).unwrap_or(learner.alpha()),
         "entropy": totals.mean(totals.entropy), "mean_q": totals.mean(totals.mean_q),
-        "wall_s": start.elapsed().as_secs_f64(), "final": last,
+        "wall_s": start.elapsed().as_secs_f64(), "final": last, "best": best,
     })
 }
 
