@@ -1,6 +1,8 @@
 //! `capture experiment report DIR`: reads DIR/<task>/<algo>/seed<k>/metrics.jsonl, prints the
-//! final evaluation return (mean ± std over seeds) per task and algorithm, and draws
-//! DIR/<task>.png. Runs still in progress count up to the last evaluation every seed reached.
+//! final evaluation return (mean ± std over seeds) per task and algorithm and, per seed, the
+//! mean of the last five evaluations and how often evaluations and training episodes reached
+//! the task's goal, and draws DIR/<task>.png. Runs still in progress count up to the last
+//! evaluation every seed reached.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -40,6 +42,35 @@ pub struct Curve {
     pub points: Vec<(f64, f64, f64, f64, f64)>,
     /// Mean success rate over seeds at the last point, for tasks with a goal.
     pub final_success_rate: Option<f64>,
+    /// Per seed, in the order of `seeds`.
+    pub per_seed: Vec<SeedSummary>,
+}
+
+/// One seed's run, over the evaluations every seed reached.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SeedSummary {
+    /// Mean evaluation return of the last five evaluations.
+    pub last5_return: f64,
+    /// Mean evaluation return over all of them.
+    pub mean_return: f64,
+    /// Σ success rate over the evaluations: with one episode per evaluation, the number of
+    /// evaluations that reached the goal. `None` for tasks without one.
+    pub goal_evaluations: Option<f64>,
+    /// The same over the last ten evaluations.
+    pub goal_evaluations_last10: Option<f64>,
+    /// Training episodes (`"kind":"episode"`, not demonstrations) that reached the goal.
+    pub goal_episodes: usize,
+    /// Training episodes in all, and those that ended in a termination other than success.
+    pub episodes: usize,
+    pub failure_terminations: usize,
+}
+
+/// What one seed's metrics hold.
+struct Run {
+    evals: Vec<EvalPoint>,
+    goal_episodes: usize,
+    episodes: usize,
+    failure_terminations: usize,
 }
 
 /// Mean and sample standard deviation.
@@ -54,14 +85,23 @@ pub(crate) fn mean_std(values: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
-fn read_evals(path: &Path) -> anyhow::Result<Vec<EvalPoint>> {
+fn read_run(path: &Path) -> anyhow::Result<Run> {
     let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
     let mut out = Vec::new();
+    let (mut goal_episodes, mut episodes, mut failure_terminations) = (0, 0, 0);
     // The last line may be half-written while a run is in progress: skip what does not parse.
     for value in text
         .lines()
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
     {
+        if value["kind"] == "episode" {
+            episodes += 1;
+            if value["success"] == true {
+                goal_episodes += 1;
+            } else if value["terminated"] == true {
+                failure_terminations += 1;
+            }
+        }
         if value["kind"] != "eval" {
             continue;
         }
@@ -76,7 +116,33 @@ fn read_evals(path: &Path) -> anyhow::Result<Vec<EvalPoint>> {
             success_rate: value["eval_success_rate"].as_f64(),
         });
     }
-    Ok(out)
+    Ok(Run {
+        evals: out,
+        goal_episodes,
+        episodes,
+        failure_terminations,
+    })
+}
+
+/// `run`'s summary over its first `common` evaluations.
+fn seed_summary(run: &Run, common: usize) -> SeedSummary {
+    let evals = &run.evals[..common];
+    let last5 = &evals[common.saturating_sub(5)..];
+    let goal = |points: &[EvalPoint]| -> Option<f64> {
+        points.iter().map(|p| p.success_rate).sum::<Option<f64>>()
+    };
+    let mean = |points: &[EvalPoint]| {
+        points.iter().map(|p| p.eval_return).sum::<f64>() / points.len() as f64
+    };
+    SeedSummary {
+        last5_return: mean(last5),
+        mean_return: mean(evals),
+        goal_evaluations: goal(evals),
+        goal_evaluations_last10: goal(&evals[common.saturating_sub(10)..]),
+        goal_episodes: run.goal_episodes,
+        episodes: run.episodes,
+        failure_terminations: run.failure_terminations,
+    }
 }
 
 fn subdirs(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
@@ -104,15 +170,17 @@ fn curve(algo_dir: &Path) -> anyhow::Result<Option<Curve>> {
         if !path.exists() {
             continue;
         }
-        let evals = read_evals(&path)?;
-        if !evals.is_empty() {
+        let run = read_run(&path)?;
+        if !run.evals.is_empty() {
             seeds.push(name(&seed_dir));
-            runs.push(evals);
+            runs.push(run);
         }
     }
-    let Some(common) = runs.iter().map(Vec::len).min() else {
+    let Some(common) = runs.iter().map(|r| r.evals.len()).min() else {
         return Ok(None);
     };
+    let per_seed = runs.iter().map(|r| seed_summary(r, common)).collect();
+    let runs: Vec<Vec<EvalPoint>> = runs.into_iter().map(|r| r.evals).collect();
     let mut points = Vec::with_capacity(common);
     for i in 0..common {
         let values: Vec<f64> = runs.iter().map(|r| r[i].eval_return).collect();
@@ -130,6 +198,7 @@ fn curve(algo_dir: &Path) -> anyhow::Result<Option<Curve>> {
         seeds,
         points,
         final_success_rate: (!successes.is_empty()).then(|| mean_std(&successes).0),
+        per_seed,
     }))
 }
 
@@ -160,6 +229,19 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
                 c.algo,
                 c.seeds.len()
             );
+            for (seed, s) in c.seeds.iter().zip(&c.per_seed) {
+                let count = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.0}"));
+                println!(
+                    "  {seed}: last 5 evaluations {:.1}, all {:.1}; evaluations at the goal {} (last 10: {}); training episodes {} (at the goal {}, failure terminations {})",
+                    s.last5_return,
+                    s.mean_return,
+                    count(s.goal_evaluations),
+                    count(s.goal_evaluations_last10),
+                    s.episodes,
+                    s.goal_episodes,
+                    s.failure_terminations
+                );
+            }
         }
         if font.is_ok() && !curves.is_empty() {
             let png = args.dir.join(format!("{task}.png"));
@@ -210,5 +292,44 @@ mod tests {
         let (steps, mean, _, min, max) = curve.points[1];
         assert_eq!((steps, mean, min, max), (100.0, 1.5, 1.0, 2.0));
         assert_eq!(curve.final_success_rate, None);
+        assert_eq!(curve.per_seed[0].last5_return, 0.5);
+        assert_eq!(curve.per_seed[1].last5_return, 1.5);
+        assert_eq!(curve.per_seed[0].goal_evaluations, None);
+    }
+
+    #[test]
+    fn goals_are_counted_per_seed_over_the_common_evaluations() {
+        let dir = std::env::temp_dir().join(format!("capture-report-goal-{}", std::process::id()));
+        let seed_dir = dir.join("approach").join("sac").join("seed0");
+        std::fs::create_dir_all(&seed_dir).expect("dir");
+        let mut text = String::new();
+        for k in 0..12 {
+            let success = u8::from(k % 3 == 0);
+            text += &format!(
+                "{{\"kind\":\"eval\",\"env_steps\":{k},\"eval_return\":{k},\"eval_success_rate\":{success}}}\n"
+            );
+        }
+        text += "{\"kind\":\"episode\",\"success\":true,\"terminated\":true}\n";
+        text += "{\"kind\":\"episode\",\"success\":false,\"terminated\":true}\n";
+        text += "{\"kind\":\"episode\",\"success\":false,\"terminated\":false}\n";
+        text += "{\"kind\":\"demonstration\",\"success\":true}\n";
+        std::fs::write(seed_dir.join("metrics.jsonl"), text).expect("write");
+        let curve = curve(&dir.join("approach").join("sac"))
+            .expect("read")
+            .expect("a curve");
+        std::fs::remove_dir_all(&dir).expect("clean up");
+        // Successes at 0, 3, 6, 9; the last ten evaluations are 2..=11.
+        assert_eq!(
+            curve.per_seed,
+            [SeedSummary {
+                last5_return: 9.0,
+                mean_return: 5.5,
+                goal_evaluations: Some(4.0),
+                goal_evaluations_last10: Some(3.0),
+                goal_episodes: 1,
+                episodes: 3,
+                failure_terminations: 1,
+            }]
+        );
     }
 }
