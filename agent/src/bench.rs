@@ -15,7 +15,7 @@ use crate::batch::Batch;
 use crate::config::{CAPTURE_DIMS, Dims, OacConfig};
 use crate::device::default_device;
 use crate::error::{AgentError, Result};
-use crate::fused::{FusedActor, FusedLearner};
+use crate::fused::{FusedActor, FusedLearner, peak_matmul_gflops, update_matmul_flops};
 use crate::learner::Learner;
 use crate::noise::{standard_normal, uniform_actions};
 
@@ -123,7 +123,49 @@ pub struct LearnerBenchReport {
     pub round_updates_per_s: Vec<f64>,
     /// Critic loss of the last update (a sanity value: finite).
     pub last_critic_loss: f64,
+    /// Matmul FLOPs of one update ([`crate::fused::update_matmul_flops`]).
+    pub matmul_flops_per_update: u64,
+    /// `updates_per_s` × `matmul_flops_per_update`, in GFLOP/s.
+    pub gflops_per_s: f64,
+    /// The learner's matmul on a 1024³ product with the same threads, in GFLOP/s, the best of
+    /// runs before and after the timed rounds: the practical peak of this machine's cores for
+    /// this code (CPU only; `None` elsewhere). On a noisy machine a quiet stretch during the
+    /// rounds can put `fraction_of_peak` above 1.
+    pub peak_matmul_gflops_per_s: Option<f64>,
+    /// `gflops_per_s` ÷ `peak_matmul_gflops_per_s`.
+    pub fraction_of_peak: Option<f64>,
+    /// The widest x86 vector extensions this CPU has (`"avx512f"`, `"avx2+fma"`, ...), since
+    /// they set the peak: gemm 0.19 on stable Rust uses AVX2 and FMA at most.
+    pub cpu_simd: &'static str,
 }
+
+/// The widest vector extensions of this CPU, as [`LearnerBenchReport::cpu_simd`] names them.
+pub fn cpu_simd() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            "avx512f"
+        } else if std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+        {
+            "avx2+fma"
+        } else if std::arch::is_x86_feature_detected!("avx") {
+            "avx"
+        } else {
+            "sse2"
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        std::env::consts::ARCH
+    }
+}
+
+/// Side of the square product that [`learner`] times as the practical peak.
+pub const PEAK_MATMUL_SIZE: usize = 1024;
+
+/// Timed runs of that product, before and after the rounds each (about 0.2 s at 100 GFLOP/s).
+const PEAK_MATMUL_REPS: usize = 10;
 
 /// Parameters of [`act`].
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -267,6 +309,10 @@ pub fn learner(cfg: &LearnerBenchConfig) -> Result<LearnerBenchReport> {
             (device, Box::new(step))
         }
     };
+    let on_cpu = matches!(device, candle_core::Device::Cpu);
+    let threads = candle_core::utils::get_num_threads();
+    let peak_before =
+        on_cpu.then(|| peak_matmul_gflops(PEAK_MATMUL_SIZE, PEAK_MATMUL_REPS, threads));
     let mut last = f64::NAN;
     for _ in 0..cfg.warmup_updates {
         last = step()?;
@@ -280,10 +326,19 @@ pub fn learner(cfg: &LearnerBenchConfig) -> Result<LearnerBenchReport> {
         rates.push(cfg.updates_per_round as f64 / start.elapsed().as_secs_f64());
     }
     let (median, min, max) = summary(rates.clone());
+    let flops = update_matmul_flops(dims, [BENCH_HIDDEN; 2], cfg.batch);
+    let gflops_per_s = median * flops as f64 / 1e9;
+    let peak = peak_before.map(|before| {
+        before.max(peak_matmul_gflops(
+            PEAK_MATMUL_SIZE,
+            PEAK_MATMUL_REPS,
+            threads,
+        ))
+    });
     Ok(LearnerBenchReport {
         implementation: cfg.implementation.name(),
         device: device_name(&device),
-        threads: candle_core::utils::get_num_threads(),
+        threads,
         batch: cfg.batch,
         obs_dim: dims.obs_dim,
         act_dim: dims.act_dim,
@@ -295,6 +350,11 @@ pub fn learner(cfg: &LearnerBenchConfig) -> Result<LearnerBenchReport> {
         max_updates_per_s: max,
         round_updates_per_s: rates,
         last_critic_loss: last,
+        matmul_flops_per_update: flops,
+        gflops_per_s,
+        peak_matmul_gflops_per_s: peak,
+        fraction_of_peak: peak.map(|p| gflops_per_s / p),
+        cpu_simd: cpu_simd(),
     })
 }
 

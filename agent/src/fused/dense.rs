@@ -80,10 +80,10 @@ pub(crate) struct Scratch {
 
 /// A strided matrix operand: element (i, j) at `data[i * rs + j * cs]`.
 #[derive(Debug, Clone, Copy)]
-struct Mat<'a> {
-    data: &'a [f32],
-    rs: usize,
-    cs: usize,
+pub(crate) struct Mat<'a> {
+    pub data: &'a [f32],
+    pub rs: usize,
+    pub cs: usize,
 }
 
 impl Mat<'_> {
@@ -154,9 +154,16 @@ fn dot(a: &[f32], b: &[f32], k: usize, stride: usize) -> f32 {
     lanes.iter().sum::<f32>() + tail
 }
 
+#[cfg(test)]
+thread_local! {
+    /// 2·m·n·k of every [`matmul`] on this thread, so that tests can check
+    /// [`super::flops::update_matmul_flops`] against the products an update really runs.
+    pub(crate) static MATMUL_FLOPS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
 /// dst[m, n] (row-major, stride n) = (accumulate ? dst : 0) + lhs[m, k] · rhs[k, n].
 #[allow(clippy::too_many_arguments)] // a BLAS-shaped call: sizes, operands, mode, threads
-fn matmul(
+pub(crate) fn matmul(
     dst: &mut [f32],
     m: usize,
     n: usize,
@@ -170,6 +177,8 @@ fn matmul(
         dst.len() >= m * n && lhs.fits(m, k) && rhs.fits(k, n),
         "matmul operand too small"
     );
+    #[cfg(test)]
+    MATMUL_FLOPS.with(|flops| flops.set(flops.get() + 2 * (m * n * k) as u64));
     if m < SMALL_ROWS {
         small_matmul(dst, m, n, k, lhs, rhs, accumulate);
         return;

@@ -8,10 +8,12 @@
 
 mod actor;
 mod dense;
+mod flops;
 mod state;
 mod step;
 
 pub use actor::FusedActor;
+pub use flops::{peak_matmul_gflops, update_matmul_flops};
 pub use state::{AGENT_STATE_KEY, checkpoint_metadata};
 
 use candle_core::{Device, Tensor};

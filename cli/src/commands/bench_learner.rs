@@ -66,6 +66,8 @@ struct LearnerOutput {
     torch_updates_per_s: Option<f64>,
     /// candle ÷ torch.
     ratio_to_torch: Option<f64>,
+    /// torch's rate × the update's matmul FLOPs (the same work), in GFLOP/s.
+    torch_gflops_per_s: Option<f64>,
     /// Why there is no torch figure, if there is none.
     torch_note: Option<String>,
 }
@@ -126,6 +128,10 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     let output = LearnerOutput {
         ratio_to_torch: torch.as_ref().ok().map(|t| candle.updates_per_s / t),
         torch_updates_per_s: torch.as_ref().ok().copied(),
+        torch_gflops_per_s: torch
+            .as_ref()
+            .ok()
+            .map(|t| t * candle.matmul_flops_per_update as f64 / 1e9),
         torch_note: torch.err(),
         candle,
     };
@@ -162,6 +168,30 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
             "torch: {}",
             output.torch_note.as_deref().unwrap_or("no figure")
         ),
+    }
+    println!(
+        "matmul work: {:.1} MFLOP per update; {} at {:.1} GFLOP/s{}",
+        c.matmul_flops_per_update as f64 / 1e6,
+        c.implementation,
+        c.gflops_per_s,
+        output
+            .torch_gflops_per_s
+            .map(|t| format!(", torch at {t:.1}"))
+            .unwrap_or_default()
+    );
+    if let (Some(peak), Some(fraction)) = (c.peak_matmul_gflops_per_s, c.fraction_of_peak) {
+        println!(
+            "practical peak: a {n}x{n}x{n} matmul (gemm, {} thread(s), CPU with {}) at {peak:.1} GFLOP/s; {} at {:.0} % of it{}",
+            c.threads,
+            c.cpu_simd,
+            c.implementation,
+            100.0 * fraction,
+            output
+                .torch_gflops_per_s
+                .map(|t| format!(", torch at {:.0} %", 100.0 * t / peak))
+                .unwrap_or_default(),
+            n = bench::PEAK_MATMUL_SIZE,
+        );
     }
     Ok(())
 }
