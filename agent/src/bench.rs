@@ -123,7 +123,8 @@ pub struct LearnerBenchReport {
     pub round_updates_per_s: Vec<f64>,
     /// Critic loss of the last update (a sanity value: finite).
     pub last_critic_loss: f64,
-    /// Matmul FLOPs of one update ([`crate::fused::update_matmul_flops`]).
+    /// Matmul FLOPs of one update as the fused learner runs it
+    /// ([`crate::fused::update_matmul_flops`]), whichever implementation is timed.
     pub matmul_flops_per_update: u64,
     /// `updates_per_s` × `matmul_flops_per_update`, in GFLOP/s.
     pub gflops_per_s: f64,

@@ -2,8 +2,9 @@
 //! matmul runs on a large product: the two numbers that put an updates/s figure against the
 //! hardware (`capture bench learner` reports both).
 //!
-//! Only the matrix products are counted, at 2·m·n·k FLOPs each: the update's element-wise work
-//! (bias, ReLU masks, tanh, log-probabilities, Adam, Polyak) is a few percent of it.
+//! Only the matrix products are counted, at 2·m·n·k FLOPs each. The update's element-wise work
+//! (bias, ReLU masks, tanh, log-probabilities, Adam, Polyak) is not; in the profile of
+//! `agent/PERF.md` no element-wise symbol reaches 4 % of the samples.
 
 use std::time::Instant;
 
@@ -33,8 +34,9 @@ fn backward_flops(layout: &Layout, rows: usize, params: bool, input: bool) -> u6
     weights + inputs
 }
 
-/// Matmul FLOPs of one update of a learner with `hidden` widths on `batch` transitions, in the
-/// order the update runs them.
+/// Matmul FLOPs of one [`super::FusedLearner::update`] with `hidden` widths on `batch`
+/// transitions, in the order the update runs them. The benchmark uses it as the work of the same
+/// update in candle's autograd and in torch, whose own products may differ a little.
 pub fn update_matmul_flops(dims: Dims, hidden: [usize; 2], batch: usize) -> u64 {
     let policy = Layout::new(dims.obs_dim, hidden, 2 * dims.act_dim);
     let critic = Layout::new(dims.obs_dim + dims.act_dim, hidden, 1);
@@ -62,9 +64,6 @@ pub fn peak_matmul_gflops(n: usize, reps: usize, threads: usize) -> f64 {
     } else {
         Parallelism::None
     };
-    fn operand(data: &[f32], n: usize) -> Mat<'_> {
-        Mat { data, rs: n, cs: 1 }
-    }
     let mut best = f64::INFINITY;
     for rep in 0..=reps {
         let start = Instant::now();
@@ -73,8 +72,16 @@ pub fn peak_matmul_gflops(n: usize, reps: usize, threads: usize) -> f64 {
             n,
             n,
             n,
-            operand(&lhs, n),
-            operand(&rhs, n),
+            Mat {
+                data: &lhs,
+                rs: n,
+                cs: 1,
+            },
+            Mat {
+                data: &rhs,
+                rs: n,
+                cs: 1,
+            },
             false,
             par,
         );
@@ -134,7 +141,7 @@ mod tests {
     }
 
     #[test]
-    fn the_benchmark_shapes_are_about_684_mflop() {
+    fn the_benchmark_shapes_cost_683_9_mflop() {
         let flops = update_matmul_flops(crate::config::CAPTURE_DIMS, [256, 256], 256);
         // π: 2 × 45.9 M forward + 83.1 M backward; Q: 6 × 44.2 M forward, 2 × 77.9 M parameter
         // gradients, 2 × 44.2 M input gradients.
