@@ -268,6 +268,7 @@ pub fn random_batch(dims: Dims, rows: usize, seed: u64) -> Result<Batch> {
         reward,
         next_obs,
         terminated,
+        ..Batch::default()
     })
 }
 

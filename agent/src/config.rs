@@ -84,6 +84,14 @@ pub struct OacConfig {
     /// the demonstrator). 0 (the default) is the plain loss of eq. (12).
     #[serde(default)]
     pub action_penalty: f64,
+    /// λ_BC: weight of the behaviour-cloning term added to the policy loss on rows with expert
+    /// labels (`Batch::expert_action`), λ_BC · q̄ · mean_r w_r ‖tanh(μ_T(s_r)) − â_r‖², with
+    /// q̄ = max(1, mean |Q_LB(s, a_π)|) held constant, so that the term keeps its weight
+    /// against the critics' as their values grow (TD3+BC, Fujimoto & Gu 2021, whose α = 2.5
+    /// is λ_BC = 0.4). It pulls the deterministic action the evaluator takes towards the
+    /// expert's while the RL terms keep shaping it. 0 (the default) is the plain loss.
+    #[serde(default)]
+    pub bc_weight: f64,
 }
 
 /// The named hyperparameter sets.
@@ -162,6 +170,7 @@ impl OacConfig {
             initial_log_std: None,
             critic_burn_in_updates: 0,
             action_penalty: 0.0,
+            bc_weight: 0.0,
         }
     }
 
@@ -238,6 +247,12 @@ impl OacConfig {
             return fail(format!(
                 "action_penalty = {} must be finite and ≥ 0",
                 self.action_penalty
+            ));
+        }
+        if !(self.bc_weight.is_finite() && self.bc_weight >= 0.0) {
+            return fail(format!(
+                "bc_weight = {} must be finite and ≥ 0",
+                self.bc_weight
             ));
         }
         if let Some(v) = self.initial_log_std

@@ -34,6 +34,14 @@ pub enum AgentError {
         /// The bad value.
         value: f32,
     },
+    /// `expert_weight` must lie in [0, 1].
+    #[error("expert_weight: value at index {index} is {value}, expected a weight in [0, 1]")]
+    NotAWeight {
+        /// Index of the first bad value.
+        index: usize,
+        /// The bad value.
+        value: f32,
+    },
     /// An empty batch or observation set.
     #[error("{0} is empty")]
     Empty(&'static str),

@@ -36,7 +36,7 @@ pub mod update;
 pub mod weights;
 
 pub use actor::Actor;
-pub use batch::{Batch, BatchTensors};
+pub use batch::{Batch, BatchTensors, expert_extras_dim};
 pub use config::{CAPTURE_DIMS, Dims, OacConfig, Preset};
 pub use device::default_device;
 pub use error::{AgentError, Result};

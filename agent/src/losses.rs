@@ -40,6 +40,18 @@ pub fn action_penalty(action: &Tensor, weight: f64) -> Result<Tensor> {
     Ok((action.sqr()?.sum_keepdim(1)?.mean_all()? * weight)?)
 }
 
+/// Behaviour cloning of the deterministic action: Σ_rj w_rj (m_rj − â_rj)² / B, with
+/// `mean_action` m = tanh(μ_T), `expert_action` â and `expert_weight` w, all `[B, act]`;
+/// scalar. The caller scales it by λ_BC · q̄ (`OacConfig::bc_weight`).
+pub fn behaviour_cloning(
+    mean_action: &Tensor,
+    expert_action: &Tensor,
+    expert_weight: &Tensor,
+) -> Result<Tensor> {
+    let squared = (mean_action - expert_action)?.sqr()?;
+    Ok(((squared * expert_weight)?.sum_all()? / mean_action.dim(0)? as f64)?)
+}
+
 /// J(α) = −mean(log α · (log π + target_entropy)) with log π held constant; `log_alpha` `[1]`,
 /// `log_prob` `[B, 1]`; scalar. Its gradient in log α is −(mean log π + target_entropy).
 pub fn alpha_loss(log_alpha: &Tensor, log_prob: &Tensor, target_entropy: f64) -> Result<Tensor> {

@@ -39,6 +39,8 @@ pub struct PolicySample {
     pub action: Tensor,
     /// log π(a|s), tanh-corrected: `[B, 1]`.
     pub log_prob: Tensor,
+    /// The deterministic action tanh(μ_T) of the same forward pass: `[B, act_dim]`.
+    pub mean_action: Tensor,
 }
 
 impl Policy {
@@ -105,6 +107,7 @@ pub fn reparameterise(out: &PolicyOutput, eps: &Tensor) -> Result<PolicySample> 
     Ok(PolicySample {
         action: pre_tanh.tanh()?,
         log_prob,
+        mean_action: out.mean.tanh()?,
     })
 }
 

@@ -15,8 +15,8 @@ use crate::noise::standard_normal;
 pub struct UpdateMetrics {
     /// J_Q = ½ (MSE(Q1, y) + MSE(Q2, y)) before the critic step.
     pub critic_loss: f64,
-    /// J_π = mean(α log π − Q_LB) (+ λ_a mean ‖a‖², `OacConfig::action_penalty`) before the
-    /// policy step.
+    /// J_π = mean(α log π − Q_LB) (+ λ_a mean ‖a‖², `OacConfig::action_penalty`, + the
+    /// behaviour-cloning term, `OacConfig::bc_weight`) before the policy step.
     pub policy_loss: f64,
     /// J(α) before the temperature step.
     pub alpha_loss: f64,
@@ -30,6 +30,19 @@ pub struct UpdateMetrics {
     pub critic_grad_norm: f64,
     /// ‖∇ J_π‖₂ over the policy's parameters.
     pub policy_grad_norm: f64,
+    /// Σ w (tanh(μ_T(s)) − â)² / Σ w over the labelled entries: the mean squared distance of
+    /// the deterministic action from the expert's, per weighted action entry (0 when the batch
+    /// has no labels), before the policy step.
+    pub bc_error: f64,
+}
+
+/// Σ w (m − â)² / Σ w from the batch sum `bc_mean` = Σ w (m − â)² / B (0 without weight).
+pub(crate) fn bc_error(bc_mean: f64, rows: usize, weight_sum: f64) -> f64 {
+    if weight_sum > 0.0 {
+        bc_mean * rows as f64 / weight_sum
+    } else {
+        0.0
+    }
 }
 
 fn scalar(t: &Tensor) -> Result<f64> {
@@ -107,6 +120,16 @@ impl Learner {
             policy_loss =
                 (policy_loss + losses::action_penalty(&sample.action, self.cfg.action_penalty)?)?;
         }
+        let mut bc_error = 0.0;
+        if let Some((expert_action, expert_weight)) = &batch.expert {
+            let bc = losses::behaviour_cloning(&sample.mean_action, expert_action, expert_weight)?;
+            bc_error = self::bc_error(scalar(&bc)?, rows, scalar(&expert_weight.sum_all()?)?);
+            if self.cfg.bc_weight > 0.0 {
+                // q̄ = max(1, mean |Q_LB|), held constant.
+                let q_scale = scalar(&q_lb.abs()?.mean_all()?)?.max(1.0);
+                policy_loss = (policy_loss + (bc * (self.cfg.bc_weight * q_scale))?)?;
+            }
+        }
         let policy_grads = policy_loss.backward()?;
         let policy_grad_norm = losses::grad_norm(&policy_grads, &self.policy_vars)?;
         if train_policy {
@@ -126,6 +149,7 @@ impl Learner {
             entropy: -scalar(&sample.log_prob.mean_all()?)?,
             critic_grad_norm,
             policy_grad_norm,
+            bc_error,
         })
     }
 }

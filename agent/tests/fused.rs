@@ -129,3 +129,104 @@ fn fused_actor_matches_candle_actor() -> TestResult {
     assert!(fused.explore(&[0.0; 61]).is_err());
     Ok(())
 }
+
+/// `random_batch` with expert labels: â uniform in (−0.9, 0.9), with some entries unweighted.
+fn labelled_batch(
+    rows: usize,
+    seed: u64,
+) -> Result<capture_agent::Batch, Box<dyn std::error::Error>> {
+    use rand::{Rng, SeedableRng};
+    let mut batch = random_batch(CAPTURE_DIMS, rows, seed)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xBC);
+    batch.expert_action = (0..rows * CAPTURE_DIMS.act_dim)
+        .map(|_| rng.random_range(-0.9f32..0.9))
+        .collect();
+    // Every third row unlabelled, and the finger entries of every second row.
+    let act = CAPTURE_DIMS.act_dim;
+    batch.expert_weight = (0..rows * act)
+        .map(|k| {
+            let (r, j) = (k / act, k % act);
+            if r % 3 == 2 || (r % 2 == 1 && j >= 6) {
+                0.0
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    Ok(batch)
+}
+
+#[test]
+fn behaviour_cloning_term_matches_candle_and_pulls_towards_the_expert() -> TestResult {
+    // Table 2's learning rates (3e-3), so that 40 steps move the policy measurably.
+    let cfg = OacConfig {
+        hidden_sizes: [64, 48],
+        bc_weight: 0.4,
+        ..OacConfig::paper()
+    };
+    let mut reference = Learner::new(&cfg, CAPTURE_DIMS, &Device::Cpu)?;
+    let mut fused = FusedLearner::from_learner(&reference)?;
+    let batch = labelled_batch(48, 5)?;
+    let mut first = None;
+    let mut last = None;
+    for step in 0..40 {
+        let want = reference.update(&batch)?;
+        let got = fused.update(&batch)?;
+        assert!(
+            metrics_close(&want, &got) && close(want.bc_error, got.bc_error, 1e-4),
+            "step {step}:\n{want:?}\n{got:?}"
+        );
+        first.get_or_insert(got.bc_error);
+        last = Some(got.bc_error);
+    }
+    let want = weights::collect(reference.varmap(), &learner_tensor_names())?;
+    let got = fused.tensors()?;
+    for ((name, a), (other, b)) in want.iter().zip(&got) {
+        assert_eq!(name, other);
+        let diff = (a - b)?.abs()?.max_all()?.to_scalar::<f32>()?;
+        assert!(diff < 1e-3, "{name}: max |Δ| {diff}");
+    }
+    let (first, last) = (first.unwrap_or(0.0), last.unwrap_or(0.0));
+    assert!(
+        first > 0.1,
+        "an untrained policy is far from random labels: {first}"
+    );
+    assert!(
+        last < 0.5 * first,
+        "40 updates with λ_BC = 0.4 halve the distance to the expert: {first} -> {last}"
+    );
+    // Without the term the same updates leave the distance where it was.
+    let plain = OacConfig {
+        bc_weight: 0.0,
+        ..cfg
+    };
+    let mut without = FusedLearner::new(&plain, CAPTURE_DIMS)?;
+    let mut plain_last = 0.0;
+    for _ in 0..40 {
+        plain_last = without.update(&batch)?.bc_error;
+    }
+    assert!(plain_last > 0.8 * first, "{plain_last} against {first}");
+    Ok(())
+}
+
+#[test]
+fn expert_columns_are_checked() -> TestResult {
+    let mut fused = FusedLearner::new(&OacConfig::paper(), CAPTURE_DIMS)?;
+    let mut batch = labelled_batch(6, 1)?;
+    batch.expert_weight[4] = 2.0;
+    let error = fused
+        .update(&batch)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(error.contains("expert_weight"), "{error}");
+    let mut batch = labelled_batch(6, 1)?;
+    batch.expert_action.pop();
+    let error = fused
+        .update(&batch)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(error.contains("expert_action"), "{error}");
+    Ok(())
+}

@@ -264,6 +264,7 @@ impl FusedLearner {
         );
         let inv_rows = 1.0 / rows as f32;
         let mut policy_loss = 0.0f64;
+        let mut q_lb_abs = 0.0f64;
         for r in 0..rows {
             let first = b.side1.pi.y[r] <= b.side2.pi.y[r];
             let q_lb = if first {
@@ -271,6 +272,7 @@ impl FusedLearner {
             } else {
                 b.side2.pi.y[r]
             };
+            q_lb_abs += f64::from(q_lb.abs());
             policy_loss += (alpha as f32 * b.current.log_prob[r] - q_lb) as f64;
             b.side1.dy[r] = if first { -inv_rows } else { 0.0 };
             b.side2.dy[r] = if first { 0.0 } else { -inv_rows };
@@ -333,6 +335,29 @@ impl FusedLearner {
                 b.d_policy_out[r * 2 * act + act + j] = d_log_std;
             }
         }
+        // λ_BC q̄ Σ_rj w_rj (tanh μ_rj − â_rj)² / B adds 2 λ_BC q̄ w (tanh μ − â)(1 − tanh² μ) / B
+        // to ∂J/∂μ, with q̄ = max(1, mean |Q_LB|) held constant.
+        let mut bc_sum = 0.0f64;
+        if batch.has_expert() {
+            let bc_scale = (self.cfg.bc_weight * (q_lb_abs / rows as f64).max(1.0)) as f32;
+            let out = &pass.cache.y;
+            for r in 0..rows {
+                for j in 0..act {
+                    let weight = batch.expert_weight[r * act + j];
+                    let m = out[r * 2 * act + j].tanh();
+                    let gap = m - batch.expert_action[r * act + j];
+                    bc_sum += f64::from(weight * gap * gap);
+                    b.d_policy_out[r * 2 * act + j] +=
+                        2.0 * bc_scale * weight * gap * (1.0 - m * m) * inv_rows;
+                }
+            }
+            policy_loss += f64::from(bc_scale) * bc_sum / rows as f64;
+        }
+        let bc_error = crate::update::bc_error(
+            bc_sum / rows as f64,
+            rows,
+            batch.expert_weight.iter().map(|w| f64::from(*w)).sum(),
+        );
         let gemm_par = if parallel {
             Parallelism::Rayon(self.threads)
         } else {
@@ -376,6 +401,7 @@ impl FusedLearner {
             entropy: -mean(&b.current.log_prob),
             critic_grad_norm,
             policy_grad_norm,
+            bc_error,
         })
     }
 }
