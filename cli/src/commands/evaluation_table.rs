@@ -1,6 +1,6 @@
 //! The evaluation table of issue 8, as terminal text and as Markdown: per scenario and target
 //! type, success with its Wilson 95 % interval, pose error when enclosing starts, the largest
-//! arm joint speed, peak contact force and time to capture.
+//! arm joint speed (over the episode and during the approach), peak contact force and time to capture.
 
 use capture_sim::task::distribution::Distribution;
 use capture_sim::task::evaluate::{EvaluationReport, TargetSummary};
@@ -35,25 +35,29 @@ pub fn success_cell(row: &TargetSummary) -> String {
 }
 
 /// The cells of one row, after the label.
-fn cells(row: &TargetSummary) -> [String; 7] {
+fn cells(row: &TargetSummary) -> [String; 8] {
     [
         format!("{}/{}", row.successes, row.episodes),
         success_cell(row),
         median_p95(row.position_error_mm.as_ref(), 1),
         median_p95(row.orientation_error_deg.as_ref(), 2),
         format!("{:.3}", row.max_arm_joint_speed_rad_per_s.max),
+        row.max_arm_joint_speed_approach_rad_per_s
+            .as_ref()
+            .map_or("-".into(), |d| format!("{:.3}", d.max)),
         median_p95(Some(&row.peak_contact_force_n), 1),
         median_p95(row.time_to_capture_s.as_ref(), 1),
     ]
 }
 
-const HEADERS: [&str; 8] = [
+const HEADERS: [&str; 9] = [
     "target",
     "captured",
     "success (Wilson 95 %)",
     "position error mm, median (p95)",
     "orientation error deg, median (p95)",
     "max arm joint speed rad/s",
+    "during the approach",
     "peak contact force N, median (p95)",
     "time to capture s, median (p95)",
 ];

@@ -54,6 +54,11 @@ pub struct EpisodeRecord {
     /// Orientation error against g when enclosing began, deg.
     pub orientation_error_deg: Option<f64>,
     pub max_arm_joint_speed_rad_per_s: f64,
+    /// The largest arm joint speed while the episode was in the approach stage, rad/s (the
+    /// paper's 0.15 rad/s bound is about the approach; the enclose stage's finger closing and
+    /// the grasped target's momentum move the arm faster). Absent in older files.
+    #[serde(default)]
+    pub max_arm_joint_speed_approach_rad_per_s: Option<f64>,
     pub peak_contact_force_n: f64,
     /// Simulated time to success, s.
     pub time_to_capture_s: Option<f64>,
@@ -81,6 +86,10 @@ pub struct TargetSummary {
     pub orientation_error_deg: Option<Distribution>,
     /// Over all episodes, each episode's maximum.
     pub max_arm_joint_speed_rad_per_s: Distribution,
+    /// Over all episodes, each episode's maximum during the approach stage (absent in older
+    /// files).
+    #[serde(default)]
+    pub max_arm_joint_speed_approach_rad_per_s: Option<Distribution>,
     /// Over all episodes, each episode's peak normal force.
     pub peak_contact_force_n: Distribution,
     /// Over the successful episodes.
@@ -221,19 +230,30 @@ pub fn run_episode(
         position_error_mm: None,
         orientation_error_deg: None,
         max_arm_joint_speed_rad_per_s: 0.0,
+        max_arm_joint_speed_approach_rad_per_s: None,
         peak_contact_force_n: 0.0,
         time_to_capture_s: None,
         end_d_p_mm: None,
     };
+    // Whether the step about to run starts in the approach stage.
+    let mut approaching = true;
     loop {
         let action = controller.act(env, &observation)?;
         let result = env.step(&action)?;
         record.steps += 1;
         record.episode_return += result.reward;
         let info = &result.info;
-        record.max_arm_joint_speed_rad_per_s = info.joint_velocities[..6]
+        let arm_speed = info.joint_velocities[..6]
             .iter()
-            .fold(record.max_arm_joint_speed_rad_per_s, |m, v| m.max(v.abs()));
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        record.max_arm_joint_speed_rad_per_s = record.max_arm_joint_speed_rad_per_s.max(arm_speed);
+        if approaching {
+            let approach = record
+                .max_arm_joint_speed_approach_rad_per_s
+                .get_or_insert(0.0);
+            *approach = approach.max(arm_speed);
+        }
+        approaching = info.stage == super::env::Stage::Approach;
         record.peak_contact_force_n = record
             .peak_contact_force_n
             .max(info.contacts.max_normal_force);
@@ -312,6 +332,11 @@ pub fn summarise(episodes: &[EpisodeRecord]) -> Vec<TargetSummary> {
                 these.iter().map(|e| e.max_arm_joint_speed_rad_per_s),
             )
             .unwrap_or(empty),
+            max_arm_joint_speed_approach_rad_per_s: Distribution::of(
+                these
+                    .iter()
+                    .filter_map(|e| e.max_arm_joint_speed_approach_rad_per_s),
+            ),
             peak_contact_force_n: Distribution::of(these.iter().map(|e| e.peak_contact_force_n))
                 .unwrap_or(empty),
             time_to_capture_s: Distribution::of(these.iter().filter_map(|e| e.time_to_capture_s)),
