@@ -17,17 +17,27 @@ pub struct BatchLimits {
     pub obs_dim: u32,
     /// Accepted `act_dim`.
     pub act_dim: u32,
+    /// Accepted `extras_dim`; 0 accepts no extras.
+    pub extras_dim: u32,
     /// Largest accepted `count`.
     pub max_batch: u32,
 }
 
 impl BatchLimits {
-    /// Limits of the current spec version for the given dimensions.
+    /// Limits of the current spec version for the given dimensions, with no
+    /// extras (`extras_dim` 0).
     pub fn new(obs_dim: u32, act_dim: u32, max_batch: u32) -> Self {
+        Self::with_extras(obs_dim, act_dim, 0, max_batch)
+    }
+
+    /// Limits of the current spec version for the given dimensions, with
+    /// `extras_dim` extras per row.
+    pub fn with_extras(obs_dim: u32, act_dim: u32, extras_dim: u32, max_batch: u32) -> Self {
         Self {
             spec_version: TRANSITION_SPEC_VERSION,
             obs_dim,
             act_dim,
+            extras_dim,
             max_batch,
         }
     }
@@ -35,12 +45,19 @@ impl BatchLimits {
 
 /// Columns of `count` transitions; row `i` of `obs` is
 /// `obs[i * obs_dim..(i + 1) * obs_dim]`.
+///
+/// `extras` are per-row values the learner may train on that are not part of
+/// the observation the policy sees — for example an expert's action label for
+/// behaviour cloning, or privileged simulator state for an asymmetric critic.
+/// The replay stores them without reading them; `extras_dim` 0 means none.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Transitions {
     /// Observation length.
     pub obs_dim: usize,
     /// Action length.
     pub act_dim: usize,
+    /// Extras length; 0 when the rows carry none.
+    pub extras_dim: usize,
     /// `count * obs_dim` observations before the action.
     pub obs: Vec<f32>,
     /// `count * act_dim` actions.
@@ -53,6 +70,8 @@ pub struct Transitions {
     pub terminated: Vec<f32>,
     /// `count` flags, 1.0 where the episode was truncated.
     pub truncated: Vec<f32>,
+    /// `count * extras_dim` extras; empty when `extras_dim` is 0.
+    pub extras: Vec<f32>,
 }
 
 /// One transition, borrowed, for [`Transitions::push`].
@@ -70,20 +89,31 @@ pub struct Transition<'a> {
     pub terminated: bool,
     /// True at a time limit or other cut.
     pub truncated: bool,
+    /// Extras of the row, `extras_dim` values (`&[]` when `extras_dim` is 0).
+    pub extras: &'a [f32],
 }
 
 impl Transitions {
-    /// An empty batch of the given dimensions.
+    /// An empty batch of the given dimensions with no extras (`extras_dim` 0),
+    /// room for `count` rows.
     pub fn with_capacity(obs_dim: usize, act_dim: usize, count: usize) -> Self {
+        Self::with_extras(obs_dim, act_dim, 0, count)
+    }
+
+    /// An empty batch of the given dimensions with `extras_dim` extras per
+    /// row, room for `count` rows.
+    pub fn with_extras(obs_dim: usize, act_dim: usize, extras_dim: usize, count: usize) -> Self {
         Self {
             obs_dim,
             act_dim,
+            extras_dim,
             obs: Vec::with_capacity(count * obs_dim),
             action: Vec::with_capacity(count * act_dim),
             reward: Vec::with_capacity(count),
             next_obs: Vec::with_capacity(count * obs_dim),
             terminated: Vec::with_capacity(count),
             truncated: Vec::with_capacity(count),
+            extras: Vec::with_capacity(count * extras_dim),
         }
     }
 
@@ -112,12 +142,20 @@ impl Transitions {
         if transition.action.len() != self.act_dim {
             return Err(dimension("act_dim", transition.action.len(), self.act_dim));
         }
+        if transition.extras.len() != self.extras_dim {
+            return Err(dimension(
+                "extras_dim",
+                transition.extras.len(),
+                self.extras_dim,
+            ));
+        }
         self.obs.extend_from_slice(transition.obs);
         self.action.extend_from_slice(transition.action);
         self.reward.push(transition.reward);
         self.next_obs.extend_from_slice(transition.next_obs);
         self.terminated.push(flag(transition.terminated));
         self.truncated.push(flag(transition.truncated));
+        self.extras.extend_from_slice(transition.extras);
         Ok(())
     }
 
@@ -135,12 +173,15 @@ impl Transitions {
             next_obs: Bytes::from(pack_f32(&self.next_obs)),
             terminated: Bytes::from(pack_f32(&self.terminated)),
             truncated: Bytes::from(pack_f32(&self.truncated)),
+            extras_dim: to_u32(self.extras_dim),
+            extras: Bytes::from(pack_f32(&self.extras)),
         }
     }
 
     /// Decodes and validates a wire batch. Every check runs before anything is
     /// returned, so a refused batch leaves no trace: spec version, dimensions,
-    /// `count` in `1..=max_batch`, byte lengths, finite values, 0/1 flags.
+    /// `count` in `1..=max_batch`, byte lengths (`extras` included, empty when
+    /// `extras_dim` is 0), finite values, 0/1 flags.
     pub fn from_proto(batch: &TransitionBatch, limits: &BatchLimits) -> Result<Self, ReplayError> {
         if batch.spec_version != limits.spec_version {
             return Err(ReplayError::SpecVersion {
@@ -162,6 +203,13 @@ impl Transitions {
                 expected: limits.act_dim,
             });
         }
+        if batch.extras_dim != limits.extras_dim {
+            return Err(ReplayError::Dimension {
+                field: "extras_dim",
+                got: batch.extras_dim,
+                expected: limits.extras_dim,
+            });
+        }
         if batch.count == 0 {
             return Err(ReplayError::EmptyBatch);
         }
@@ -171,13 +219,14 @@ impl Transitions {
                 max: limits.max_batch,
             });
         }
-        let columns: [(&'static str, &Bytes, u32); 6] = [
+        let columns: [(&'static str, &Bytes, u32); 7] = [
             ("obs", &batch.obs, batch.obs_dim),
             ("action", &batch.action, batch.act_dim),
             ("reward", &batch.reward, 1),
             ("next_obs", &batch.next_obs, batch.obs_dim),
             ("terminated", &batch.terminated, 1),
             ("truncated", &batch.truncated, 1),
+            ("extras", &batch.extras, batch.extras_dim),
         ];
         for (column, bytes, width) in columns {
             let expected = u64::from(batch.count) * u64::from(width) * F32_BYTES as u64;
@@ -192,8 +241,12 @@ impl Transitions {
             }
         }
         let count = batch.count as usize;
-        let mut transitions =
-            Self::with_capacity(batch.obs_dim as usize, batch.act_dim as usize, count);
+        let mut transitions = Self::with_extras(
+            batch.obs_dim as usize,
+            batch.act_dim as usize,
+            batch.extras_dim as usize,
+            count,
+        );
         decode_finite("obs", &batch.obs, transitions.obs_dim, &mut transitions.obs)?;
         decode_finite(
             "action",
@@ -210,6 +263,12 @@ impl Transitions {
         )?;
         decode_flags("terminated", &batch.terminated, &mut transitions.terminated)?;
         decode_flags("truncated", &batch.truncated, &mut transitions.truncated)?;
+        decode_finite(
+            "extras",
+            &batch.extras,
+            transitions.extras_dim,
+            &mut transitions.extras,
+        )?;
         Ok(transitions)
     }
 }
@@ -260,4 +319,67 @@ fn decode_flags(
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(extras: &[f32]) -> Transition<'_> {
+        Transition {
+            obs: &[0.5, -0.5],
+            action: &[0.25],
+            reward: 1.0,
+            next_obs: &[0.0, 1.0],
+            terminated: false,
+            truncated: true,
+            extras,
+        }
+    }
+
+    #[test]
+    fn a_row_with_the_wrong_extras_length_is_refused() {
+        let mut batch = Transitions::with_extras(2, 1, 2, 1);
+        let pushed = batch.push(row(&[1.0]));
+        assert!(
+            matches!(
+                pushed,
+                Err(ReplayError::Dimension {
+                    field: "extras_dim",
+                    got: 1,
+                    expected: 2
+                })
+            ),
+            "{pushed:?}"
+        );
+        let mut without = Transitions::with_capacity(2, 1, 1);
+        assert!(without.push(row(&[1.0])).is_err());
+        assert_eq!((batch.count(), without.count()), (0, 0));
+        assert!(batch.obs.is_empty() && batch.extras.is_empty());
+    }
+
+    #[test]
+    fn extras_survive_encoding_and_decoding() -> Result<(), ReplayError> {
+        let mut batch = Transitions::with_extras(2, 1, 3, 2);
+        batch.push(row(&[1.0, 2.0, 3.0]))?;
+        batch.push(row(&[-4.0, 5.5, 0.0]))?;
+        let wire = batch.to_proto();
+        assert_eq!((wire.extras_dim, wire.extras.len()), (3, 2 * 3 * F32_BYTES));
+        let decoded = Transitions::from_proto(&wire, &BatchLimits::with_extras(2, 1, 3, 8))?;
+        assert_eq!(decoded, batch);
+        Ok(())
+    }
+
+    #[test]
+    fn a_batch_without_extras_sends_an_empty_column() -> Result<(), ReplayError> {
+        let mut batch = Transitions::with_capacity(2, 1, 1);
+        batch.push(row(&[]))?;
+        let wire = batch.to_proto();
+        assert_eq!((wire.extras_dim, wire.extras.len()), (0, 0));
+        assert_eq!(
+            Transitions::from_proto(&wire, &BatchLimits::new(2, 1, 8))?,
+            batch
+        );
+        Ok(())
+    }
 }

@@ -27,6 +27,8 @@ pub struct BenchConfig {
     pub obs_dim: u32,
     /// Action length. Default 14.
     pub act_dim: u32,
+    /// Extras length. Default 0.
+    pub extras_dim: u32,
     /// Transitions per insert batch. Default 1024.
     pub insert_batch: u32,
     /// Transitions inserted per writer count, split across the writers. Default 1,048,576.
@@ -50,6 +52,7 @@ impl Default for BenchConfig {
         Self {
             obs_dim: 60,
             act_dim: 14,
+            extras_dim: 0,
             insert_batch: 1024,
             transitions_per_run: 1 << 20,
             writer_counts: vec![1, 2, 4, 8],
@@ -105,12 +108,16 @@ pub struct BenchReport {
 
 fn random_batch(config: &BenchConfig, rng: &mut StdRng) -> Result<TransitionBatch, ReplayError> {
     let (obs_dim, act_dim) = (config.obs_dim as usize, config.act_dim as usize);
+    let extras_dim = config.extras_dim as usize;
     let count = config.insert_batch as usize;
-    let mut transitions = Transitions::with_capacity(obs_dim, act_dim, count);
+    let mut transitions = Transitions::with_extras(obs_dim, act_dim, extras_dim, count);
     for _ in 0..count {
         let obs: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
         let next_obs: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
         let action: Vec<f32> = (0..act_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let extras: Vec<f32> = (0..extras_dim)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
         transitions.push(Transition {
             obs: &obs,
             action: &action,
@@ -118,6 +125,7 @@ fn random_batch(config: &BenchConfig, rng: &mut StdRng) -> Result<TransitionBatc
             next_obs: &next_obs,
             terminated: rng.random_bool(0.01),
             truncated: rng.random_bool(0.01),
+            extras: &extras,
         })?;
     }
     Ok(transitions.to_proto())
@@ -155,7 +163,8 @@ async fn insert_run(
     }
     let seconds = started.elapsed().as_secs_f64();
     let transitions = batches_per_writer * writers as u64 * u64::from(config.insert_batch);
-    let bytes_per_transition = (2 * config.obs_dim + config.act_dim + 3) as f64 * 4.0;
+    let bytes_per_transition =
+        (2 * config.obs_dim + config.act_dim + config.extras_dim + 3) as f64 * 4.0;
     Ok(InsertResult {
         writers,
         transitions,
@@ -209,6 +218,7 @@ pub async fn run(config: &BenchConfig) -> Result<BenchReport, ReplayError> {
         capacity: config.capacity,
         obs_dim: config.obs_dim,
         act_dim: config.act_dim,
+        extras_dim: config.extras_dim,
         max_batch: config.insert_batch.max(config.sample_batch),
         rate_limiter: RateLimiterConfig {
             enabled: false,

@@ -34,10 +34,12 @@ pub struct Segment {
     pub terminated: Vec<f32>,
     /// `rows` truncated flags.
     pub truncated: Vec<f32>,
+    /// `rows * extras_dim` extras; empty when `extras_dim` is 0.
+    pub extras: Vec<f32>,
 }
 
 impl Segment {
-    fn zeroed(rows: usize, obs_dim: usize, act_dim: usize) -> Self {
+    fn zeroed(rows: usize, obs_dim: usize, act_dim: usize, extras_dim: usize) -> Self {
         Self {
             obs: vec![0.0; rows * obs_dim],
             action: vec![0.0; rows * act_dim],
@@ -45,11 +47,17 @@ impl Segment {
             next_obs: vec![0.0; rows * obs_dim],
             terminated: vec![0.0; rows],
             truncated: vec![0.0; rows],
+            extras: vec![0.0; rows * extras_dim],
         }
     }
 
-    /// The six columns with their widths, in checkpoint order.
-    pub fn columns(&self, obs_dim: usize, act_dim: usize) -> [(&[f32], usize); 6] {
+    /// The seven columns with their widths, in checkpoint order.
+    pub fn columns(
+        &self,
+        obs_dim: usize,
+        act_dim: usize,
+        extras_dim: usize,
+    ) -> [(&[f32], usize); 7] {
         [
             (&self.obs, obs_dim),
             (&self.action, act_dim),
@@ -57,10 +65,16 @@ impl Segment {
             (&self.next_obs, obs_dim),
             (&self.terminated, 1),
             (&self.truncated, 1),
+            (&self.extras, extras_dim),
         ]
     }
 
-    fn columns_mut(&mut self, obs_dim: usize, act_dim: usize) -> [(&mut Vec<f32>, usize); 6] {
+    fn columns_mut(
+        &mut self,
+        obs_dim: usize,
+        act_dim: usize,
+        extras_dim: usize,
+    ) -> [(&mut Vec<f32>, usize); 7] {
         [
             (&mut self.obs, obs_dim),
             (&mut self.action, act_dim),
@@ -68,6 +82,7 @@ impl Segment {
             (&mut self.next_obs, obs_dim),
             (&mut self.terminated, 1),
             (&mut self.truncated, 1),
+            (&mut self.extras, extras_dim),
         ]
     }
 }
@@ -88,6 +103,7 @@ pub struct CopyOnWriteStats {
 pub struct RingBuffer {
     obs_dim: usize,
     act_dim: usize,
+    extras_dim: usize,
     capacity: usize,
     size: usize,
     cursor: usize,
@@ -102,6 +118,8 @@ pub struct BufferSnapshot {
     pub obs_dim: usize,
     /// Action length.
     pub act_dim: usize,
+    /// Extras length; 0 when the rows carry none.
+    pub extras_dim: usize,
     /// Slots of the ring.
     pub capacity: usize,
     /// Filled slots, `0..size`.
@@ -113,11 +131,17 @@ pub struct BufferSnapshot {
 }
 
 impl RingBuffer {
-    /// An empty buffer.
+    /// An empty buffer with no extras (`extras_dim` 0).
     pub fn new(obs_dim: usize, act_dim: usize, capacity: usize) -> Self {
+        Self::with_extras(obs_dim, act_dim, 0, capacity)
+    }
+
+    /// An empty buffer whose rows carry `extras_dim` extras.
+    pub fn with_extras(obs_dim: usize, act_dim: usize, extras_dim: usize, capacity: usize) -> Self {
         Self {
             obs_dim,
             act_dim,
+            extras_dim,
             capacity,
             size: 0,
             cursor: 0,
@@ -131,6 +155,7 @@ impl RingBuffer {
         Self {
             obs_dim: snapshot.obs_dim,
             act_dim: snapshot.act_dim,
+            extras_dim: snapshot.extras_dim,
             capacity: snapshot.capacity,
             size: snapshot.size,
             cursor: snapshot.cursor,
@@ -164,7 +189,7 @@ impl RingBuffer {
         SEGMENT_ROWS.min(capacity - index * SEGMENT_ROWS)
     }
 
-    /// Stores a batch whose dimensions match the buffer's.
+    /// Stores a batch whose dimensions (`extras_dim` included) match the buffer's.
     pub fn push(&mut self, batch: &Transitions) {
         let count = batch.count();
         let mut row = 0;
@@ -173,18 +198,19 @@ impl RingBuffer {
             let offset = self.cursor % SEGMENT_ROWS;
             let rows_here = Self::segment_rows(self.capacity, segment_index);
             let rows = (rows_here - offset).min(count - row);
-            let (obs_dim, act_dim) = (self.obs_dim, self.act_dim);
+            let (obs_dim, act_dim, extras_dim) = (self.obs_dim, self.act_dim, self.extras_dim);
             let segment = self.writable_segment(segment_index, rows_here);
-            let sources: [(&[f32], usize); 6] = [
+            let sources: [(&[f32], usize); 7] = [
                 (&batch.obs, batch.obs_dim),
                 (&batch.action, batch.act_dim),
                 (&batch.reward, 1),
                 (&batch.next_obs, batch.obs_dim),
                 (&batch.terminated, 1),
                 (&batch.truncated, 1),
+                (&batch.extras, batch.extras_dim),
             ];
             for ((target, width), (source, _)) in segment
-                .columns_mut(obs_dim, act_dim)
+                .columns_mut(obs_dim, act_dim, extras_dim)
                 .into_iter()
                 .zip(sources)
             {
@@ -199,8 +225,12 @@ impl RingBuffer {
 
     fn writable_segment(&mut self, index: usize, rows: usize) -> &mut Segment {
         if index == self.segments.len() {
-            self.segments
-                .push(Arc::new(Segment::zeroed(rows, self.obs_dim, self.act_dim)));
+            self.segments.push(Arc::new(Segment::zeroed(
+                rows,
+                self.obs_dim,
+                self.act_dim,
+                self.extras_dim,
+            )));
         }
         let segment = &mut self.segments[index];
         if Arc::strong_count(segment) > 1 {
@@ -217,7 +247,8 @@ impl RingBuffer {
     /// Draws `count` slots uniformly with replacement and copies them out.
     /// The buffer must not be empty.
     pub fn sample(&self, rng: &mut impl Rng, count: usize) -> (Transitions, Vec<u64>) {
-        let mut batch = Transitions::with_capacity(self.obs_dim, self.act_dim, count);
+        let mut batch =
+            Transitions::with_extras(self.obs_dim, self.act_dim, self.extras_dim, count);
         let mut indices = Vec::with_capacity(count);
         for _ in 0..count {
             let slot = rng.random_range(0..self.size);
@@ -230,7 +261,7 @@ impl RingBuffer {
     fn copy_row(&self, slot: usize, batch: &mut Transitions) {
         let segment = &self.segments[slot / SEGMENT_ROWS];
         let row = slot % SEGMENT_ROWS;
-        let (obs_dim, act_dim) = (self.obs_dim, self.act_dim);
+        let (obs_dim, act_dim, extras_dim) = (self.obs_dim, self.act_dim, self.extras_dim);
         batch
             .obs
             .extend_from_slice(&segment.obs[row * obs_dim..(row + 1) * obs_dim]);
@@ -243,11 +274,15 @@ impl RingBuffer {
             .extend_from_slice(&segment.next_obs[row * obs_dim..(row + 1) * obs_dim]);
         batch.terminated.push(segment.terminated[row]);
         batch.truncated.push(segment.truncated[row]);
+        batch
+            .extras
+            .extend_from_slice(&segment.extras[row * extras_dim..(row + 1) * extras_dim]);
     }
 
     /// Slots `0..size` copied out in slot order (tests and tools).
     pub fn to_transitions(&self) -> Transitions {
-        let mut batch = Transitions::with_capacity(self.obs_dim, self.act_dim, self.size);
+        let mut batch =
+            Transitions::with_extras(self.obs_dim, self.act_dim, self.extras_dim, self.size);
         for slot in 0..self.size {
             self.copy_row(slot, &mut batch);
         }
@@ -259,6 +294,7 @@ impl RingBuffer {
         BufferSnapshot {
             obs_dim: self.obs_dim,
             act_dim: self.act_dim,
+            extras_dim: self.extras_dim,
             capacity: self.capacity,
             size: self.size,
             cursor: self.cursor,
@@ -285,6 +321,26 @@ mod tests {
                 next_obs: &[value + 1.0, 0.0],
                 terminated: index % 3 == 0,
                 truncated: index % 5 == 0,
+                extras: &[],
+            });
+            assert!(pushed.is_ok());
+        }
+        batch
+    }
+
+    /// Like [`batch`], with two extras per row: `[value, 10 * value]`.
+    fn batch_with_extras(start: usize, count: usize) -> Transitions {
+        let mut batch = Transitions::with_extras(2, 1, 2, count);
+        for index in start..start + count {
+            let value = index as f32;
+            let pushed = batch.push(Transition {
+                obs: &[value, -value],
+                action: &[value * 0.5],
+                reward: value,
+                next_obs: &[value + 1.0, 0.0],
+                terminated: false,
+                truncated: false,
+                extras: &[value, 10.0 * value],
             });
             assert!(pushed.is_ok());
         }
@@ -327,6 +383,29 @@ mod tests {
             assert!(slot < 10);
             assert_eq!(sampled.reward[row], slot as f32);
             assert_eq!(sampled.obs[row * 2 + 1], -(slot as f32));
+        }
+    }
+
+    #[test]
+    fn extras_wrap_and_are_sampled_with_their_rows() {
+        let capacity = SEGMENT_ROWS + 10;
+        let mut buffer = RingBuffer::with_extras(2, 1, 2, capacity);
+        buffer.push(&batch_with_extras(0, capacity - 5));
+        buffer.push(&batch_with_extras(capacity - 5, 20));
+        let contents = buffer.to_transitions();
+        assert_eq!(contents.extras_dim, 2);
+        assert_eq!(contents.extras.len(), capacity * 2);
+        assert_eq!(
+            &contents.extras[0..2],
+            &[capacity as f32, 10.0 * capacity as f32]
+        );
+        assert_eq!(&contents.extras[30..32], &[15.0, 150.0]);
+        let mut rng = StdRng::seed_from_u64(3);
+        let (sampled, indices) = buffer.sample(&mut rng, 256);
+        assert_eq!(sampled.extras.len(), 256 * 2);
+        for row in 0..indices.len() {
+            assert_eq!(sampled.extras[row * 2], sampled.obs[row * 2]);
+            assert_eq!(sampled.extras[row * 2 + 1], 10.0 * sampled.obs[row * 2]);
         }
     }
 }

@@ -1,12 +1,14 @@
 //! Checkpoint files of the replay buffer.
 //!
-//! Format version 2, every integer and float little-endian (version 1, the same without
-//! bytes 80..136, still restores; its sampling stream restarts from the configured seed):
+//! Format version 3, every integer and float little-endian. Older versions still restore:
+//! version 2 is the same without bytes 136..140 and restores with `extras_dim` 0; version 1
+//! is the same without bytes 80..140, restores with `extras_dim` 0, and its sampling stream
+//! restarts from the configured seed.
 //!
 //! | offset | size | field |
 //! |-------:|-----:|-------|
 //! | 0  | 8 | magic `b"CAPRPLY\0"` |
-//! | 8  | 4 | format version (`1`) |
+//! | 8  | 4 | format version (`3`) |
 //! | 12 | 4 | transition spec version |
 //! | 16 | 4 | `obs_dim` |
 //! | 20 | 4 | `act_dim` |
@@ -20,7 +22,8 @@
 //! | 80 | 32 | sampling RNG (ChaCha12) seed |
 //! | 112 | 8 | sampling RNG stream |
 //! | 120 | 16 | sampling RNG word position (u128): the next index drawn |
-//! | 136 | … | columns, each `size` rows in slot order, f32: `obs` (`obs_dim` per row), `action` (`act_dim`), `reward` (1), `next_obs` (`obs_dim`), `terminated` (1), `truncated` (1) |
+//! | 136 | 4 | `extras_dim` (0: no extras) |
+//! | 140 | … | columns, each `size` rows in slot order, f32: `obs` (`obs_dim` per row), `action` (`act_dim`), `reward` (1), `next_obs` (`obs_dim`), `terminated` (1), `truncated` (1), `extras` (`extras_dim`) |
 //! | end − 4 | 4 | CRC-32 (IEEE) of every byte before it |
 //!
 //! Writing goes to `replay.ckpt.tmp`, which is fsynced and renamed over
@@ -41,11 +44,17 @@ use crate::error::ReplayError;
 /// First bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"CAPRPLY\0";
 /// Version of the layout above.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 /// Bytes before the columns.
-pub const HEADER_BYTES: u64 = 136;
-/// Bytes before the columns in format version 1 (no RNG state).
+pub const HEADER_BYTES: u64 = 140;
+/// Offset of `extras_dim` in the header (format version 3).
+const EXTRAS_DIM_OFFSET: usize = 136;
+/// Bytes before the columns in format version 2 (no `extras_dim`).
+const HEADER_BYTES_V2: u64 = 136;
+/// Bytes before the columns in format version 1 (no RNG state, no `extras_dim`).
 const HEADER_BYTES_V1: u64 = 80;
+/// Columns of a segment, in file order.
+const COLUMNS: usize = 7;
 /// File name inside the checkpoint directory.
 pub const FILE_NAME: &str = "replay.ckpt";
 
@@ -103,13 +112,20 @@ pub fn path_in(dir: &Path) -> PathBuf {
     dir.join(FILE_NAME)
 }
 
-/// Expected file length for the given shape (format version 2).
-pub fn file_bytes(obs_dim: usize, act_dim: usize, size: usize) -> u64 {
-    file_bytes_with_header(HEADER_BYTES, obs_dim, act_dim, size)
+/// Expected file length for the given shape (format version 3).
+pub fn file_bytes(obs_dim: usize, act_dim: usize, extras_dim: usize, size: usize) -> u64 {
+    file_bytes_with_header(HEADER_BYTES, obs_dim, act_dim, extras_dim, size)
 }
 
-fn file_bytes_with_header(header: u64, obs_dim: usize, act_dim: usize, size: usize) -> u64 {
-    header + (size as u64) * (2 * obs_dim as u64 + act_dim as u64 + 3) * 4 + 4
+fn file_bytes_with_header(
+    header: u64,
+    obs_dim: usize,
+    act_dim: usize,
+    extras_dim: usize,
+    size: usize,
+) -> u64 {
+    let row_values = 2 * obs_dim as u64 + act_dim as u64 + extras_dim as u64 + 3;
+    header + (size as u64) * row_values * 4 + 4
 }
 
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> ReplayError + '_ {
@@ -166,6 +182,7 @@ pub fn write(dir: &Path, data: &CheckpointData) -> Result<u64, ReplayError> {
     Ok(file_bytes(
         snapshot.obs_dim,
         snapshot.act_dim,
+        snapshot.extras_dim,
         snapshot.size,
     ))
 }
@@ -201,15 +218,17 @@ fn write_body(writer: &mut impl Write, data: &CheckpointData) -> std::io::Result
     writer.write_all(&rng.seed)?;
     writer.write_all(&rng.stream.to_le_bytes())?;
     writer.write_all(&rng.word_pos.to_le_bytes())?;
+    writer.write_all(&(snapshot.extras_dim as u32).to_le_bytes())?;
     let mut scratch = Vec::with_capacity(1 << 20);
-    for column in 0..6 {
+    for column in 0..COLUMNS {
         for (index, segment) in snapshot.segments.iter().enumerate() {
             let first_slot = index * SEGMENT_ROWS;
             if first_slot >= snapshot.size {
                 break;
             }
             let rows = (snapshot.size - first_slot).min(SEGMENT_ROWS);
-            let (values, width) = segment.columns(snapshot.obs_dim, snapshot.act_dim)[column];
+            let (values, width) =
+                segment.columns(snapshot.obs_dim, snapshot.act_dim, snapshot.extras_dim)[column];
             scratch.clear();
             capture_proto::columns::pack_f32_into(&values[..rows * width], &mut scratch);
             writer.write_all(&scratch)?;
@@ -238,6 +257,8 @@ pub struct ExpectedShape {
     pub obs_dim: usize,
     /// Configured `act_dim`.
     pub act_dim: usize,
+    /// Configured `extras_dim`; version 1 and 2 files hold 0.
+    pub extras_dim: usize,
     /// Configured capacity.
     pub capacity: usize,
 }
@@ -259,11 +280,33 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
         inner: BufReader::with_capacity(1 << 20, file),
         hasher: crc32fast::Hasher::new(),
     };
-    let mut header = [0u8; HEADER_BYTES_V1 as usize];
-    reader.read_exact(&mut header).map_err(io_error(path))?;
+    let mut header = [0u8; HEADER_BYTES as usize];
+    let prefix = HEADER_BYTES_V1 as usize;
+    reader
+        .read_exact(&mut header[..prefix])
+        .map_err(io_error(path))?;
     if &header[0..8] != MAGIC {
         return Err(format_error("bad magic".into()));
     }
+    let format_version = u32::from_le_bytes([header[8], header[9], header[10], header[11]]);
+    let header_bytes = match format_version {
+        1 => HEADER_BYTES_V1,
+        2 => HEADER_BYTES_V2,
+        FORMAT_VERSION => HEADER_BYTES,
+        other => {
+            return Err(format_error(format!(
+                "format version {other}, expected 1 to {FORMAT_VERSION}"
+            )));
+        }
+    };
+    if file_len < header_bytes + 4 {
+        return Err(format_error(format!(
+            "{file_len} bytes is shorter than a version-{format_version} header"
+        )));
+    }
+    reader
+        .read_exact(&mut header[prefix..header_bytes as usize])
+        .map_err(io_error(path))?;
     let word = |offset: usize| {
         u32::from_le_bytes([
             header[offset],
@@ -277,21 +320,24 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
         bytes.copy_from_slice(&header[offset..offset + 8]);
         u64::from_le_bytes(bytes)
     };
-    let (format_version, spec_version, obs_dim, act_dim) = (word(8), word(12), word(16), word(20));
-    if format_version != FORMAT_VERSION && format_version != 1 {
-        return Err(format_error(format!(
-            "format version {format_version}, expected 1 or {FORMAT_VERSION}"
-        )));
-    }
+    let (spec_version, obs_dim, act_dim) = (word(12), word(16), word(20));
+    let extras_dim = if format_version >= 3 {
+        word(EXTRAS_DIM_OFFSET)
+    } else {
+        0
+    };
     if spec_version != TRANSITION_SPEC_VERSION {
         return Err(format_error(format!(
             "spec version {spec_version}, expected {TRANSITION_SPEC_VERSION}"
         )));
     }
-    if obs_dim as usize != expected.obs_dim || act_dim as usize != expected.act_dim {
+    if obs_dim as usize != expected.obs_dim
+        || act_dim as usize != expected.act_dim
+        || extras_dim as usize != expected.extras_dim
+    {
         return Err(format_error(format!(
-            "dims obs {obs_dim} act {act_dim}, configured obs {} act {}",
-            expected.obs_dim, expected.act_dim
+            "dims obs {obs_dim} act {act_dim} extras {extras_dim}, configured obs {} act {} extras {}",
+            expected.obs_dim, expected.act_dim, expected.extras_dim
         )));
     }
     let (capacity, size, cursor) = (long(24), long(32), long(40));
@@ -307,13 +353,13 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
             "size {size} and cursor {cursor} do not fit capacity {capacity}"
         )));
     }
-    let (obs_dim, act_dim, size) = (obs_dim as usize, act_dim as usize, size as usize);
-    let header_bytes = if format_version == 1 {
-        HEADER_BYTES_V1
-    } else {
-        HEADER_BYTES
-    };
-    let expected_len = file_bytes_with_header(header_bytes, obs_dim, act_dim, size);
+    let (obs_dim, act_dim, extras_dim, size) = (
+        obs_dim as usize,
+        act_dim as usize,
+        extras_dim as usize,
+        size as usize,
+    );
+    let expected_len = file_bytes_with_header(header_bytes, obs_dim, act_dim, extras_dim, size);
     if file_len != expected_len {
         return Err(format_error(format!(
             "{file_len} bytes, expected {expected_len}"
@@ -322,17 +368,13 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
     let rng = if format_version == 1 {
         None
     } else {
-        let mut state = [0u8; (HEADER_BYTES - HEADER_BYTES_V1) as usize];
-        reader.read_exact(&mut state).map_err(io_error(path))?;
         let mut seed = [0u8; 32];
-        seed.copy_from_slice(&state[0..32]);
-        let mut stream = [0u8; 8];
-        stream.copy_from_slice(&state[32..40]);
+        seed.copy_from_slice(&header[80..112]);
         let mut word_pos = [0u8; 16];
-        word_pos.copy_from_slice(&state[40..56]);
+        word_pos.copy_from_slice(&header[120..136]);
         Some(RngState {
             seed,
-            stream: u64::from_le_bytes(stream),
+            stream: long(112),
             word_pos: u128::from_le_bytes(word_pos),
         })
     };
@@ -347,11 +389,12 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
                 next_obs: Vec::with_capacity(rows * obs_dim),
                 terminated: Vec::with_capacity(rows),
                 truncated: Vec::with_capacity(rows),
+                extras: Vec::with_capacity(rows * extras_dim),
             }
         })
         .collect();
     let mut scratch = Vec::new();
-    for column in 0..6 {
+    for column in 0..COLUMNS {
         for (index, segment) in segments.iter_mut().enumerate() {
             let rows = (size - index * SEGMENT_ROWS).min(SEGMENT_ROWS);
             let rows_here = RingBuffer::segment_rows(expected.capacity, index);
@@ -361,7 +404,8 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
                 2 => (&mut segment.reward, 1),
                 3 => (&mut segment.next_obs, obs_dim),
                 4 => (&mut segment.terminated, 1),
-                _ => (&mut segment.truncated, 1),
+                5 => (&mut segment.truncated, 1),
+                _ => (&mut segment.extras, extras_dim),
             };
             scratch.resize(rows * width * 4, 0);
             reader.read_exact(&mut scratch).map_err(io_error(path))?;
@@ -383,6 +427,7 @@ pub fn read(path: &Path, expected: ExpectedShape) -> Result<CheckpointData, Repl
         buffer: BufferSnapshot {
             obs_dim,
             act_dim,
+            extras_dim,
             capacity: expected.capacity,
             size,
             cursor: cursor as usize,

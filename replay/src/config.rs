@@ -17,6 +17,14 @@ pub const WRITE_TOKEN_ENV: &str = "CAPTURE_REPLAY_WRITE_TOKEN";
 /// Environment variable that overrides [`AuthConfig::read_token`].
 pub const READ_TOKEN_ENV: &str = "CAPTURE_REPLAY_READ_TOKEN";
 
+/// Bytes a `SampleResponse` spends per row besides the row's columns: its slot
+/// in `indices`, a packed `uint64` varint of at most 10 bytes.
+pub const SAMPLE_INDEX_BYTES: u64 = 10;
+/// Bytes a `SampleResponse` spends on everything but its rows: tags and length
+/// prefixes of the batch and its seven columns, the five `uint32` fields of the
+/// batch, `size` and `total_inserted` (about 110 bytes at most), with room to spare.
+pub const SAMPLE_FRAMING_BYTES: u64 = 1024;
+
 /// Settings of the replay server.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -27,11 +35,22 @@ pub struct ReplayConfig {
     pub obs_dim: u32,
     /// Action length in f32 values. Default 14.
     pub act_dim: u32,
+    /// Extras length in f32 values: per-row values the learner may train on
+    /// that are not part of the observation the policy sees — for example an
+    /// expert's action label for behaviour cloning, or privileged simulator
+    /// state for an asymmetric critic. Opaque to the replay. Default 0 (none).
+    #[serde(default)]
+    pub extras_dim: u32,
     /// Largest insert batch (`count`) and sample `batch_size`. Default 4096.
     pub max_batch: u32,
     /// Largest gRPC message decoded or encoded, in bytes. Default 8 MiB:
-    /// a full 4096-transition batch of obs 60 / act 14 is 2.2 MB.
+    /// a full 4096-transition batch of obs 60 / act 14 is 2.2 MB. It must hold
+    /// a `Sample` response of `max_batch` rows ([`ReplayConfig::sample_response_bytes`]).
     pub max_message_bytes: usize,
+    /// Largest weights version a hosted parameter store accepts over the wire
+    /// (`PublishWeights`), in bytes; a larger `total_bytes` is refused with
+    /// RESOURCE_EXHAUSTED before anything is allocated. Default 256 MiB.
+    pub max_weights_bytes: u64,
     /// Seed of the sampling RNG. Default 0.
     pub seed: u64,
     /// Samples-per-insert rate limiter.
@@ -109,8 +128,10 @@ impl Default for ReplayConfig {
             capacity: 1_000_000,
             obs_dim: 60,
             act_dim: 14,
+            extras_dim: 0,
             max_batch: 4096,
             max_message_bytes: 8 << 20,
+            max_weights_bytes: crate::parameters::DEFAULT_MAX_WEIGHTS_BYTES,
             seed: 0,
             rate_limiter: RateLimiterConfig::default(),
             checkpoint: CheckpointConfig::default(),
@@ -180,9 +201,19 @@ impl ReplayConfig {
         self
     }
 
-    /// Bytes of one stored transition.
+    /// Bytes of one stored transition: obs, action, reward, next_obs, the two
+    /// flags and the extras, 4 bytes each.
     pub fn transition_bytes(&self) -> u64 {
-        (2 * u64::from(self.obs_dim) + u64::from(self.act_dim) + 3) * 4
+        (2 * u64::from(self.obs_dim) + u64::from(self.act_dim) + u64::from(self.extras_dim) + 3) * 4
+    }
+
+    /// Encoded size bound of a `Sample` response of `max_batch` rows: every row's
+    /// columns ([`Self::transition_bytes`]) and its index ([`SAMPLE_INDEX_BYTES`]),
+    /// plus [`SAMPLE_FRAMING_BYTES`]. An `Insert` request of `max_batch` rows is
+    /// smaller (no indices), so this bounds both.
+    pub fn sample_response_bytes(&self) -> u64 {
+        u64::from(self.max_batch) * (self.transition_bytes() + SAMPLE_INDEX_BYTES)
+            + SAMPLE_FRAMING_BYTES
     }
 
     /// Checks every setting; the message names the first bad one.
@@ -202,6 +233,25 @@ impl ReplayConfig {
         }
         if self.max_message_bytes < 1024 {
             return fail("max_message_bytes must be at least 1024".into());
+        }
+        let needed = self.sample_response_bytes();
+        if needed > self.max_message_bytes as u64 {
+            return fail(format!(
+                "max_batch {} of {} bytes per row needs messages of up to {needed} bytes \
+                 (rows, their sample indices and framing), more than max_message_bytes {}: \
+                 lower max_batch or raise max_message_bytes",
+                self.max_batch,
+                self.transition_bytes(),
+                self.max_message_bytes
+            ));
+        }
+        let max_weights_chunks =
+            u64::from(u32::MAX) * capture_proto::MAX_WEIGHTS_CHUNK_BYTES as u64;
+        if self.max_weights_bytes == 0 || self.max_weights_bytes > max_weights_chunks {
+            return fail(format!(
+                "max_weights_bytes must be between 1 and {max_weights_chunks}, is {}",
+                self.max_weights_bytes
+            ));
         }
         let limiter = &self.rate_limiter;
         if !(limiter.samples_per_insert.is_finite() && limiter.samples_per_insert > 0.0) {
@@ -255,6 +305,17 @@ mod tests {
     #[test]
     fn defaults_validate() {
         assert!(ReplayConfig::default().validate().is_ok());
+    }
+
+    #[test]
+    fn extras_default_to_none_and_count_in_the_transition_bytes() -> Result<(), ReplayError> {
+        let without = ReplayConfig::from_toml_str("obs_dim = 3\nact_dim = 2\n")?;
+        assert_eq!(without.extras_dim, 0);
+        assert_eq!(without.transition_bytes(), (2 * 3 + 2 + 3) * 4);
+        let with = ReplayConfig::from_toml_str("obs_dim = 3\nact_dim = 2\nextras_dim = 5\n")?;
+        assert_eq!(with.extras_dim, 5);
+        assert_eq!(with.transition_bytes(), (2 * 3 + 2 + 5 + 3) * 4);
+        Ok(())
     }
 
     #[test]

@@ -104,9 +104,10 @@ impl Table {
     /// An empty table.
     pub fn new(config: ReplayConfig) -> Result<Self, ReplayError> {
         config.validate()?;
-        let buffer = RingBuffer::new(
+        let buffer = RingBuffer::with_extras(
             config.obs_dim as usize,
             config.act_dim as usize,
+            config.extras_dim as usize,
             config.capacity as usize,
         );
         let limiter = RateLimiter::new(config.rate_limiter.clone(), 0, 0);
@@ -130,6 +131,7 @@ impl Table {
             ExpectedShape {
                 obs_dim: config.obs_dim as usize,
                 act_dim: config.act_dim as usize,
+                extras_dim: config.extras_dim as usize,
                 capacity: config.capacity as usize,
             },
         )?;
@@ -167,7 +169,12 @@ impl Table {
         rng: Option<RngState>,
         last_checkpoint_path: Option<PathBuf>,
     ) -> Self {
-        let limits = BatchLimits::new(config.obs_dim, config.act_dim, config.max_batch);
+        let limits = BatchLimits::with_extras(
+            config.obs_dim,
+            config.act_dim,
+            config.extras_dim,
+            config.max_batch,
+        );
         let rng = rng.map_or_else(|| ChaCha12Rng::seed_from_u64(config.seed), |r| r.restore());
         Self {
             limits,
@@ -350,6 +357,7 @@ impl Table {
             capacity: state.buffer.capacity() as u64,
             obs_dim: self.config.obs_dim,
             act_dim: self.config.act_dim,
+            extras_dim: self.config.extras_dim,
             spec_version: self.limits.spec_version,
             max_batch: self.config.max_batch,
             total_inserted: state.total_inserted,

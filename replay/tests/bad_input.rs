@@ -8,11 +8,16 @@ use capture_proto::replay::v1::{InfoRequest, InsertRequest, SampleRequest, Trans
 use capture_replay::ReplayClient;
 use capture_replay::config::AuthConfig;
 use capture_replay::error::ReplayError;
-use common::{TestServer, small_batch, small_config};
-use tonic::Code;
+use common::{TestServer, extras_batch, extras_config, small_batch, small_config};
+use tonic::{Code, Status};
 
 /// Sends one batch on a fresh stream; returns the status the stream ended with.
 async fn insert_status(client: &mut ReplayClient, batch: TransitionBatch) -> Code {
+    insert_outcome(client, batch).await.code()
+}
+
+/// Like [`insert_status`], with the status's message (OK when the batch was acked).
+async fn insert_outcome(client: &mut ReplayClient, batch: TransitionBatch) -> Status {
     let request = InsertRequest {
         sequence: 7,
         batch: Some(batch),
@@ -20,12 +25,12 @@ async fn insert_status(client: &mut ReplayClient, batch: TransitionBatch) -> Cod
     let mut raw = client.raw();
     let mut acks = match raw.insert(tokio_stream::iter(vec![request])).await {
         Ok(response) => response.into_inner(),
-        Err(status) => return status.code(),
+        Err(status) => return status,
     };
     match acks.message().await {
-        Ok(Some(_)) => Code::Ok,
-        Ok(None) => Code::Unknown,
-        Err(status) => status.code(),
+        Ok(Some(_)) => Status::ok("acked"),
+        Ok(None) => Status::unknown("the stream ended without an ack"),
+        Err(status) => status,
     }
 }
 
@@ -95,6 +100,95 @@ async fn every_bad_batch_is_refused_whole() {
 }
 
 #[tokio::test]
+async fn every_bad_extras_column_is_refused_whole_and_named() {
+    let server = TestServer::start(extras_config()).await;
+    let mut client = server.client().await;
+    assert_eq!(
+        insert_status(&mut client, extras_batch(0, 10).to_proto()).await,
+        Code::Ok
+    );
+    let good = extras_batch(10, 10).to_proto();
+
+    let mut cases: Vec<(&str, TransitionBatch, &str)> = Vec::new();
+    let mut short = good.clone();
+    short.extras = good.extras.slice(..good.extras.len() - 4);
+    cases.push((
+        "extras one value short",
+        short,
+        "column extras has 156 bytes",
+    ));
+    let mut missing = good.clone();
+    missing.extras = Bytes::new();
+    cases.push(("extras missing", missing, "column extras has 0 bytes"));
+    let mut wrong_dim = good.clone();
+    wrong_dim.extras_dim = 3;
+    cases.push(("wrong extras_dim", wrong_dim, "extras_dim is 3"));
+    let mut no_dim = good.clone();
+    no_dim.extras_dim = 0;
+    no_dim.extras = Bytes::new();
+    cases.push(("batch without extras", no_dim, "extras_dim is 0"));
+    let mut nan = good.clone();
+    nan.extras = with_f32(&good.extras, 2 * 4 + 1, f32::NAN);
+    cases.push((
+        "nan in extras",
+        nan,
+        "column extras holds the non-finite value NaN at row 2, element 1",
+    ));
+    let mut infinite = good.clone();
+    infinite.extras = with_f32(&good.extras, 9 * 4 + 3, f32::NEG_INFINITY);
+    cases.push((
+        "infinite extra",
+        infinite,
+        "column extras holds the non-finite value -inf at row 9, element 3",
+    ));
+
+    for (name, batch, message) in cases {
+        let status = insert_outcome(&mut client, batch).await;
+        assert_eq!(status.code(), Code::InvalidArgument, "{name}: {status:?}");
+        assert!(
+            status.message().contains(message),
+            "{name}: {}",
+            status.message()
+        );
+        let info = client.info().await.unwrap();
+        assert_eq!(info.size, 10, "{name} changed the size");
+        assert_eq!(info.total_inserted, 10, "{name} changed the count");
+    }
+    assert_eq!(server.table.contents(), extras_batch(0, 10));
+    assert_eq!(client.info().await.unwrap().rejected_batches, 6);
+    server.stop().await.unwrap();
+}
+
+#[tokio::test]
+async fn extras_sent_to_a_server_without_extras_are_refused() {
+    let server = TestServer::start(small_config()).await;
+    let mut client = server.client().await;
+    let status = insert_outcome(&mut client, extras_batch(0, 5).to_proto()).await;
+    assert_eq!(status.code(), Code::InvalidArgument);
+    assert!(
+        status
+            .message()
+            .contains("extras_dim is 4, the server is configured with 0"),
+        "{}",
+        status.message()
+    );
+    let mut stray = small_batch(0, 5).to_proto();
+    stray.extras = Bytes::from(capture_proto::columns::pack_f32(&[1.0; 5]));
+    let status = insert_outcome(&mut client, stray).await;
+    assert_eq!(status.code(), Code::InvalidArgument);
+    assert!(
+        status
+            .message()
+            .contains("column extras has 20 bytes, expected 0"),
+        "{}",
+        status.message()
+    );
+    assert_eq!(client.info().await.unwrap().size, 0);
+    assert_eq!(server.table.contents(), small_batch(0, 0));
+    server.stop().await.unwrap();
+}
+
+#[tokio::test]
 async fn bad_batch_ends_stream_after_good_ones() {
     let server = TestServer::start(small_config()).await;
     let mut client = server.client().await;
@@ -118,6 +212,9 @@ async fn bad_batch_ends_stream_after_good_ones() {
 async fn oversized_message_is_refused() {
     let mut config = small_config();
     config.max_message_bytes = 4096;
+    // A config must fit `max_batch` rows in a message (50 rows of 54 bytes and framing do);
+    // a client can still send more than that, which the transport refuses.
+    config.max_batch = 50;
     let server = TestServer::start(config).await;
     let mut client = server.client().await;
     // 200 transitions of obs 3 / act 2 are 200 * 11 * 4 = 8800 bytes > 4096.

@@ -7,9 +7,12 @@ mod common;
 use std::sync::Arc;
 use std::time::Duration;
 
+use capture_replay::checkpoint::HEADER_BYTES;
 use capture_replay::config::CheckpointConfig;
 use capture_replay::{ReplayConfig, ReplayError, Table};
-use common::{TestServer, small_batch, small_config, transitions};
+use common::{
+    EXTRAS_DIM, TestServer, extras_batch, extras_config, small_batch, small_config, transitions,
+};
 
 fn with_dir(config: ReplayConfig, dir: &std::path::Path) -> ReplayConfig {
     ReplayConfig {
@@ -98,6 +101,20 @@ async fn restore_continues_the_sampling_stream() {
     );
 }
 
+/// The current file of `config`'s table rewritten in an older format version: bytes
+/// `header_bytes..HEADER_BYTES` of the header dropped (with no extras the columns are the
+/// same), the version and the checksum replaced.
+fn downgrade(current: &[u8], version: u32, header_bytes: usize) -> Vec<u8> {
+    let mut old = Vec::new();
+    old.extend_from_slice(&current[..8]);
+    old.extend_from_slice(&version.to_le_bytes());
+    old.extend_from_slice(&current[12..header_bytes]);
+    old.extend_from_slice(&current[HEADER_BYTES as usize..current.len() - 4]);
+    let crc = crc32fast::hash(&old);
+    old.extend_from_slice(&crc.to_le_bytes());
+    old
+}
+
 /// A version-1 file (the layout before the RNG state) still restores its contents.
 #[tokio::test]
 async fn a_version_one_checkpoint_still_restores() {
@@ -106,17 +123,109 @@ async fn a_version_one_checkpoint_still_restores() {
     let table = Table::new(config.clone()).unwrap();
     table.insert(&small_batch(0, 120)).await.unwrap();
     let report = table.checkpoint().await.unwrap();
-    let v2 = std::fs::read(&report.path).unwrap();
-    let mut v1 = Vec::new();
-    v1.extend_from_slice(&v2[..8]);
-    v1.extend_from_slice(&1u32.to_le_bytes());
-    v1.extend_from_slice(&v2[12..80]);
-    v1.extend_from_slice(&v2[136..v2.len() - 4]);
-    let crc = crc32fast::hash(&v1);
-    v1.extend_from_slice(&crc.to_le_bytes());
-    std::fs::write(&report.path, &v1).unwrap();
+    let current = std::fs::read(&report.path).unwrap();
+    std::fs::write(&report.path, downgrade(&current, 1, 80)).unwrap();
     let restored = Table::open(config).unwrap();
     assert_eq!(restored.contents(), small_batch(0, 120));
+}
+
+/// A version-2 file (the layout before `extras_dim`) restores its contents and its sampling
+/// stream, as a buffer without extras.
+#[tokio::test]
+async fn a_version_two_checkpoint_still_restores() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = with_dir(small_config(), dir.path());
+    let table = Table::new(config.clone()).unwrap();
+    table.insert(&small_batch(0, 120)).await.unwrap();
+    table.sample(16, Duration::ZERO).await.unwrap();
+    let report = table.checkpoint().await.unwrap();
+    let next = table.sample(16, Duration::ZERO).await.unwrap().indices;
+    let current = std::fs::read(&report.path).unwrap();
+    let v2 = downgrade(&current, 2, 136);
+    assert_eq!(v2.len(), current.len() - 4);
+    std::fs::write(&report.path, &v2).unwrap();
+    let restored = Table::open(config.clone()).unwrap();
+    assert_eq!(restored.contents(), small_batch(0, 120));
+    assert_eq!(restored.contents().extras_dim, 0);
+    let resumed = restored.sample(16, Duration::ZERO).await.unwrap().indices;
+    assert_eq!(resumed, next);
+    // A version-2 file holds no extras, so a server that expects some refuses it.
+    let error = Table::open(with_dir(extras_config(), dir.path())).unwrap_err();
+    assert!(
+        matches!(error, ReplayError::CheckpointFormat { .. }),
+        "{error}"
+    );
+    assert!(error.to_string().contains("extras 0"), "{error}");
+}
+
+#[tokio::test]
+async fn checkpoint_then_restore_preserves_extras() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = with_dir(extras_config(), dir.path());
+    let server = TestServer::start(config.clone()).await;
+    let mut client = server.client().await;
+    let mut session = client.open_insert(4).await.unwrap();
+    // 1200 transitions into capacity 1000: the extras column wraps with the others.
+    for start in (0..1200).step_by(100) {
+        session
+            .send(extras_batch(start, 100).to_proto())
+            .await
+            .unwrap();
+    }
+    session.finish().await.unwrap();
+    let response = client.checkpoint().await.unwrap();
+    assert_eq!(
+        response.bytes,
+        std::fs::metadata(&response.path).unwrap().len()
+    );
+    assert_eq!(
+        response.bytes,
+        capture_replay::checkpoint::file_bytes(3, 2, EXTRAS_DIM as usize, 1000)
+    );
+    let before = server.table.contents();
+    assert_eq!(before.extras.len(), 1000 * EXTRAS_DIM as usize);
+    server.stop().await.unwrap();
+
+    let restored = Table::open(config).unwrap();
+    let contents = restored.contents();
+    assert_eq!(contents, before);
+    // Slot 0 holds transition 1000, slot 200 transition 200.
+    let width = EXTRAS_DIM as usize;
+    assert_eq!(contents.extras[0], extras_batch(1000, 1).extras[0]);
+    assert_eq!(
+        contents.extras[200 * width..201 * width],
+        extras_batch(200, 1).extras[..]
+    );
+    let sampled = restored.sample(32, Duration::ZERO).await.unwrap();
+    assert_eq!(sampled.transitions.extras.len(), 32 * width);
+}
+
+#[tokio::test]
+async fn a_checkpoint_with_another_extras_dim_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = with_dir(extras_config(), dir.path());
+    let table = Table::new(config.clone()).unwrap();
+    table.insert(&extras_batch(0, 30)).await.unwrap();
+    table.checkpoint().await.unwrap();
+    for extras_dim in [0, EXTRAS_DIM - 1, EXTRAS_DIM + 1] {
+        let other = ReplayConfig {
+            extras_dim,
+            ..config.clone()
+        };
+        let error = Table::open(other).unwrap_err();
+        assert!(
+            matches!(error, ReplayError::CheckpointFormat { .. }),
+            "{error}"
+        );
+        let message = error.to_string();
+        assert!(
+            message.contains(&format!(
+                "extras {EXTRAS_DIM}, configured obs 3 act 2 extras {extras_dim}"
+            )),
+            "{message}"
+        );
+    }
+    assert_eq!(Table::open(config).unwrap().contents(), extras_batch(0, 30));
 }
 
 #[tokio::test]

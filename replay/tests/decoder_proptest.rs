@@ -7,7 +7,7 @@ mod common;
 use bytes::Bytes;
 use capture_proto::replay::v1::TransitionBatch;
 use capture_replay::{BatchLimits, Table, Transitions};
-use common::{small_batch, small_config};
+use common::{ACT_DIM, EXTRAS_DIM, OBS_DIM, extras_batch, small_batch, small_config};
 use proptest::prelude::*;
 
 fn column() -> impl Strategy<Value = Bytes> {
@@ -24,23 +24,36 @@ fn wire_batch() -> impl Strategy<Value = TransitionBatch> {
         prop_oneof![Just(3u32), 0..8u32, any::<u32>()],
         prop_oneof![Just(2u32), 0..8u32, any::<u32>()],
         prop_oneof![0..8u32, any::<u32>()],
-        [column(), column(), column(), column(), column(), column()],
+        prop_oneof![Just(0u32), 0..4u32, any::<u32>()],
+        [
+            column(),
+            column(),
+            column(),
+            column(),
+            column(),
+            column(),
+            column(),
+        ],
     )
-        .prop_map(|(spec_version, obs_dim, act_dim, count, columns)| {
-            let [obs, action, reward, next_obs, terminated, truncated] = columns;
-            TransitionBatch {
-                spec_version,
-                obs_dim,
-                act_dim,
-                count,
-                obs,
-                action,
-                reward,
-                next_obs,
-                terminated,
-                truncated,
-            }
-        })
+        .prop_map(
+            |(spec_version, obs_dim, act_dim, count, extras_dim, columns)| {
+                let [obs, action, reward, next_obs, terminated, truncated, extras] = columns;
+                TransitionBatch {
+                    spec_version,
+                    obs_dim,
+                    act_dim,
+                    count,
+                    obs,
+                    action,
+                    reward,
+                    next_obs,
+                    terminated,
+                    truncated,
+                    extras_dim,
+                    extras,
+                }
+            },
+        )
 }
 
 proptest! {
@@ -52,6 +65,15 @@ proptest! {
         if let Ok(transitions) = Transitions::from_proto(&batch, &limits) {
             prop_assert_eq!(transitions.count() as u32, batch.count);
             prop_assert!(transitions.obs.iter().all(|value| value.is_finite()));
+        }
+    }
+
+    #[test]
+    fn decoder_with_extras_never_panics(batch in wire_batch()) {
+        let limits = BatchLimits::with_extras(3, 2, 2, 256);
+        if let Ok(transitions) = Transitions::from_proto(&batch, &limits) {
+            prop_assert_eq!(transitions.extras.len(), transitions.count() * 2);
+            prop_assert!(transitions.extras.iter().all(|value| value.is_finite()));
         }
     }
 
@@ -79,6 +101,14 @@ proptest! {
     fn valid_batches_round_trip(start in 0usize..1000, count in 1usize..64) {
         let batch = small_batch(start, count);
         let decoded = Transitions::from_proto(&batch.to_proto(), &BatchLimits::new(3, 2, 256)).unwrap();
+        prop_assert_eq!(decoded, batch);
+    }
+
+    #[test]
+    fn valid_batches_with_extras_round_trip(start in 0usize..1000, count in 1usize..64) {
+        let batch = extras_batch(start, count);
+        let limits = BatchLimits::with_extras(OBS_DIM, ACT_DIM, EXTRAS_DIM, 256);
+        let decoded = Transitions::from_proto(&batch.to_proto(), &limits).unwrap();
         prop_assert_eq!(decoded, batch);
     }
 }

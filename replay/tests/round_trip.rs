@@ -6,7 +6,10 @@ mod common;
 use std::time::Duration;
 
 use capture_replay::{BatchLimits, Transitions};
-use common::{ACT_DIM, OBS_DIM, TestServer, small_batch, small_config};
+use common::{
+    ACT_DIM, EXTRAS_DIM, OBS_DIM, TestServer, extras_batch, extras_config, small_batch,
+    small_config,
+};
 use tonic_health::pb::HealthCheckRequest;
 use tonic_health::pb::health_client::HealthClient;
 
@@ -66,6 +69,54 @@ async fn insert_then_sample_preserves_values() {
         (100, 100, 256)
     );
     assert_eq!((info.insert_batches, info.sample_requests), (1, 1));
+    server.stop().await.unwrap();
+}
+
+#[tokio::test]
+async fn extras_come_back_with_their_rows() {
+    let server = TestServer::start(extras_config()).await;
+    let mut client = server.client().await;
+    let info = client.info().await.unwrap();
+    assert_eq!(
+        (info.obs_dim, info.act_dim, info.extras_dim),
+        (OBS_DIM, ACT_DIM, EXTRAS_DIM)
+    );
+    let inserted = extras_batch(0, 100);
+    let mut session = client.open_insert(2).await.unwrap();
+    session.send(inserted.to_proto()).await.unwrap();
+    session.finish().await.unwrap();
+    assert_eq!(server.table.contents(), inserted);
+
+    let response = client.sample(256, Duration::ZERO).await.unwrap();
+    let wire = response.batch.as_ref().unwrap();
+    assert_eq!(wire.extras_dim, EXTRAS_DIM);
+    let limits = BatchLimits::with_extras(OBS_DIM, ACT_DIM, EXTRAS_DIM, 256);
+    let sampled = Transitions::from_proto(wire, &limits).unwrap();
+    assert_eq!(sampled.extras.len(), 256 * EXTRAS_DIM as usize);
+    let (obs, extras) = (OBS_DIM as usize, EXTRAS_DIM as usize);
+    let bits = |values: &[f32]| values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    for (row, &slot) in response.indices.iter().enumerate() {
+        let slot = slot as usize;
+        let sampled_extras = &sampled.extras[row * extras..(row + 1) * extras];
+        assert_eq!(
+            bits(sampled_extras),
+            bits(&inserted.extras[slot * extras..(slot + 1) * extras])
+        );
+        // The extras of a row belong to that row's observation.
+        assert_eq!(sampled_extras[0], 1000.0 + sampled.obs[row * obs]);
+        assert_eq!(
+            bits(&sampled.obs[row * obs..(row + 1) * obs]),
+            bits(&inserted.obs[slot * obs..(slot + 1) * obs])
+        );
+    }
+    server.stop().await.unwrap();
+}
+
+#[tokio::test]
+async fn a_server_without_extras_reports_extras_dim_zero() {
+    let server = TestServer::start(small_config()).await;
+    let mut client = server.client().await;
+    assert_eq!(client.info().await.unwrap().extras_dim, 0);
     server.stop().await.unwrap();
 }
 

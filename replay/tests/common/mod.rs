@@ -17,6 +17,8 @@ use tokio::task::JoinHandle;
 
 pub const OBS_DIM: u32 = 3;
 pub const ACT_DIM: u32 = 2;
+/// Extras per row of [`extras_config`] and [`extras_batch`].
+pub const EXTRAS_DIM: u32 = 4;
 
 pub struct TestServer {
     pub endpoint: String,
@@ -84,14 +86,37 @@ pub fn small_config() -> ReplayConfig {
     }
 }
 
+/// [`small_config`] whose rows carry [`EXTRAS_DIM`] extras.
+pub fn extras_config() -> ReplayConfig {
+    ReplayConfig {
+        extras_dim: EXTRAS_DIM,
+        ..small_config()
+    }
+}
+
 /// Transitions `start..start + count` with values that identify them.
 pub fn transitions(start: usize, count: usize, obs_dim: usize, act_dim: usize) -> Transitions {
-    let mut batch = Transitions::with_capacity(obs_dim, act_dim, count);
+    transitions_with_extras(start, count, obs_dim, act_dim, 0)
+}
+
+/// Like [`transitions`], with `extras_dim` extras per row: element `k` of row
+/// `index` is `1000 + index + k / 8`, so a row's extras identify it as its obs do.
+pub fn transitions_with_extras(
+    start: usize,
+    count: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    extras_dim: usize,
+) -> Transitions {
+    let mut batch = Transitions::with_extras(obs_dim, act_dim, extras_dim, count);
     for index in start..start + count {
         let base = index as f32;
         let obs: Vec<f32> = (0..obs_dim).map(|k| base + k as f32 * 1e-3).collect();
         let next_obs: Vec<f32> = (0..obs_dim).map(|k| -base - k as f32 * 1e-3).collect();
         let action: Vec<f32> = (0..act_dim).map(|k| base * 0.5 + k as f32).collect();
+        let extras: Vec<f32> = (0..extras_dim)
+            .map(|k| 1000.0 + base + k as f32 / 8.0)
+            .collect();
         batch
             .push(Transition {
                 obs: &obs,
@@ -100,6 +125,7 @@ pub fn transitions(start: usize, count: usize, obs_dim: usize, act_dim: usize) -
                 next_obs: &next_obs,
                 terminated: index % 7 == 0,
                 truncated: index % 11 == 0,
+                extras: &extras,
             })
             .unwrap();
     }
@@ -108,6 +134,17 @@ pub fn transitions(start: usize, count: usize, obs_dim: usize, act_dim: usize) -
 
 pub fn small_batch(start: usize, count: usize) -> Transitions {
     transitions(start, count, OBS_DIM as usize, ACT_DIM as usize)
+}
+
+/// [`small_batch`] with [`EXTRAS_DIM`] extras per row, for [`extras_config`].
+pub fn extras_batch(start: usize, count: usize) -> Transitions {
+    transitions_with_extras(
+        start,
+        count,
+        OBS_DIM as usize,
+        ACT_DIM as usize,
+        EXTRAS_DIM as usize,
+    )
 }
 
 /// The latest weights version from a `Parameters` client, assembled from its chunks.
