@@ -5,7 +5,9 @@
 #   docker stack deploy -c compose.yaml capture   # the same file on a Docker Swarm
 #
 # Config comes from the TOML files in ${CAPTURE_CONFIG_DIR:-./config} (mounted as configs),
-# addresses and settings from environment variables, the replay token from a secret. Every
+# addresses and settings from environment variables, the tokens from secrets: replay_token for
+# the replay server, parameters_token for the learner's parameters service (its
+# `[parameters_auth]` write token; actors and the evaluator read weights with it). Every
 # server answers grpc.health.v1, which the healthchecks ask through `capture health`.
 
 x-capture: &capture
@@ -14,6 +16,7 @@ x-capture: &capture
   restart: unless-stopped
   secrets:
     - replay_token
+    - parameters_token
   environment: &environment
     RUST_LOG: ${RUST_LOG:-info}
     CAPTURE_METRICS_LISTEN: 0.0.0.0:9100
@@ -60,6 +63,7 @@ services:
       CAPTURE_LISTEN: 0.0.0.0:50052
       CAPTURE_REPLAY: ${CAPTURE_REPLAY:-replay:50051}
       CAPTURE_REPLAY_READ_TOKEN_FILE: /run/secrets/replay_token
+      CAPTURE_PARAMETERS_WRITE_TOKEN_FILE: /run/secrets/parameters_token
     configs:
       - source: learner
         target: /etc/capture/learner.toml
@@ -88,6 +92,7 @@ services:
       CAPTURE_REPLAY: ${CAPTURE_REPLAY:-replay:50051}
       CAPTURE_PARAMETERS: ${CAPTURE_PARAMETERS:-learner:50052}
       CAPTURE_REPLAY_WRITE_TOKEN_FILE: /run/secrets/replay_token
+      CAPTURE_PARAMETERS_READ_TOKEN_FILE: /run/secrets/parameters_token
       # Every replica gets its own seed from its host name (the container id).
       CAPTURE_ACTOR_SEED: hostname
     configs:
@@ -107,6 +112,7 @@ services:
       CAPTURE_EVALUATOR_CONFIG: /etc/capture/actor.toml
       CAPTURE_PARAMETERS: ${CAPTURE_PARAMETERS:-learner:50052}
       CAPTURE_EVALUATOR_OUT: /var/lib/capture/runs/evaluations
+      CAPTURE_PARAMETERS_READ_TOKEN_FILE: /run/secrets/parameters_token
     configs:
       - source: actor
         target: /etc/capture/actor.toml
@@ -130,3 +136,5 @@ configs:
 secrets:
   replay_token:
     file: ${CAPTURE_TOKEN_FILE:-./secrets/replay_token}
+  parameters_token:
+    file: ${CAPTURE_PARAMETERS_TOKEN_FILE:-./secrets/parameters_token}

@@ -1,6 +1,7 @@
 # Kubernetes: `kubectl apply -k deploy/` deploys the manifests in k8s/ into the namespace
-# `capture`, with the same TOML configs as compose (config/) and the replay token from
-# secrets/replay_token (replace it first). Scale actors: `kubectl -n capture scale
+# `capture`, with the same TOML configs as compose (config/), the replay token from
+# secrets/replay_token and the parameters service's token from secrets/parameters_token
+# (replace both first). Scale actors: `kubectl -n capture scale
 # deployment/actor --replicas=8`.
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
@@ -21,6 +22,9 @@ secretGenerator:
   - name: capture-replay-token
     files:
       - replay_token=secrets/replay_token
+  - name: capture-parameters-token
+    files:
+      - parameters_token=secrets/parameters_token
 # Where the image lives in your registry: `kustomize edit set image capture=REGISTRY/capture:TAG`.
 images:
   - name: capture

@@ -80,7 +80,7 @@ trap teardown EXIT
 # `capture status` inside the replay container: replay counters and the learner's weights.
 status() {
   dc exec -T replay capture status --replay 127.0.0.1:50051 --parameters learner:50052 \
-    --token-file /run/secrets/replay_token "$@"
+    --token-file /run/secrets/replay_token --parameters-token-file /run/secrets/parameters_token "$@"
 }
 evaluator_fetched() { dc logs --no-color evaluator | grep "fetched weights v" >/dev/null; }
 started_at() { docker inspect --format '{{.Id}} {{.State.StartedAt}}' "$@"; }

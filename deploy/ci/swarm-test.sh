@@ -63,7 +63,8 @@ trap teardown EXIT
 task_of() { docker ps -q --filter "label=com.docker.swarm.service.name=${stack}_$1" --filter status=running; }
 status() {
   docker exec "$(task_of replay | sed -n 1p)" capture status --replay 127.0.0.1:50051 \
-    --parameters learner:50052 --token-file /run/secrets/replay_token "$@"
+    --parameters learner:50052 --token-file /run/secrets/replay_token \
+    --parameters-token-file /run/secrets/parameters_token "$@"
 }
 running_tasks() { [[ $(task_of "$1" | wc -l) -eq $2 ]]; }
 service_healthy() {

@@ -33,6 +33,7 @@ spec:
             - {name: CAPTURE_METRICS_LISTEN, value: "0.0.0.0:9100"}
             - {name: CAPTURE_ACTOR_SEED, value: hostname}
             - {name: CAPTURE_REPLAY_WRITE_TOKEN_FILE, value: /run/secrets/capture/replay_token}
+            - {name: CAPTURE_PARAMETERS_READ_TOKEN_FILE, value: /run/secrets/capture-parameters/parameters_token}
           ports:
             - {name: metrics, containerPort: 9100}
           resources:
@@ -41,8 +42,11 @@ spec:
           volumeMounts:
             - {name: config, mountPath: /etc/capture/actor.toml, subPath: actor.toml, readOnly: true}
             - {name: token, mountPath: /run/secrets/capture, readOnly: true}
+            - {name: parameters-token, mountPath: /run/secrets/capture-parameters, readOnly: true}
       volumes:
         - name: config
           configMap: {name: capture-config}
         - name: token
           secret: {secretName: capture-replay-token}
+        - name: parameters-token
+          secret: {secretName: capture-parameters-token}

@@ -34,6 +34,7 @@ spec:
             - {name: CAPTURE_PARAMETERS, value: "learner:50052"}
             - {name: CAPTURE_EVALUATOR_OUT, value: /var/lib/capture/runs/evaluations}
             - {name: CAPTURE_METRICS_LISTEN, value: "0.0.0.0:9100"}
+            - {name: CAPTURE_PARAMETERS_READ_TOKEN_FILE, value: /run/secrets/capture-parameters/parameters_token}
           ports:
             - {name: metrics, containerPort: 9100}
           resources:
@@ -41,8 +42,11 @@ spec:
           volumeMounts:
             - {name: config, mountPath: /etc/capture/actor.toml, subPath: actor.toml, readOnly: true}
             - {name: runs, mountPath: /var/lib/capture/runs}
+            - {name: parameters-token, mountPath: /run/secrets/capture-parameters, readOnly: true}
       volumes:
         - name: config
           configMap: {name: capture-config}
         - name: runs
           persistentVolumeClaim: {claimName: runs}
+        - name: parameters-token
+          secret: {secretName: capture-parameters-token}

@@ -50,6 +50,8 @@ spec:
             - {name: CAPTURE_METRICS_LISTEN, value: "0.0.0.0:9100"}
             - {name: CAPTURE_REPLAY, value: "replay:50051"}
             - {name: CAPTURE_REPLAY_READ_TOKEN_FILE, value: /run/secrets/capture/replay_token}
+            # `[parameters_auth]` write token: actors and the evaluator read weights with it.
+            - {name: CAPTURE_PARAMETERS_WRITE_TOKEN_FILE, value: /run/secrets/capture-parameters/parameters_token}
           ports:
             - {name: grpc, containerPort: 50052}
             - {name: metrics, containerPort: 9100}
@@ -67,11 +69,14 @@ spec:
           volumeMounts:
             - {name: config, mountPath: /etc/capture/learner.toml, subPath: learner.toml, readOnly: true}
             - {name: token, mountPath: /run/secrets/capture, readOnly: true}
+            - {name: parameters-token, mountPath: /run/secrets/capture-parameters, readOnly: true}
             - {name: checkpoints, mountPath: /var/lib/capture/checkpoints}
       volumes:
         - name: config
           configMap: {name: capture-config}
         - name: token
           secret: {secretName: capture-replay-token}
+        - name: parameters-token
+          secret: {secretName: capture-parameters-token}
         - name: checkpoints
           persistentVolumeClaim: {claimName: learner-checkpoints}

@@ -50,7 +50,7 @@ pub fn counters_path(dir: &Path) -> PathBuf {
 
 /// Writes `bytes` to `path` through `path.tmp`: written, synced, renamed, and the directory
 /// synced, so that `path` holds either its old or its new content.
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LearnerError> {
+pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LearnerError> {
     let mut name = path.as_os_str().to_owned();
     name.push(".tmp");
     let temporary = PathBuf::from(name);

@@ -60,9 +60,9 @@ pub struct LearnerConfig {
     /// default none: plaintext.
     pub parameters_tls: Option<ServerTls>,
     /// Bearer tokens of the parameters server (`[parameters_auth]`: `write_token`,
-    /// `read_token`). `GetWeights` and `WatchWeights` take either token, `Publish` only the
-    /// write token; a read token needs a write token, as in the replay server's `[auth]`.
-    /// Default none: no authentication.
+    /// `read_token`). `GetWeights` and `WatchWeights` take either token; `PublishWeights` is
+    /// refused whatever the token (the learner publishes in process). A read token needs a
+    /// write token, as in the replay server's `[auth]`. Default none: no authentication.
     pub parameters_auth: AuthConfig,
     /// What runs the updates: `fused` (the default) or `candle` (on a GPU where the build
     /// has the `cuda` feature).
@@ -84,6 +84,10 @@ pub struct LearnerConfig {
     pub max_updates: Option<u64>,
     /// Longest wait for one sample before retrying, ms.
     pub sample_timeout_ms: u64,
+    /// Whether sampled batches carry expert labels in the replay's extras
+    /// (`capture_agent::expert_extras_dim` values per row: â, then w), which feed the policy
+    /// loss's behaviour-cloning term (`oac.bc_weight`). Default false: no extras.
+    pub expert_labels: bool,
 }
 
 impl Default for LearnerConfig {
@@ -104,6 +108,7 @@ impl Default for LearnerConfig {
             checkpoint_every: 5_000,
             max_updates: None,
             sample_timeout_ms: 2_000,
+            expert_labels: false,
         }
     }
 }

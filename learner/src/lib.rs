@@ -8,6 +8,7 @@
 //! - the [`engine`] module runs the updates on the configured [`Backend`](config::Backend): the
 //!   fused CPU kernels, or candle's autograd, on CUDA with the `cuda` feature;
 //! - the [`checkpoint`] module puts weights and counters on disk;
+//! - the [`versions`] module hands out weights versions that a restart never reissues;
 //! - [`run`] is the loop and [`serve_parameters`] the weights server.
 
 pub mod checkpoint;
@@ -16,9 +17,10 @@ pub mod engine;
 mod error;
 mod run;
 mod serve;
+pub mod versions;
 
 pub use capture_replay::parameters::ParameterStore;
 pub use config::{Backend, LearnerConfig};
 pub use error::LearnerError;
 pub use run::{LearnerStatus, run};
-pub use serve::serve_parameters;
+pub use serve::{PUBLISHING_REFUSED, serve_parameters};

@@ -3,6 +3,7 @@
 
 use crate::checkpoint::{self, Counters};
 use crate::engine::Engine;
+use crate::versions::Versions;
 use crate::{LearnerConfig, LearnerError};
 use bytes::Bytes;
 use capture_agent::{Batch, Dims};
@@ -61,12 +62,13 @@ pub async fn run(
             "learner resumed from checkpoint"
         );
     }
-    counters.version += 1;
-    store.publish(WeightsVersion::new(
-        counters.version,
+    let mut versions = Versions::open(config.checkpoint_dir.as_deref(), counters.version)?;
+    counters.version = publish(
+        &store,
+        &mut versions,
         counters.updates,
-        Bytes::from(learner.actor_bytes()?),
-    ))?;
+        learner.actor_bytes()?,
+    )?;
 
     let mut client_config = ClientConfig::new(config.replay.clone());
     if let Some(token) = &config.replay_token {
@@ -77,9 +79,15 @@ pub async fn run(
     }
     let client = ReplayClient::connect(client_config.clone()).await?;
     let (batches, mut incoming) = mpsc::channel::<Batch>(config.prefetch.max(1));
-    let limits = BatchLimits::new(
+    let extras_dim = if config.expert_labels {
+        capture_agent::expert_extras_dim(dims)
+    } else {
+        0
+    };
+    let limits = BatchLimits::with_extras(
         dims.obs_dim as u32,
         dims.act_dim as u32,
+        extras_dim as u32,
         config.oac.batch_size as u32,
     );
     let batch_size = config.oac.batch_size as u32;
@@ -99,13 +107,20 @@ pub async fn run(
                             continue;
                         }
                     };
-                    let batch = Batch {
+                    let mut batch = Batch {
                         obs: decoded.obs,
                         action: decoded.action,
                         reward: decoded.reward,
                         next_obs: decoded.next_obs,
                         terminated: decoded.terminated,
+                        ..Batch::default()
                     };
+                    if extras_dim > 0
+                        && let Err(error) = batch.set_expert_extras(&decoded.extras, dims)
+                    {
+                        warn!(%error, "replay returned malformed expert labels");
+                        continue;
+                    }
                     if batches.send(batch).await.is_err() {
                         return;
                     }
@@ -158,12 +173,12 @@ pub async fn run(
                     .updates
                     .is_multiple_of(thread_config.publish_every.max(1))
                 {
-                    counters.version += 1;
-                    thread_store.publish(WeightsVersion::new(
-                        counters.version,
+                    counters.version = publish(
+                        &thread_store,
+                        &mut versions,
                         counters.updates,
-                        Bytes::from(learner.actor_bytes()?),
-                    ))?;
+                        learner.actor_bytes()?,
+                    )?;
                 }
                 if let Some(dir) = &thread_config.checkpoint_dir
                     && counters
@@ -196,6 +211,8 @@ pub async fn run(
             if let Some(dir) = &thread_config.checkpoint_dir {
                 checkpoint::save_engine(dir, &learner, &counters)?;
                 info!(updates = counters.updates, "learner checkpoint written");
+                // Nothing is published after the final checkpoint.
+                versions.release_unused()?;
             }
             status.send_modify(|s| {
                 s.updates = counters.updates;
@@ -227,4 +244,34 @@ pub async fn run(
     }
     .map_err(|e| LearnerError::Thread(e.to_string()))?;
     joined.map_err(|_| LearnerError::Thread("the update thread panicked".into()))?
+}
+
+/// Publishes `blob` as the next version of `versions` and returns the last version handed
+/// out. A store that already holds a newer version (published by something else in this
+/// process) does not stop the learner: it logs, moves its versions past that one and
+/// publishes there; if that fails too, it goes on training and publishes next time. Only a
+/// reservation that cannot be written (see [`crate::versions`]) is an error.
+fn publish(
+    store: &ParameterStore,
+    versions: &mut Versions,
+    training_step: u64,
+    blob: Vec<u8>,
+) -> Result<u64, LearnerError> {
+    let blob = Bytes::from(blob);
+    let version = versions.issue()?;
+    let Err(error) = store.publish(WeightsVersion::new(version, training_step, blob.clone()))
+    else {
+        return Ok(version);
+    };
+    let Some(current) = store.latest().map(|latest| latest.version) else {
+        warn!(%error, version, "weights not published; training goes on");
+        return Ok(version);
+    };
+    warn!(%error, version, current, "the store holds a newer version; publishing above it");
+    versions.skip_past(current);
+    let version = versions.issue()?;
+    if let Err(error) = store.publish(WeightsVersion::new(version, training_step, blob)) {
+        warn!(%error, version, "weights not published; training goes on");
+    }
+    Ok(version)
 }

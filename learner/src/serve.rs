@@ -4,7 +4,7 @@ use crate::LearnerError;
 use capture_proto::learner::v1::parameters_server::ParametersServer;
 use capture_replay::auth::AuthInterceptor;
 use capture_replay::config::AuthConfig;
-use capture_replay::parameters::{ParameterService, ParameterStore};
+use capture_replay::parameters::{ParameterService, ParameterStore, Publishing};
 use capture_replay::tls::ServerTls;
 use std::future::Future;
 use std::sync::Arc;
@@ -14,10 +14,16 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Server;
 use tracing::info;
 
+/// What the learner's server answers to `PublishWeights`, whoever asks.
+pub const PUBLISHING_REFUSED: &str = "the learner's parameters server takes no published weights: \
+     the learner is the only publisher of its weights";
+
 /// Builds the server for `store` on an already-bound listener and returns the future that
-/// serves it until `shutdown` resolves (spawn it or await it). `auth` holds the publish
-/// (write) and read tokens; `GetWeights` and `WatchWeights` accept either. With `tls` the
-/// server speaks TLS only.
+/// serves it until `shutdown` resolves (spawn it or await it). `GetWeights` and
+/// `WatchWeights` accept either token of `auth`. `PublishWeights` is not served: it is
+/// answered UNIMPLEMENTED ([`PUBLISHING_REFUSED`]) whatever the token, since the learner
+/// publishes into `store` in process. With `tls` the server speaks TLS only. Reflection
+/// (v1 and v1alpha) lists `capture.learner.v1.Parameters`, health and reflection.
 ///
 /// Everything that can be wrong with the settings fails here, before anything is served:
 /// tokens that break the rule of the replay server's `[auth]` are [`LearnerError::Config`],
@@ -36,15 +42,14 @@ pub fn serve_parameters(
         capture_replay::transport::server_keepalive(Server::builder()),
         tls,
     )?;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(capture_proto::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .map_err(|e| LearnerError::Config(format!("reflection: {e}")))?;
+    let (reflection, reflection_v1alpha) = capture_replay::reflection::services(&[
+        capture_proto::learner::v1::parameters_server::SERVICE_NAME,
+    ])
+    .map_err(|e| LearnerError::Config(e.to_string()))?;
     let interceptor = AuthInterceptor::new(auth);
     let (auth_enabled, tls_enabled) = (interceptor.enabled(), tls.is_some());
     let service = InterceptedService::new(
-        ParameterService::new(store.clone()).into_server(),
+        ParameterService::new(store.clone(), Publishing::Refused(PUBLISHING_REFUSED)).into_server(),
         interceptor,
     );
     Ok(async move {
@@ -62,6 +67,7 @@ pub fn serve_parameters(
         builder
             .add_service(health_service)
             .add_service(reflection)
+            .add_service(reflection_v1alpha)
             .add_service(service)
             .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
                 shutdown.await;

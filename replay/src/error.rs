@@ -17,10 +17,11 @@ pub enum ReplayError {
         /// Version of the server.
         expected: u32,
     },
-    /// `obs_dim` or `act_dim` differs from the server's.
+    /// `obs_dim`, `act_dim` or `extras_dim` differs from the server's (or a
+    /// pushed row's slice from its batch's).
     #[error("{field} is {got}, the server is configured with {expected}")]
     Dimension {
-        /// `obs_dim` or `act_dim`.
+        /// `obs_dim`, `act_dim` or `extras_dim`.
         field: &'static str,
         /// Value in the batch.
         got: u32,
@@ -134,6 +135,17 @@ pub enum ReplayError {
     /// A published weights version is malformed.
     #[error("invalid weights: {0}")]
     Weights(String),
+    /// A weights version larger than the server accepts, refused before anything is allocated.
+    #[error("weights of {bytes} bytes exceed this server's limit of {max} bytes")]
+    WeightsTooLarge {
+        /// `total_bytes` the publisher claimed.
+        bytes: u64,
+        /// The server's `max_weights_bytes`.
+        max: u64,
+    },
+    /// `PublishWeights` on a server that does not accept weights over the wire.
+    #[error("{0}")]
+    PublishingRefused(&'static str),
     /// No weights were published yet.
     #[error("no weights published yet")]
     NoWeights,
@@ -195,7 +207,10 @@ pub fn to_status(error: &ReplayError) -> Status {
         | ReplayError::SampleSize { .. }
         | ReplayError::Weights(_)
         | ReplayError::Config(_) => Code::InvalidArgument,
-        ReplayError::BatchTooLarge { .. } => Code::ResourceExhausted,
+        ReplayError::BatchTooLarge { .. } | ReplayError::WeightsTooLarge { .. } => {
+            Code::ResourceExhausted
+        }
+        ReplayError::PublishingRefused(_) => Code::Unimplemented,
         ReplayError::EmptyBuffer | ReplayError::NoCheckpointDir => Code::FailedPrecondition,
         ReplayError::RateLimiterTimeout { .. } => Code::DeadlineExceeded,
         ReplayError::ShuttingDown | ReplayError::Transport(_) => Code::Unavailable,

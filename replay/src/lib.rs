@@ -16,6 +16,7 @@
 //! - [`server`]: the tonic service and [`serve`], which takes a bound listener.
 //! - [`schedule`]: periodic checkpoints.
 //! - [`parameters`]: a reusable in-memory `capture.learner.v1.Parameters` server.
+//! - [`reflection`]: server reflection, v1 and v1alpha, listing what a server serves.
 //! - [`client`]: [`ReplayClient`] for actors and the learner.
 //! - [`bench`]: loopback throughput measurement.
 
@@ -29,6 +30,7 @@ pub mod config;
 pub mod error;
 pub mod parameters;
 pub mod rate_limiter;
+pub mod reflection;
 pub mod schedule;
 pub mod server;
 pub mod table;

@@ -1,6 +1,13 @@
 //! A reusable in-memory server of `capture.learner.v1.Parameters`: the
 //! learner publishes safetensors blobs, actors get or watch them. Also the
 //! chunking ([`chunks`]) and reassembly ([`ChunkAssembler`]) both sides use.
+//!
+//! Who may publish is the server's choice ([`Publishing`]): the learner's own
+//! server takes no weights over the wire (the learner publishes into its
+//! [`ParameterStore`] in process), and a server that does take them needs the
+//! write token, bounds their size before allocating anything
+//! ([`ChunkAssembler::with_max_bytes`]) and stores only blobs that parse as
+//! safetensors. Publishing in process is trusted and not checked.
 
 use std::sync::Arc;
 
@@ -25,6 +32,39 @@ pub const PARAMETERS_MAX_MESSAGE_BYTES: usize = capture_proto::MAX_WEIGHTS_CHUNK
 
 /// Chunks buffered per outgoing stream.
 const CHUNK_BUFFER: usize = 8;
+
+/// Largest weights version accepted by default, either way: 256 MiB. The actor
+/// blob of the reference networks is under 2 MB.
+pub const DEFAULT_MAX_WEIGHTS_BYTES: u64 = 256 << 20;
+
+/// Whether a [`ParameterService`] takes weights over the wire (`PublishWeights`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Publishing {
+    /// `PublishWeights` is answered UNIMPLEMENTED with this message, whatever the
+    /// token: the store's owner publishes in process.
+    Refused(&'static str),
+    /// `PublishWeights` needs the write token; a version of more than
+    /// `max_weights_bytes` is refused before any allocation, and a blob that is
+    /// not safetensors is refused and never stored. Only for a server whose
+    /// interceptor checks tokens: without tokens every caller holds write access.
+    WithWriteToken {
+        /// Largest `total_bytes` accepted.
+        max_weights_bytes: u64,
+    },
+}
+
+/// Checks that `blob` is a safetensors buffer holding at least one tensor: its
+/// header parses and its offsets cover the data exactly.
+pub fn check_safetensors(blob: &[u8]) -> Result<(), ReplayError> {
+    let tensors = safetensors::SafeTensors::deserialize(blob)
+        .map_err(|error| ReplayError::Weights(format!("the blob is not safetensors: {error}")))?;
+    if tensors.is_empty() {
+        return Err(ReplayError::Weights(
+            "the safetensors blob holds no tensor".into(),
+        ));
+    }
+    Ok(())
+}
 
 /// One published version of the weights.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -73,15 +113,35 @@ pub fn chunks(weights: &WeightsVersion) -> Vec<WeightsChunk> {
         .collect()
 }
 
-/// Reassembles chunks sent in order into a verified [`WeightsVersion`].
-#[derive(Debug, Default)]
+/// Reassembles chunks sent in order into a verified [`WeightsVersion`] of at
+/// most `max_bytes` ([`DEFAULT_MAX_WEIGHTS_BYTES`] by default). The buffer grows
+/// with the data that arrived, never with the size a first chunk claims.
+#[derive(Debug)]
 pub struct ChunkAssembler {
     first: Option<WeightsChunk>,
     next_index: u32,
     data: Vec<u8>,
+    max_bytes: u64,
+}
+
+impl Default for ChunkAssembler {
+    fn default() -> Self {
+        Self::with_max_bytes(DEFAULT_MAX_WEIGHTS_BYTES)
+    }
 }
 
 impl ChunkAssembler {
+    /// An assembler that refuses versions of more than `max_bytes`
+    /// ([`ReplayError::WeightsTooLarge`], at the first chunk).
+    pub fn with_max_bytes(max_bytes: u64) -> Self {
+        Self {
+            first: None,
+            next_index: 0,
+            data: Vec::new(),
+            max_bytes,
+        }
+    }
+
     /// Adds the next chunk; returns the version once its last chunk arrived
     /// and the checksum matched.
     pub fn push(&mut self, chunk: WeightsChunk) -> Result<Option<WeightsVersion>, ReplayError> {
@@ -100,16 +160,23 @@ impl ChunkAssembler {
                 if chunk.total_chunks == 0 || chunk.sha256.len() != 32 {
                     return fail("first chunk needs total_chunks and a 32-byte sha256".into());
                 }
-                let expected_chunks = (chunk.total_bytes as usize)
-                    .div_ceil(MAX_WEIGHTS_CHUNK_BYTES)
+                if chunk.total_bytes > self.max_bytes {
+                    return Err(ReplayError::WeightsTooLarge {
+                        bytes: chunk.total_bytes,
+                        max: self.max_bytes,
+                    });
+                }
+                let expected_chunks = chunk
+                    .total_bytes
+                    .div_ceil(MAX_WEIGHTS_CHUNK_BYTES as u64)
                     .max(1);
-                if expected_chunks != chunk.total_chunks as usize {
+                if expected_chunks != u64::from(chunk.total_chunks) {
                     return fail(format!(
                         "{} bytes need {expected_chunks} chunks, total_chunks is {}",
                         chunk.total_bytes, chunk.total_chunks
                     ));
                 }
-                self.data = Vec::with_capacity(chunk.total_bytes as usize);
+                self.data = Vec::new();
             }
             Some(first) => {
                 let same = first.version == chunk.version
@@ -235,12 +302,13 @@ impl ParameterStore {
 #[derive(Debug, Clone)]
 pub struct ParameterService {
     store: Arc<ParameterStore>,
+    publishing: Publishing,
 }
 
 impl ParameterService {
-    /// A service over `store`.
-    pub fn new(store: Arc<ParameterStore>) -> Self {
-        Self { store }
+    /// A service over `store` that takes published weights as `publishing` says.
+    pub fn new(store: Arc<ParameterStore>, publishing: Publishing) -> Self {
+        Self { store, publishing }
     }
 
     /// The service as a tonic server, decoding and encoding messages of at most one weights
@@ -328,11 +396,22 @@ impl Parameters for ParameterService {
         &self,
         request: Request<Streaming<WeightsChunk>>,
     ) -> Result<Response<PublishAck>, Status> {
+        let max_weights_bytes = match self.publishing {
+            Publishing::Refused(reason) => {
+                return Err(ReplayError::PublishingRefused(reason).into());
+            }
+            Publishing::WithWriteToken { max_weights_bytes } => max_weights_bytes,
+        };
         require(&request, Access::Write)?;
         let mut inbound = request.into_inner();
-        let mut assembler = ChunkAssembler::default();
+        let mut assembler = ChunkAssembler::with_max_bytes(max_weights_bytes);
         while let Some(chunk) = inbound.message().await? {
             if let Some(weights) = assembler.push(chunk)? {
+                // Parsing a large header is more than a moment's work: off the runtime.
+                let blob = weights.blob.clone();
+                tokio::task::spawn_blocking(move || check_safetensors(&blob))
+                    .await
+                    .map_err(|error| ReplayError::Task(error.to_string()))??;
                 let weights = self.store.publish(weights)?;
                 return Ok(Response::new(PublishAck {
                     version: weights.version,

@@ -23,7 +23,7 @@ use tracing::{error, info};
 use crate::auth::{Access, AuthInterceptor, require};
 use crate::config::ReplayConfig;
 use crate::error::ReplayError;
-use crate::parameters::{ParameterService, ParameterStore};
+use crate::parameters::{ParameterService, ParameterStore, Publishing};
 use crate::schedule;
 use crate::table::Table;
 
@@ -151,6 +151,20 @@ impl Replay for ReplayService {
     }
 }
 
+/// How a hosted parameter store takes weights over the wire: only from holders of the write
+/// token, so not at all when `[auth]` configures none (every caller would hold write access).
+fn hosted_publishing(config: &ReplayConfig) -> Publishing {
+    if config.auth.write_token.is_none() {
+        return Publishing::Refused(
+            "this replay server takes published weights only with a write token: \
+             configure [auth] write_token",
+        );
+    }
+    Publishing::WithWriteToken {
+        max_weights_bytes: config.max_weights_bytes,
+    }
+}
+
 /// Opens (restoring a checkpoint if configured) and serves a table until
 /// `shutdown` resolves; then writes a final checkpoint when configured.
 pub async fn serve(
@@ -170,6 +184,11 @@ pub async fn serve(
 /// on shutdown it turns NOT_SERVING, waiting requests are released with
 /// UNAVAILABLE, in-flight requests finish, the checkpoint schedule stops and
 /// a final checkpoint is written when `checkpoint.on_shutdown` is set.
+///
+/// The store takes published weights only with the write token of `[auth]`
+/// (none configured: `PublishWeights` is UNIMPLEMENTED), of at most
+/// `max_weights_bytes`, and only safetensors. Reflection (v1 and v1alpha) lists
+/// the services served: the parameters service only with a store.
 pub async fn serve_table(
     listener: TcpListener,
     table: Arc<Table>,
@@ -181,19 +200,28 @@ pub async fn serve_table(
     health
         .set_not_serving::<ReplayServer<ReplayService>>()
         .await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(capture_proto::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .map_err(|error| ReplayError::Config(format!("reflection: {error}")))?;
+    let mut served = vec![capture_proto::replay::v1::replay_server::SERVICE_NAME];
+    if parameters.is_some() {
+        served.push(capture_proto::learner::v1::parameters_server::SERVICE_NAME);
+    }
+    let (reflection, reflection_v1alpha) = crate::reflection::services(&served)?;
     let auth = AuthInterceptor::new(&config.auth);
     let replay = ReplayServer::new(ReplayService::new(table.clone()))
         .max_decoding_message_size(config.max_message_bytes)
         .max_encoding_message_size(config.max_message_bytes);
     let closing_parameters = parameters.clone();
     let parameter_service = parameters.map(|store| {
-        InterceptedService::new(ParameterService::new(store).into_server(), auth.clone())
+        InterceptedService::new(
+            ParameterService::new(store, hosted_publishing(&config)).into_server(),
+            auth.clone(),
+        )
     });
+    // TLS files that are missing or refused fail here, before health or the log says serving
+    // and before the checkpoint schedule starts.
+    let builder = crate::tls::server_builder(
+        crate::transport::server_keepalive(Server::builder()),
+        config.tls.as_ref(),
+    )?;
     let schedule = config
         .checkpoint
         .interval()
@@ -215,15 +243,12 @@ pub async fn serve_table(
     );
     let closing_table = table.clone();
     let closing_health = health.clone();
-    let builder = crate::tls::server_builder(
-        crate::transport::server_keepalive(Server::builder()),
-        config.tls.as_ref(),
-    )?;
     let result = builder
         .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
         .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES))
         .add_service(health_service)
         .add_service(reflection)
+        .add_service(reflection_v1alpha)
         .add_service(InterceptedService::new(replay, auth))
         .add_optional_service(parameter_service)
         .serve_with_incoming_shutdown(incoming, async move {

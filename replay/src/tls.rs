@@ -34,6 +34,22 @@ pub struct ClientTls {
     pub domain: Option<String>,
 }
 
+/// `error` and the reasons beneath it: tonic's transport error says only "transport error"
+/// and keeps what rustls refused in its sources.
+fn with_reasons(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(cause) = source {
+        let reason = cause.to_string();
+        if !text.ends_with(&reason) {
+            text.push_str(": ");
+            text.push_str(&reason);
+        }
+        source = cause.source();
+    }
+    text
+}
+
 fn read(path: &Path, what: &str) -> Result<Vec<u8>, ReplayError> {
     std::fs::read(path).map_err(|error| ReplayError::Tls {
         path: path.to_owned(),
@@ -56,9 +72,10 @@ impl ServerTls {
             .map_err(|error| ReplayError::Tls {
                 path: self.cert.clone(),
                 message: format!(
-                    "certificate {} / key {}: {error}",
+                    "certificate {} / key {}: {}",
                     self.cert.display(),
-                    self.key.display()
+                    self.key.display(),
+                    with_reasons(&error)
                 ),
             })
     }
@@ -89,7 +106,7 @@ impl ClientTls {
             .tls_config(self.load()?)
             .map_err(|error| ReplayError::Tls {
                 path: self.ca.clone(),
-                message: error.to_string(),
+                message: with_reasons(&error),
             })
     }
 }
