@@ -59,6 +59,21 @@ pub struct ActorConfig {
     /// and captures the random warm-up almost never produces (learning from demonstrations,
     /// as in DDPGfD and SACfD). Their episodes are counted apart in `ActorStatus`. Default 0.
     pub demonstrators: usize,
+    /// Whether every transition carries an expert label in the replay's extras
+    /// (`capture_agent::expert_extras_dim`: â, then its weight w = 1): what the scripted
+    /// controller commands in the transition's state, computed beside the policy in each
+    /// environment (DAgger, Ross et al. 2011), and the action itself in a demonstrator's.
+    /// The replay must store `act_dim + 1` extras. The label never enters the observation.
+    /// Needs an action space that is not a residual. Default false.
+    pub expert_labels: bool,
+    /// Guided roll-ins (Jump-Start RL, Uchendu et al. 2023): at the start of half of the
+    /// policy environments' episodes a roll-in length h is drawn uniformly from
+    /// `0..=roll_in_steps` decisions, for which the scripted controller acts before the policy
+    /// takes over, so that the policy also starts from the states late in the task (near the
+    /// capture pose) that it does not reach yet by itself. Such episodes are counted apart
+    /// (`ActorStatus::guided_ends`). 0 (the default) turns roll-ins off. Needs an action space
+    /// that is not a residual.
+    pub roll_in_steps: usize,
 }
 
 impl Default for ActorConfig {
@@ -83,6 +98,8 @@ impl Default for ActorConfig {
             local_buffer: 4096,
             max_env_steps: None,
             demonstrators: 0,
+            expert_labels: false,
+            roll_in_steps: 0,
         }
     }
 }

@@ -13,6 +13,13 @@ pub enum ActorError {
     Agent(#[from] capture_agent::error::AgentError),
     #[error("replay: {0}")]
     Replay(ReplayError),
+    /// The replay server refused the insert token (UNAUTHENTICATED: none or an unknown one;
+    /// PERMISSION_DENIED: a read-only one). The actor stops rather than retry.
+    #[error(
+        "the replay server refused this actor's token ({code:?}: {message}); give its write \
+         token as replay_token, CAPTURE_REPLAY_WRITE_TOKEN(_FILE) or --replay-token(-file)"
+    )]
+    ReplayTokenRefused { code: tonic::Code, message: String },
     /// A CA file (of the replay or the parameters client) is missing, unreadable or refused.
     #[error("tls {}: {message}", path.display())]
     Tls { path: PathBuf, message: String },

@@ -8,9 +8,11 @@ use capture_agent::Dims;
 use capture_agent::fused::FusedActor;
 use capture_replay::batch::{Transition, Transitions};
 use capture_replay::client::{ClientConfig, ReplayClient};
+use capture_replay::error::ReplayError;
 use capture_replay::parameters::WeightsVersion;
+use capture_sim::physics::N_ARM;
 use capture_sim::task::scripted::{ScriptedController, ScriptedState};
-use capture_sim::task::{ACT_DIM, EndReason, OBS_DIM, VecEnv, scenario};
+use capture_sim::task::{ACT_DIM, EndReason, OBS_DIM, Stage, VecEnv, scenario};
 use rand::{Rng, SeedableRng};
 use std::collections::VecDeque;
 use std::future::Future;
@@ -18,7 +20,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{Notify, watch};
-use tracing::{info, warn};
+use tracing::{error, info, warn};
 
 /// What an actor reports while it runs.
 #[derive(Debug, Clone, Default)]
@@ -46,6 +48,10 @@ pub struct ActorStatus {
     /// How the demonstrators' episodes (`ActorConfig::demonstrators`) ended; they are not in
     /// `episodes`, `ends` or the windowed rates.
     pub demonstration_ends: EndCounts,
+    /// How the policy environments' episodes that began with a guided roll-in
+    /// (`ActorConfig::roll_in_steps`) ended; they are not in `episodes`, `ends` or the
+    /// windowed rates either.
+    pub guided_ends: EndCounts,
 }
 
 /// Episodes by how they ended, counted since the actor started.
@@ -113,6 +119,13 @@ pub async fn run(
             config.demonstrators, config.envs
         )));
     }
+    if (config.expert_labels || config.roll_in_steps > 0) && config.task.action.residual() {
+        return Err(ActorError::Config(
+            "expert_labels and roll_in_steps need an action space that is not a residual \
+             (residual_scale 0): the scripted controller's own command is the label and acts"
+                .into(),
+        ));
+    }
     let spec = scenario::find(&config.scenario, &[])?;
     let planner = capture_planner::build(config.planner, config.planner_weights.as_deref())?;
     let mut env = VecEnv::with_planner(
@@ -126,6 +139,11 @@ pub async fn run(
     let dims = Dims {
         obs_dim: OBS_DIM,
         act_dim: ACT_DIM,
+    };
+    let extras_dim = if config.expert_labels {
+        capture_agent::expert_extras_dim(dims)
+    } else {
+        0
     };
     let stop = Arc::new(AtomicBool::new(false));
     let outbox = Arc::new(Outbox::default());
@@ -157,13 +175,40 @@ pub async fn run(
             let n = env.len();
             let mut policy: Option<(u64, FusedActor)> = None;
             let mut returns = vec![0.0f64; n];
-            let mut pending = Transitions::with_capacity(OBS_DIM, ACT_DIM, config.insert_batch);
+            let mut pending =
+                Transitions::with_extras(OBS_DIM, ACT_DIM, extras_dim, config.insert_batch);
             let (mut env_steps, mut episodes) = (0u64, 0u64);
             let mut window = (Instant::now(), 0u64, Vec::<f64>::new(), 0u64, 0u64);
             let mut ends = EndCounts::default();
             let mut demonstration_ends = EndCounts::default();
             let demonstrator = ScriptedController::default();
-            let mut demonstrator_states = vec![ScriptedState::default(); config.demonstrators];
+            // The scripted controller's memory for each environment it acts in or labels.
+            let experts = if config.expert_labels || config.roll_in_steps > 0 {
+                n
+            } else {
+                config.demonstrators
+            };
+            // Decisions left in each environment's guided roll-in (0: the policy acts).
+            let mut roll_in = vec![0usize; n];
+            // Whether each environment's present episode began with a roll-in.
+            let mut guided = vec![false; n];
+            let draw_roll_in = |rng: &mut rand_chacha::ChaCha8Rng| -> usize {
+                if config.roll_in_steps > 0 && rng.random_bool(0.5) {
+                    rng.random_range(0..=config.roll_in_steps)
+                } else {
+                    0
+                }
+            };
+            for i in config.demonstrators..n {
+                roll_in[i] = draw_roll_in(&mut rng);
+                guided[i] = roll_in[i] > 0;
+            }
+            let mut guided_ends = EndCounts::default();
+            let mut expert_states = vec![ScriptedState::default(); experts];
+            let mut labels = vec![0.0f32; if config.expert_labels { n * ACT_DIM } else { 0 }];
+            // Whether each environment's fingers answer to the action (not held open).
+            let mut fingers_free = vec![true; n];
+            let mut extras = vec![0.0f32; extras_dim];
             while !thread_stop.load(Ordering::Relaxed)
                 && config.max_env_steps.is_none_or(|max| env_steps < max)
             {
@@ -186,13 +231,30 @@ pub async fn run(
                         .map(|_| rng.random_range(-1.0f32..1.0))
                         .collect(),
                 };
-                for (i, state) in demonstrator_states.iter_mut().enumerate() {
+                for (i, state) in expert_states.iter_mut().enumerate() {
                     let action = demonstrator.act(&env.envs()[i], state);
-                    actions[i * ACT_DIM..(i + 1) * ACT_DIM].copy_from_slice(&action);
+                    if i < config.demonstrators || roll_in[i] > 0 {
+                        actions[i * ACT_DIM..(i + 1) * ACT_DIM].copy_from_slice(&action);
+                    }
+                    if config.expert_labels {
+                        labels[i * ACT_DIM..(i + 1) * ACT_DIM].copy_from_slice(&action);
+                        let env = &env.envs()[i];
+                        fingers_free[i] = !env.config().stage.hold_fingers_open_in_approach
+                            || env.stage() == Some(Stage::Enclose);
+                    }
                 }
                 let step = env.step(&actions)?;
                 for (i, result) in step.results.iter().enumerate() {
                     let obs = &observations[i * OBS_DIM..(i + 1) * OBS_DIM];
+                    if config.expert_labels {
+                        // â, then the weight of each entry: the finger entries count only
+                        // where the fingers answer to the action.
+                        extras[..ACT_DIM].copy_from_slice(&labels[i * ACT_DIM..(i + 1) * ACT_DIM]);
+                        let finger_weight = if fingers_free[i] { 1.0 } else { 0.0 };
+                        for (k, weight) in extras[ACT_DIM..].iter_mut().enumerate() {
+                            *weight = if k < N_ARM { 1.0 } else { finger_weight };
+                        }
+                    }
                     pending
                         .push(Transition {
                             obs,
@@ -201,6 +263,7 @@ pub async fn run(
                             next_obs: &result.observation,
                             terminated: result.terminated,
                             truncated: result.truncated,
+                            extras: &extras,
                         })
                         .map_err(ActorError::Replay)?;
                     if i < config.demonstrators {
@@ -210,7 +273,14 @@ pub async fn run(
                                 result.info.enclose_start_error.is_some(),
                                 result.info.captured_at.is_some(),
                             );
-                            demonstrator_states[i] = ScriptedState::default();
+                        }
+                    } else if guided[i] {
+                        if let Some(end) = result.info.end {
+                            guided_ends.add(
+                                end,
+                                result.info.enclose_start_error.is_some(),
+                                result.info.captured_at.is_some(),
+                            );
                         }
                     } else if result.terminated || result.truncated {
                         returns[i] += result.reward;
@@ -235,6 +305,19 @@ pub async fn run(
                     } else {
                         returns[i] += result.reward;
                     }
+                    if (result.terminated || result.truncated || result.info.end.is_some())
+                        && let Some(state) = expert_states.get_mut(i)
+                    {
+                        *state = ScriptedState::default();
+                    }
+                    if i >= config.demonstrators {
+                        if result.terminated || result.truncated {
+                            roll_in[i] = draw_roll_in(&mut rng);
+                            guided[i] = roll_in[i] > 0;
+                        } else {
+                            roll_in[i] = roll_in[i].saturating_sub(1);
+                        }
+                    }
                     let next = step.reset_observations[i]
                         .as_deref()
                         .unwrap_or(&result.observation);
@@ -246,7 +329,7 @@ pub async fn run(
                 if pending.count() >= config.insert_batch {
                     let full = std::mem::replace(
                         &mut pending,
-                        Transitions::with_capacity(OBS_DIM, ACT_DIM, config.insert_batch),
+                        Transitions::with_extras(OBS_DIM, ACT_DIM, extras_dim, config.insert_batch),
                     );
                     thread_outbox.push(full, config.local_buffer, &thread_stop);
                 }
@@ -281,6 +364,7 @@ pub async fn run(
                             * 1e-9,
                         ends,
                         demonstration_ends,
+                        guided_ends,
                     });
                     window = (Instant::now(), 0, Vec::new(), 0, 0);
                 }
@@ -294,6 +378,7 @@ pub async fn run(
                 s.episodes = episodes;
                 s.ends = ends;
                 s.demonstration_ends = demonstration_ends;
+                s.guided_ends = guided_ends;
             });
             Ok(())
         })
@@ -315,15 +400,17 @@ pub async fn run(
     stop.store(true, Ordering::Relaxed);
     outbox.ready.notify_one();
     let mut sender = sender;
-    if tokio::time::timeout(Duration::from_secs(5), &mut sender)
-        .await
-        .is_err()
-    {
+    let sent = tokio::time::timeout(Duration::from_secs(5), &mut sender).await;
+    if sent.is_err() {
         // Dropping a JoinHandle leaves the task running: a sender still reconnecting to a
         // replay server that is gone would outlive the actor.
         sender.abort();
     }
     watcher.abort();
+    // A sender the replay server refused stopped the environments: that is why they ended.
+    if let Ok(Ok(Err(refused))) = sent {
+        return Err(refused);
+    }
     joined.map_err(|_| ActorError::Thread("the environment thread panicked".into()))?
 }
 
@@ -370,8 +457,30 @@ impl Outbox {
     }
 }
 
+/// The error to stop with when the replay server refused the actor's token (UNAUTHENTICATED:
+/// none or an unknown one; PERMISSION_DENIED: a read-only one): retrying cannot mend that,
+/// unlike a server that is down. `None` for every other failure.
+fn token_refused(error: &ReplayError) -> Option<ActorError> {
+    match error {
+        ReplayError::Status(status)
+            if matches!(
+                status.code(),
+                tonic::Code::Unauthenticated | tonic::Code::PermissionDenied
+            ) =>
+        {
+            Some(ActorError::ReplayTokenRefused {
+                code: status.code(),
+                message: status.message().to_string(),
+            })
+        }
+        _ => None,
+    }
+}
+
 /// Sends queued batches over one insert stream; on failure reconnects with exponential
-/// backoff (100 ms doubling to 5 s) and resends the batch it was holding.
+/// backoff (100 ms doubling to 5 s) and resends the batch it was holding. A token the replay
+/// server refuses stops the actor instead ([`ActorError::ReplayTokenRefused`]): the sender
+/// sets `stop`, so the environments end too.
 async fn send_loop(
     config: ActorConfig,
     client_config: ClientConfig,
@@ -379,7 +488,13 @@ async fn send_loop(
     replay_size: Arc<AtomicU64>,
     inserted: Arc<AtomicU64>,
     stop: Arc<AtomicBool>,
-) {
+) -> Result<(), ActorError> {
+    let refuse = |refused: ActorError| -> Result<(), ActorError> {
+        error!(error = %refused, "replay refused the actor's token; stopping");
+        stop.store(true, Ordering::Relaxed);
+        outbox.space.notify_all();
+        Err(refused)
+    };
     let mut delay = Duration::from_millis(100);
     let mut holding: Option<Transitions> = None;
     loop {
@@ -393,11 +508,14 @@ async fn send_loop(
                 session
             }
             Err(error) => {
+                if let Some(refused) = token_refused(&error) {
+                    return refuse(refused);
+                }
                 if stop.load(Ordering::Relaxed)
                     && holding.is_none()
                     && outbox.queued.load(Ordering::Relaxed) == 0
                 {
-                    return;
+                    return Ok(());
                 }
                 warn!(%error, delay_ms = delay.as_millis() as u64, "replay unreachable; buffering locally");
                 tokio::time::sleep(delay).await;
@@ -420,7 +538,7 @@ async fn send_loop(
                             inserted = inserted.load(Ordering::Relaxed),
                             "actor sender stopped"
                         );
-                        return;
+                        return Ok(());
                     }
                     let _ =
                         tokio::time::timeout(Duration::from_millis(200), outbox.ready.notified())
@@ -436,6 +554,9 @@ async fn send_loop(
                     }
                 }
                 Err(error) => {
+                    if let Some(refused) = token_refused(&error) {
+                        return refuse(refused);
+                    }
                     warn!(%error, "insert stream broke; reconnecting");
                     holding = Some(batch);
                     break;

@@ -1,5 +1,5 @@
-//! `capture train` through the real binary, tiny: 1700 environment steps in the default
-//! (joint-velocity) action space with one demonstrator. The run directory records the action space and how
+//! `capture train` through the real binary, tiny: 1700 environment steps of the default
+//! (stand-alone) recipe in the joint-velocity action space with one demonstrator. The run directory records the action space and how
 //! every episode ended, and a resume in another action space is refused.
 
 use std::path::Path;
@@ -27,7 +27,11 @@ fn train(out: &Path, extra: &[&str]) -> Output {
 fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched_resume() {
     let out = std::env::temp_dir().join(format!("capture-train-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let first = train(&out, &["--env-steps", "1700", "--sac"]);
+    // No roll-ins here, so that the one policy environment's episode is the policy's own.
+    let first = train(
+        &out,
+        &["--env-steps", "1700", "--sac", "--roll-in-steps", "0"],
+    );
     let stderr = String::from_utf8_lossy(&first.stderr);
     assert!(first.status.success(), "{stderr}");
 
@@ -36,13 +40,17 @@ fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched
             .expect("config.json is JSON");
     assert_eq!(config["train_task"]["action"]["arm"], "joint_velocity");
     assert_eq!(config["task"]["action"]["arm"], "joint_velocity");
-    // The default recipe: a residual on the scripted controller, started at zero, with a
-    // critic burn-in and the action penalty.
-    assert_eq!(config["train_task"]["action"]["residual_scale"], 0.2);
-    assert_eq!(config["train_task"]["action"]["residual_bound"], "relative");
+    // The default recipe: the policy acts alone (no scripted base), taught by the scripted
+    // controller's labels with a behaviour-cloning term; the flag given overrides it.
+    assert_eq!(config["recipe"], "standalone");
+    assert_eq!(config["train_task"]["action"]["residual_scale"], 0.0);
     assert_eq!(config["oac"]["initial_log_std"], -1.0);
-    assert_eq!(config["oac"]["critic_burn_in_updates"], 20_000);
-    assert_eq!(config["oac"]["action_penalty"], 1.0);
+    assert_eq!(config["oac"]["critic_burn_in_updates"], 0);
+    assert_eq!(config["oac"]["action_penalty"], 0.0);
+    assert_eq!(config["oac"]["bc_weight"], 10.0);
+    assert_eq!(config["expert_labels"], true);
+    assert_eq!(config["resolved_recipe"]["roll_in_steps"], 0);
+    assert_eq!(config["replay"]["extras_dim"], 28);
 
     let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).expect("metrics");
     let last: serde_json::Value =
@@ -84,7 +92,7 @@ fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched
 
     let mismatched = train(
         &out,
-        &["--env-steps", "2000", "--residual-scale", "0", "--resume"],
+        &["--env-steps", "2000", "--recipe", "residual", "--resume"],
     );
     assert!(!mismatched.status.success());
     let stderr = String::from_utf8_lossy(&mismatched.stderr);

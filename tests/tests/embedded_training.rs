@@ -15,14 +15,22 @@ use tokio::sync::watch;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn learner_trains_on_streamed_transitions_and_publishes_weights() {
-    trains_and_publishes(Backend::Fused, 300).await;
+    trains_and_publishes(Backend::Fused, 300, false).await;
+}
+
+/// The stand-alone recipe's labels: every row the actor streams carries the scripted
+/// controller's action in the replay's extras, and the learner's behaviour-cloning term sees
+/// them (its error is measured on them, so it is positive only where labels arrived).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn expert_labels_travel_with_the_transitions_to_the_learner() {
+    trains_and_publishes(Backend::Fused, 200, true).await;
 }
 
 /// The candle backend (on the CPU in this build; on CUDA with the `cuda` feature and a GPU)
 /// through the same services; candle's autograd is slower, so fewer updates.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_candle_backend_trains_publishes_and_checkpoints() {
-    let checkpoints = trains_and_publishes(Backend::Candle, 120).await;
+    let checkpoints = trains_and_publishes(Backend::Candle, 120, false).await;
     let dir = checkpoints.path();
     let counters = serde_json::from_slice::<checkpoint::Counters>(
         &std::fs::read(checkpoint::counters_path(dir)).expect("learner.json"),
@@ -50,16 +58,32 @@ async fn the_candle_backend_trains_publishes_and_checkpoints() {
     assert_eq!(restored, candle.actor_bytes().expect("actor blob"));
 }
 
-/// Runs the services with the learner on `backend` for `updates` updates; returns its
-/// checkpoint folder.
-async fn trains_and_publishes(backend: Backend, updates: u64) -> tempfile::TempDir {
+/// Runs the services with the learner on `backend` for `updates` updates, with the scripted
+/// controller's labels on every row where `expert_labels`; returns its checkpoint folder.
+async fn trains_and_publishes(
+    backend: Backend,
+    updates: u64,
+    expert_labels: bool,
+) -> tempfile::TempDir {
     let checkpoints = tempfile::tempdir().expect("tempdir");
     let mut oac = OacConfig::oac_reference();
     oac.warmup_steps = 512;
     oac.batch_size = 64;
+    if expert_labels {
+        oac.bc_weight = 10.0;
+    }
+    let dims = capture_agent::Dims {
+        obs_dim: OBS_DIM,
+        act_dim: ACT_DIM,
+    };
     let mut replay = ReplayConfig {
         obs_dim: OBS_DIM as u32,
         act_dim: ACT_DIM as u32,
+        extras_dim: if expert_labels {
+            capture_agent::expert_extras_dim(dims) as u32
+        } else {
+            0
+        },
         capacity: 50_000,
         ..ReplayConfig::default()
     };
@@ -112,6 +136,7 @@ async fn trains_and_publishes(backend: Backend, updates: u64) -> tempfile::TempD
         max_updates: Some(updates),
         backend,
         checkpoint_dir: Some(checkpoints.path().to_owned()),
+        expert_labels,
         ..LearnerConfig::default()
     };
     let (learner_tx, mut learner_status) = watch::channel(LearnerStatus::default());
@@ -130,6 +155,7 @@ async fn trains_and_publishes(backend: Backend, updates: u64) -> tempfile::TempD
         scenario: "fig11".into(),
         oac,
         insert_batch: 128,
+        expert_labels,
         ..ActorConfig::default()
     };
     let (actor_tx, _actor_status) = watch::channel(ActorStatus::default());
@@ -148,6 +174,14 @@ async fn trains_and_publishes(backend: Backend, updates: u64) -> tempfile::TempD
             && metrics.policy_loss.is_finite()
             && metrics.alpha.is_finite()
     );
+    if expert_labels {
+        assert!(
+            metrics.bc_error.is_finite() && metrics.bc_error > 0.0,
+            "labels reached the learner: {metrics:?}"
+        );
+    } else {
+        assert_eq!(metrics.bc_error, 0.0, "no labels, no error: {metrics:?}");
+    }
 
     let source = capture_actor::weights::WeightsSource::new(&parameters_address, None, None)
         .expect("weights source");

@@ -10,6 +10,7 @@ mod health;
 mod model;
 pub(crate) mod planner;
 mod policy;
+mod recipe;
 mod render;
 mod report;
 pub(crate) mod roles;

@@ -2,8 +2,12 @@
 //! evaluator run in one process on one machine, talking over real gRPC on 127.0.0.1 through
 //! the same service code the separate processes use.
 
+#[path = "train_metrics.rs"]
+mod metrics;
+
 use super::embedded::{Services, stopped};
 use super::planner::PlannerArgs;
+use super::recipe::{Recipe, RecipeName};
 use anyhow::Context;
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::{OacConfig, Preset};
@@ -12,8 +16,8 @@ use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
 use clap::Args;
-use serde::Serialize;
-use std::io::Write;
+use metrics::Ends;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
@@ -62,45 +66,58 @@ pub struct TrainArgs {
     /// (`docs/training/README.md`, v10).
     #[arg(long, default_value = "joint-velocity")]
     pub arm_action: capture_sim::task::action::ArmAction,
+    /// The set of training choices the flags below start from: `standalone` (the policy acts
+    /// alone, taught by the scripted controller's labels and demonstrations) or `residual`
+    /// (the policy corrects the scripted controller's command). Each flag below overrides it.
+    #[arg(long, value_enum, default_value = "standalone")]
+    pub recipe: RecipeName,
     /// Makes the policy's action a residual on the scripted controller with weight k: the
-    /// environment applies clamp(a_scripted + k·a, −1, 1), so a zero action is the scripted
-    /// baseline (`ActionConfig::residual_scale`); it overrides the config file's
-    /// `[task.action].residual_scale`. Default 0.2; 0 is the paper's policy acting alone. At
-    /// k = 0.5 a saturated correction held the hand beyond the 8 cm switch to the enclose
-    /// stage (`docs/training/README.md`, v9b).
-    #[arg(long, default_value_t = 0.2)]
-    pub residual_scale: f64,
-    /// How the arm part of the residual is bounded (`ActionConfig::residual_bound`):
-    /// `absolute`, k·a; or `relative`, k·a times the base's largest arm command (at least
-    /// 0.1), which can slow the scripted controller but not stop it. It overrides the config
-    /// file's `[task.action].residual_bound`. Default `relative`: most of v10's held-out
-    /// failures under `absolute` were the hand held still just outside the switch radius, and
-    /// with `relative` the same recipe captured 389 (OAC) and 390 (SAC) of 400 held-out poses
-    /// against 361 and 385 (`docs/training/README.md`, v11).
-    #[arg(long, default_value = "relative")]
-    pub residual_bound: capture_sim::task::action::ResidualBound,
+    /// environment applies clamp(a_scripted + k·a, −1, 1) (`ActionConfig::residual_scale`);
+    /// 0 is the policy acting alone. Overrides the recipe and the config file's
+    /// `[task.action].residual_scale`.
+    #[arg(long)]
+    pub residual_scale: Option<f64>,
+    /// How the arm part of a residual is bounded (`ActionConfig::residual_bound`): `absolute`,
+    /// k·a; or `relative`, k·a times the base's largest arm command (at least 0.1), which can
+    /// slow the scripted controller but not stop it. Overrides the recipe.
+    #[arg(long)]
+    pub residual_bound: Option<capture_sim::task::action::ResidualBound>,
     /// How the policy's output layer starts: `drawn` like the other layers, or a number V:
-    /// zero weights and log σ_T = V, so that the untrained deterministic policy acts 0 (the
-    /// scripted controller, with a residual; `OacConfig::initial_log_std`). Default −1.
-    #[arg(long, allow_hyphen_values = true, default_value = "-1")]
-    pub initial_log_std: InitialLogStd,
+    /// zero weights and log σ_T = V, so that the untrained deterministic policy acts 0
+    /// (`OacConfig::initial_log_std`). Overrides the recipe.
+    #[arg(long, allow_hyphen_values = true)]
+    pub initial_log_std: Option<InitialLogStd>,
     /// Updates at the start in which only the critics learn and the policy and α stay
-    /// (`OacConfig::critic_burn_in_updates`). Default 20 000 (80 000 env steps at 0.25
-    /// updates per step); 0 updates everything from the start.
-    #[arg(long, default_value_t = 20_000)]
-    pub critic_burn_in_updates: u64,
-    /// Weight λ_a of mean ‖a‖² in the policy loss: with a residual it keeps the policy near
-    /// the scripted controller unless the critics pay for the difference
-    /// (`OacConfig::action_penalty`). Default 1; without it the learned corrections lost
-    /// captures the base made (`docs/training/README.md`, v9c). 0 is eq. (12) alone.
-    #[arg(long, default_value_t = 1.0)]
-    pub action_penalty: f64,
+    /// (`OacConfig::critic_burn_in_updates`). Overrides the recipe.
+    #[arg(long)]
+    pub critic_burn_in_updates: Option<u64>,
+    /// Weight λ_a of mean ‖a‖² in the policy loss (`OacConfig::action_penalty`); 0 is
+    /// eq. (12) alone. Overrides the recipe.
+    #[arg(long)]
+    pub action_penalty: Option<f64>,
     /// How many of the `--envs` environments act with the scripted controller instead of the
     /// policy and stream its demonstrations into the replay (`ActorConfig::demonstrators`);
-    /// 0 is the paper's pure exploration. With a residual a demonstrator sends a = 0, so its
-    /// environment is the scripted controller alone.
-    #[arg(long, default_value_t = 1)]
-    pub demonstrators: usize,
+    /// 0 is pure exploration. Their episodes are counted apart. Overrides the recipe.
+    #[arg(long)]
+    pub demonstrators: Option<usize>,
+    /// Whether every training transition carries what the scripted controller would command
+    /// in its state (the expert's action â, as in DAgger; `ActorConfig::expert_labels`). The
+    /// labels go to the replay beside the transition, never into the observation, and feed
+    /// only the behaviour-cloning term of the policy loss (`--bc-weight`). Needs
+    /// `--residual-scale 0`. Overrides the recipe.
+    #[arg(long)]
+    pub expert_labels: Option<bool>,
+    /// λ_BC, weight of the behaviour-cloning term λ_BC · q̄ · Σ w (tanh μ − â)² / B in the
+    /// policy loss, q̄ = max(1, mean |Q_LB|) (`OacConfig::bc_weight`); 0 turns it off.
+    /// Overrides the recipe.
+    #[arg(long)]
+    pub bc_weight: Option<f64>,
+    /// Guided roll-ins: half of the policy environments' episodes begin with the scripted
+    /// controller acting for a number of decisions drawn uniformly from 0..=N, then the policy
+    /// takes over (`ActorConfig::roll_in_steps`); they are counted apart (`guided_ends`). 0
+    /// turns them off. Overrides the recipe.
+    #[arg(long)]
+    pub roll_in_steps: Option<usize>,
     /// Environments stepped by the embedded actor.
     #[arg(long, default_value_t = 4)]
     pub envs: usize,
@@ -139,6 +156,26 @@ pub struct TrainArgs {
     pub config: Option<PathBuf>,
 }
 
+impl TrainArgs {
+    /// The recipe named by `--recipe` with every flag given on the command line applied.
+    pub fn resolve_recipe(&self) -> Recipe {
+        let base = self.recipe.recipe();
+        Recipe {
+            residual_scale: self.residual_scale.unwrap_or(base.residual_scale),
+            residual_bound: self.residual_bound.unwrap_or(base.residual_bound),
+            initial_log_std: self.initial_log_std.map_or(base.initial_log_std, |v| v.0),
+            critic_burn_in_updates: self
+                .critic_burn_in_updates
+                .unwrap_or(base.critic_burn_in_updates),
+            action_penalty: self.action_penalty.unwrap_or(base.action_penalty),
+            demonstrators: self.demonstrators.unwrap_or(base.demonstrators),
+            expert_labels: self.expert_labels.unwrap_or(base.expert_labels),
+            bc_weight: self.bc_weight.unwrap_or(base.bc_weight),
+            roll_in_steps: self.roll_in_steps.unwrap_or(base.roll_in_steps),
+        }
+    }
+}
+
 /// `--initial-log-std`: `drawn` (`None`) or log σ_T for a constant policy head.
 #[derive(Debug, Clone, Copy)]
 pub struct InitialLogStd(pub Option<f64>);
@@ -160,8 +197,13 @@ impl std::str::FromStr for InitialLogStd {
 struct RunConfig<'a> {
     preset: &'a str,
     sac: bool,
+    /// The recipe named on the command line, and its choices after the flags' overrides.
+    recipe: RecipeName,
+    resolved_recipe: Recipe,
     /// Environments acting with the scripted controller.
     demonstrators: usize,
+    /// Whether every transition carries the scripted controller's action as a label.
+    expert_labels: bool,
     env_steps: u64,
     envs: usize,
     scenario: &'a str,
@@ -178,11 +220,15 @@ struct RunConfig<'a> {
     replay: &'a ReplayConfig,
 }
 
-/// One metrics record (JSONL line and CSV row).
-#[derive(Debug, Serialize)]
+/// One metrics record (JSONL line and CSV row; `train_metrics.rs`). The counters run over
+/// every invocation of the run: a `--resume` continues them from the last record.
+#[derive(Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
 struct Record {
+    /// Seconds of training over every invocation of the run.
     wall_s: f64,
     env_steps: u64,
+    /// Training episodes of the policy (not the demonstrators' or the guided ones).
     episodes: u64,
     updates: u64,
     updates_per_s: f64,
@@ -201,11 +247,16 @@ struct Record {
     entropy: Option<f64>,
     /// Mean Q over the last update's batch.
     mean_q: Option<f64>,
+    /// Σ w ‖tanh μ − â‖² / Σ w over the last update's batch (0 without expert labels).
+    bc_error: Option<f64>,
     eval_success_rate: Option<f64>,
-    /// How the training episodes since this invocation started ended (cumulative).
-    ends: capture_actor::EndCounts,
+    /// How the training episodes ended (cumulative).
+    ends: Ends,
     /// How the demonstrators' episodes ended (cumulative; `--demonstrators`).
-    demonstration_ends: capture_actor::EndCounts,
+    demonstration_ends: Ends,
+    /// How the policy's episodes that began with a guided roll-in ended (cumulative;
+    /// `--roll-in-steps`).
+    guided_ends: Ends,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -232,13 +283,26 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     }
     oac.target_entropy = Some(args.target_entropy);
     oac.gamma = args.gamma.unwrap_or(oac.gamma);
-    oac.initial_log_std = args.initial_log_std.0;
-    oac.critic_burn_in_updates = args.critic_burn_in_updates;
-    oac.action_penalty = args.action_penalty;
+    let recipe = args.resolve_recipe();
+    oac.initial_log_std = recipe.initial_log_std;
+    oac.critic_burn_in_updates = recipe.critic_burn_in_updates;
+    oac.action_penalty = recipe.action_penalty;
+    oac.bc_weight = recipe.bc_weight;
     oac.validate()?;
+    anyhow::ensure!(
+        !recipe.expert_labels || recipe.residual_scale == 0.0,
+        "--expert-labels labels the policy's own action space, so it needs --residual-scale 0"
+    );
     if args.out.exists() && !args.resume && args.out.join("metrics.jsonl").exists() {
         anyhow::bail!(
             "{} already holds a run; pass --resume to continue it or choose another --out",
+            args.out.display()
+        );
+    }
+    if args.resume && !args.out.join("config.json").is_file() {
+        anyhow::bail!(
+            "--resume: {} holds no run to continue (no config.json); leave out --resume to \
+             start a new run there",
             args.out.display()
         );
     }
@@ -248,8 +312,8 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
     let mut task = capture_config.task.clone();
     task.action.arm = args.arm_action;
-    task.action.residual_scale = args.residual_scale;
-    task.action.residual_bound = args.residual_bound;
+    task.action.residual_scale = recipe.residual_scale;
+    task.action.residual_bound = recipe.residual_bound;
     let train_task = TaskConfig {
         end_on_success: false,
         ..task.clone()
@@ -264,6 +328,9 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         capture_config.planner_weights.clone(),
     )?;
     let mut replay = replay_config(&oac, args.updates_per_step, args.seed);
+    if recipe.expert_labels {
+        replay.extras_dim = capture_agent::expert_extras_dim(capture_agent::CAPTURE_DIMS) as u32;
+    }
     replay.checkpoint.dir = Some(checkpoints.join("replay"));
     replay.checkpoint.interval_secs = 600;
     if args.resume {
@@ -282,7 +349,10 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let run_config = RunConfig {
         preset: preset.name(),
         sac: args.sac,
-        demonstrators: args.demonstrators,
+        recipe: args.recipe,
+        resolved_recipe: recipe,
+        demonstrators: recipe.demonstrators,
+        expert_labels: recipe.expert_labels,
         env_steps: args.env_steps,
         envs: args.envs,
         scenario: &args.scenario,
@@ -309,13 +379,19 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         act_dim: ACT_DIM,
         checkpoint_dir: Some(checkpoints.join("learner")),
         backend: args.learner_backend,
+        expert_labels: recipe.expert_labels,
         ..LearnerConfig::default()
     };
     let services = Services::start(replay.clone(), learner_config, &shutdown).await?;
     let (store, learner_status) = (services.store.clone(), services.learner_status.clone());
 
-    // Actor.
-    let previous_steps = read_previous_env_steps(&args.out);
+    // Actor. A resumed run's counters go on from its last record.
+    let before: Record = if args.resume {
+        metrics::last_record(&args.out).unwrap_or_default()
+    } else {
+        Record::default()
+    };
+    let previous_steps = before.env_steps;
     let actor_config = ActorConfig {
         replay: services.replay_address.clone(),
         parameters: services.parameters_address.clone(),
@@ -328,7 +404,9 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         planner_weights: planner_weights.clone(),
         oac: oac.clone(),
         max_env_steps: Some(args.env_steps.saturating_sub(previous_steps)),
-        demonstrators: args.demonstrators,
+        demonstrators: recipe.demonstrators,
+        expert_labels: recipe.expert_labels,
+        roll_in_steps: recipe.roll_in_steps,
         ..ActorConfig::default()
     };
     let (actor_status_tx, actor_status) = watch::channel(ActorStatus::default());
@@ -346,22 +424,11 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     progress.set_position(previous_steps);
-    let mut jsonl = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(args.out.join("metrics.jsonl"))?;
-    let csv_path = args.out.join("metrics.csv");
-    let new_csv = !csv_path.exists();
-    let mut csv = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&csv_path)?;
-    if new_csv {
-        writeln!(
-            csv,
-            "wall_s,env_steps,episodes,updates,updates_per_s,env_steps_per_s,learner_wait_fraction,weights_version,replay_size,train_return,train_success_rate,train_enclose_rate,critic_loss,policy_loss,alpha,entropy,mean_q,eval_success_rate,ends_enclosed,ends_captured,ends_arm_contact,ends_palm_contact,ends_finger_contact,ends_target_lost,ends_diverged,ends_time_limit,ends_success"
-        )?;
-    }
+    let columns = metrics::csv_columns(&Record::default())?;
+    let mut metrics_files = metrics::MetricsFiles::open::<Record>(&args.out, &columns)?;
+    // Until the actor's first insert is acknowledged it knows no replay size; then it is
+    // asked of the replay server (after a resume it holds the restored transitions).
+    let mut replay_client: Option<capture_replay::client::ReplayClient> = None;
     let start = Instant::now();
     let mut last_eval = Instant::now();
     let mut tick = tokio::time::interval(Duration::from_secs(5));
@@ -389,8 +456,11 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         if interrupted {
             break;
         }
-        let actor = actor_status.borrow().clone();
-        let learner = learner_status.borrow().clone();
+        let mut actor = actor_status.borrow().clone();
+        let learner = learner_status_or_published(&learner_status, &store);
+        if actor.replay_size == 0 {
+            actor.replay_size = replay_size(&mut replay_client, &services.replay_address).await;
+        }
         last_return = actor.mean_return.or(last_return);
         last_success = actor.success_rate.or(last_success);
         last_enclose = actor.enclose_rate.or(last_enclose);
@@ -426,13 +496,13 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         }
         let record = Record::from_status(
             start.elapsed().as_secs_f64(),
-            previous_steps,
+            &before,
             &actor,
             &learner,
             [last_return, last_success, last_enclose],
             eval_success_rate,
         );
-        write_record(&mut jsonl, &mut csv, &record)?;
+        metrics_files.append(&record)?;
         progress.set_position(record.env_steps.min(args.env_steps));
         progress.set_message(format!(
             "{:.0} upd/s  {:.0} steps/s  return {}  enclose {}  success {}  episodes {} enclosed {} captured {}",
@@ -447,9 +517,9 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
             last_success
                 .map(|s| format!("{:.0}%", 100.0 * s))
                 .unwrap_or_else(|| "-".into()),
-            actor.episodes,
-            actor.ends.enclosed,
-            actor.ends.captured,
+            record.episodes,
+            record.ends.enclosed,
+            record.ends.captured,
         ));
     }
     let _ = shutdown_tx.send(true);
@@ -459,10 +529,10 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     };
     actor_result.context("actor task")??;
     let actor = actor_status.borrow().clone();
-    let learner = learner_status.borrow().clone();
+    let learner = learner_status_or_published(&learner_status, &store);
     let final_record = Record::from_status(
         start.elapsed().as_secs_f64(),
-        previous_steps,
+        &before,
         &actor,
         &learner,
         [
@@ -472,20 +542,89 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         ],
         None,
     );
-    write_record(&mut jsonl, &mut csv, &final_record)?;
+    metrics_files.append(&final_record)?;
     services.join().await?;
     progress.finish_with_message("done");
-    match write_plots(&args.out, if args.sac { "sac" } else { "oac" }) {
-        Ok(()) => {}
-        Err(error) => eprintln!(
-            "capture train: no plots written ({error:#}); the metrics are in metrics.jsonl"
-        ),
-    }
+    let plots = match write_plots(&args.out, if args.sac { "sac" } else { "oac" }) {
+        Ok(plots) => plots,
+        Err(error) => {
+            eprintln!(
+                "capture train: no plots written ({error:#}); the metrics are in metrics.jsonl"
+            );
+            Vec::new()
+        }
+    };
     println!(
-        "run directory: {} (config.json, metrics.jsonl, metrics.csv, checkpoints/, eval-*.json)",
-        args.out.display()
+        "run directory: {} ({})",
+        args.out.display(),
+        run_contents(&args.out, &plots).join(", ")
     );
     Ok(())
+}
+
+/// The learner's latest status, with its update count and weights version no lower than
+/// those of the weights it has published: a resumed learner publishes its checkpoint's
+/// weights at once, but reports its counters only after its first second of updates.
+fn learner_status_or_published(
+    status: &watch::Receiver<LearnerStatus>,
+    store: &capture_learner::ParameterStore,
+) -> LearnerStatus {
+    let mut learner = status.borrow().clone();
+    if let Some(published) = store.latest() {
+        learner.updates = learner.updates.max(published.training_step);
+        learner.version = learner.version.max(published.version);
+    }
+    learner
+}
+
+/// The replay server's size, asked over `client` (connected on first use); 0 while it does
+/// not answer (it may still be restoring its checkpoint).
+async fn replay_size(
+    client: &mut Option<capture_replay::client::ReplayClient>,
+    address: &str,
+) -> u64 {
+    let ask = async {
+        if client.is_none() {
+            let config = capture_replay::client::ClientConfig::new(address.to_string());
+            *client = capture_replay::client::ReplayClient::connect(config)
+                .await
+                .ok();
+        }
+        client.as_mut()?.info().await.ok().map(|info| info.size)
+    };
+    tokio::time::timeout(Duration::from_secs(1), ask)
+        .await
+        .ok()
+        .flatten()
+        .unwrap_or(0)
+}
+
+/// What the run directory `out` holds, for the closing line: the files every run writes,
+/// then the evaluations and plots that exist.
+fn run_contents(out: &std::path::Path, plots: &[&str]) -> Vec<String> {
+    let mut contents: Vec<String> = [
+        "config.json",
+        "metrics.jsonl",
+        "metrics.csv",
+        "checkpoints/",
+    ]
+    .map(String::from)
+    .to_vec();
+    let evaluations = std::fs::read_dir(out)
+        .into_iter()
+        .flatten()
+        .filter_map(Result::ok)
+        .filter(|entry| {
+            let name = entry.file_name();
+            let name = name.to_string_lossy();
+            name.starts_with("eval-") && name.ends_with(".json")
+        })
+        .count();
+    if evaluations > 0 {
+        contents.push(format!("{evaluations} eval-*.json"));
+    }
+    contents.extend(plots.iter().map(|plot| format!("plots/{plot}")));
+    contents
 }
 
 /// The replay server of an embedded run: `oac`'s capacity, the task's sizes, and the rate
@@ -505,8 +644,10 @@ pub(crate) fn replay_config(oac: &OacConfig, updates_per_step: f64, seed: u64) -
     replay
 }
 
-/// Plots training return and success rate against environment steps into `plots/`.
-fn write_plots(out: &std::path::Path, algo: &str) -> anyhow::Result<()> {
+/// Plots training return and success rate against environment steps into `plots/`; returns
+/// the files written. A plot with no point yet (no training episode has finished) is not
+/// drawn, and the run says so.
+fn write_plots(out: &std::path::Path, algo: &str) -> anyhow::Result<Vec<&'static str>> {
     use super::experiment::{plot, report::Curve};
     plot::load_font(std::path::Path::new(
         "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
@@ -526,7 +667,7 @@ fn write_plots(out: &std::path::Path, algo: &str) -> anyhow::Result<()> {
             })
             .collect()
     };
-    std::fs::create_dir_all(out.join("plots"))?;
+    let mut written = Vec::new();
     for (key, file, title, y) in [
         (
             "train_return",
@@ -548,33 +689,53 @@ fn write_plots(out: &std::path::Path, algo: &str) -> anyhow::Result<()> {
             final_success_rate: None,
             per_seed: Vec::new(),
         };
-        if !curve.points.is_empty() {
-            plot::draw_titled(&out.join("plots").join(file), title, y, &[curve])?;
+        if curve.points.is_empty() {
+            eprintln!("capture train: no plots/{file}: no training episode has finished yet");
+            continue;
         }
+        std::fs::create_dir_all(out.join("plots"))?;
+        plot::draw_titled(&out.join("plots").join(file), title, y, &[curve])?;
+        written.push(file);
     }
-    Ok(())
+    Ok(written)
 }
 
 impl Record {
-    /// A record of the roles' latest status.
+    /// A record of the roles' latest status, `wall_s` into this invocation, whose counters go
+    /// on from `before` (the last record of the run this one resumes; the default otherwise).
     fn from_status(
         wall_s: f64,
-        previous_steps: u64,
+        before: &Record,
         actor: &ActorStatus,
         learner: &LearnerStatus,
         [train_return, train_success_rate, train_enclose_rate]: [Option<f64>; 3],
         eval_success_rate: Option<f64>,
     ) -> Self {
+        // Until the resumed learner has published and the replay server has answered, the
+        // last values they reported stand (a new run's are 0).
+        let learner_reported = learner.updates > 0 || learner.version > 0;
         Self {
-            wall_s,
-            env_steps: previous_steps + actor.env_steps,
-            episodes: actor.episodes,
-            updates: learner.updates,
+            wall_s: before.wall_s + wall_s,
+            env_steps: before.env_steps + actor.env_steps,
+            episodes: before.episodes + actor.episodes,
+            updates: if learner_reported {
+                learner.updates
+            } else {
+                before.updates
+            },
             updates_per_s: learner.updates_per_s,
             env_steps_per_s: actor.env_steps_per_s,
             learner_wait_fraction: learner.wait_fraction,
-            weights_version: learner.version,
-            replay_size: actor.replay_size,
+            weights_version: if learner_reported {
+                learner.version
+            } else {
+                before.weights_version
+            },
+            replay_size: if actor.replay_size > 0 {
+                actor.replay_size
+            } else {
+                before.replay_size
+            },
             train_return,
             train_success_rate,
             train_enclose_rate,
@@ -583,70 +744,70 @@ impl Record {
             alpha: learner.last.as_ref().map(|m| m.alpha),
             entropy: learner.last.as_ref().map(|m| m.entropy),
             mean_q: learner.last.as_ref().map(|m| m.mean_q),
+            bc_error: learner.last.as_ref().map(|m| m.bc_error),
             eval_success_rate,
-            ends: actor.ends,
-            demonstration_ends: actor.demonstration_ends,
+            ends: before.ends.plus(actor.ends),
+            demonstration_ends: before.demonstration_ends.plus(actor.demonstration_ends),
+            guided_ends: before.guided_ends.plus(actor.guided_ends),
         }
     }
 }
 
-/// Appends one record to the JSONL and CSV metrics.
-fn write_record(
-    jsonl: &mut std::fs::File,
-    csv: &mut std::fs::File,
-    record: &Record,
-) -> anyhow::Result<()> {
-    writeln!(jsonl, "{}", serde_json::to_string(record)?)?;
-    let opt = |v: Option<f64>| v.map(|x| format!("{x}")).unwrap_or_default();
-    writeln!(
-        csv,
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-        record.wall_s,
-        record.env_steps,
-        record.episodes,
-        record.updates,
-        record.updates_per_s,
-        record.env_steps_per_s,
-        record.learner_wait_fraction,
-        record.weights_version,
-        record.replay_size,
-        opt(record.train_return),
-        opt(record.train_success_rate),
-        opt(record.train_enclose_rate),
-        opt(record.critic_loss),
-        opt(record.policy_loss),
-        opt(record.alpha),
-        opt(record.entropy),
-        opt(record.mean_q),
-        opt(record.eval_success_rate),
-        record.ends.enclosed,
-        record.ends.captured,
-        record.ends.arm_contact,
-        record.ends.palm_contact,
-        record.ends.finger_contact,
-        record.ends.target_lost,
-        record.ends.diverged,
-        record.ends.time_limit,
-        record.ends.success
-    )?;
-    Ok(())
-}
-
-/// Environment steps recorded by an earlier invocation of this run (for `--resume`).
-fn read_previous_env_steps(out: &std::path::Path) -> u64 {
-    let Ok(text) = std::fs::read_to_string(out.join("metrics.jsonl")) else {
-        return 0;
-    };
-    text.lines()
-        .rev()
-        .find_map(|line| serde_json::from_str::<serde_json::Value>(line).ok())
-        .and_then(|value| value.get("env_steps").and_then(serde_json::Value::as_u64))
-        .unwrap_or(0)
-}
-
 #[cfg(test)]
 mod tests {
-    use super::InitialLogStd;
+    use super::{InitialLogStd, Record};
+
+    #[test]
+    fn the_csv_carries_every_count_the_jsonl_does() -> anyhow::Result<()> {
+        let columns = super::metrics::csv_columns(&Record::default())?;
+        for column in [
+            "wall_s",
+            "episodes",
+            "bc_error",
+            "ends_captured",
+            "demonstration_ends_captured",
+            "demonstration_ends_time_limit",
+            "guided_ends_success",
+        ] {
+            assert!(columns.iter().any(|c| c == column), "{column}: {columns:?}");
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_resumed_record_goes_on_from_the_last_one() {
+        let before = Record {
+            wall_s: 100.0,
+            env_steps: 19_108,
+            episodes: 40,
+            updates: 4_000,
+            weights_version: 40,
+            replay_size: 19_108,
+            ..Record::default()
+        };
+        let actor = capture_actor::ActorStatus {
+            env_steps: 10,
+            episodes: 2,
+            ..Default::default()
+        };
+        let record =
+            Record::from_status(5.0, &before, &actor, &Default::default(), [None; 3], None);
+        assert_eq!(record.wall_s, 105.0);
+        assert_eq!(record.env_steps, 19_118);
+        assert_eq!(record.episodes, 42);
+        // The learner and the replay have not reported yet: their last values stand.
+        assert_eq!(
+            (record.updates, record.weights_version, record.replay_size),
+            (4_000, 40, 19_108)
+        );
+        let learner = capture_learner::LearnerStatus {
+            updates: 4_100,
+            version: 41,
+            ..Default::default()
+        };
+        let record = Record::from_status(5.0, &before, &actor, &learner, [None; 3], None);
+        assert_eq!((record.updates, record.weights_version), (4_100, 41));
+    }
 
     #[test]
     fn initial_log_std_reads_drawn_or_a_number() {
