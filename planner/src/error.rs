@@ -11,11 +11,12 @@ pub enum PlannerError {
     /// A tensor operation failed.
     #[error("candle: {0}")]
     Candle(#[from] candle_core::Error),
-    /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
+    /// Reading or writing a file failed. The message carries the i/o error's, so the i/o
+    /// error is not also a `source` (a chain printed whole would say it twice).
+    #[error("{}: {error}", path.display())]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A dataset file is malformed (line numbers count from 1).
     #[error("{path}: {why}")]
@@ -29,10 +30,10 @@ pub enum PlannerError {
 }
 
 impl PlannerError {
-    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+    pub(crate) fn io(path: &std::path::Path, error: std::io::Error) -> Self {
         Self::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         }
     }
 }

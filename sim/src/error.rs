@@ -17,6 +17,9 @@ pub enum SimError {
     /// An unknown target type was asked for.
     #[error("unknown target `{0}`; expected one of satellite, plate, rod, irregular")]
     UnknownTarget(String),
+    /// A scenario name that is neither built in nor in the config file.
+    #[error("unknown scenario `{name}`; known: {}", known.join(", "))]
+    UnknownScenario { name: String, known: Vec<String> },
     /// A pose string or value could not be used.
     #[error("invalid pose: {0}")]
     InvalidPose(String),
@@ -48,10 +51,8 @@ pub enum SimError {
     /// Rendering pictures is not possible here (no OpenGL through EGL, or it failed).
     #[error("rendering unavailable: {0}")]
     Render(String),
-    /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    /// Reading or writing a file failed. The message carries the i/o error's, so the i/o
+    /// error is not also a `source` (a chain printed whole would say it twice).
+    #[error("{path}: {error}")]
+    Io { path: String, error: std::io::Error },
 }

@@ -405,6 +405,8 @@ async fn health_status_and_the_watching_evaluator_work_against_real_servers() {
             "--watch",
             "--config",
             "actor.toml",
+            "--scenarios",
+            "fig11,rod",
             "--episodes",
             "1",
             "--out",
@@ -439,6 +441,19 @@ async fn health_status_and_the_watching_evaluator_work_against_real_servers() {
     let report = dir.join(format!("evaluations/evaluation-v{version:09}.json"));
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&report).expect("evaluation file")).expect("json");
-    assert_eq!(report["targets"].as_array().map(Vec::len), Some(4));
+    // The scenarios asked for, and the command that asked.
+    assert_eq!(
+        report["scenarios"],
+        serde_json::json!(["fig11", "random-rod"]),
+        "{report}"
+    );
+    assert_eq!(report["targets"].as_array().map(Vec::len), Some(2));
+    assert!(
+        report["command"]
+            .as_str()
+            .is_some_and(|command| command.contains("--scenarios fig11,rod")),
+        "{}",
+        report["command"]
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

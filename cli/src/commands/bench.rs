@@ -20,7 +20,7 @@ pub enum BenchCommand {
     Env(bench_env::EnvArgs),
     /// Replay server insert transitions/s (1, 2, 4, 8 writers) and sample batches/s over loopback.
     Replay(bench_replay::ReplayArgs),
-    /// Full OAC learner updates per second (batch 256, obs 60, act 14, 256x256), beside the
+    /// Full OAC learner updates per second (batch 256, obs 66, act 14, 256x256), beside the
     /// PyTorch reference when torch is importable.
     Learner(bench_learner::LearnerArgs),
     /// Optimistic exploration actions per second for batches of 1, 8 and 32 observations.

@@ -1,5 +1,6 @@
 //! `capture bench replay`: loopback gRPC insert and sample throughput of the replay server.
 
+use capture_sim::task::{ACT_DIM, OBS_DIM};
 use clap::Args;
 
 #[derive(Debug, Args)]
@@ -10,7 +11,12 @@ pub struct ReplayArgs {
 }
 
 pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
-    let config = capture_replay::bench::BenchConfig::default();
+    // Transitions of the capture task's sizes (the library's default is obs 60).
+    let config = capture_replay::bench::BenchConfig {
+        obs_dim: OBS_DIM as u32,
+        act_dim: ACT_DIM as u32,
+        ..capture_replay::bench::BenchConfig::default()
+    };
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;

@@ -1,7 +1,9 @@
 //! `capture evaluate --parameters ADDR --watch`: the evaluator as a long-running service. It
 //! follows the learner's weights stream (reconnecting when the learner restarts), scores each
-//! new version on the held-out scenarios and writes `evaluation-v<version>.json`; versions
-//! published while an evaluation runs are skipped and the newest is scored next.
+//! new version on the held-out scenarios of `--scenarios` and writes
+//! `evaluation-v<version>.json`, the version zero-padded to 9 digits so that the files sort
+//! by version (`evaluation-v000000636.json`); versions published while an evaluation runs are
+//! skipped and the newest is scored next.
 
 use super::roles::{EvaluateArgs, evaluation_setup, install_metrics, runtime, terminated};
 use anyhow::Context;
@@ -12,6 +14,13 @@ use tokio::sync::watch;
 /// example weights whose sizes do not match `--config`).
 pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
     let setup = evaluation_setup(&args)?;
+    // Checked before anything connects: a typo in `--scenarios` fails at once.
+    let held_out = super::policy::HeldOut {
+        specs: capture_sim::task::evaluate::scenario_set(&args.scenarios, &[])?,
+        episodes: args.episodes,
+        seed: args.seed,
+    };
+    let command = super::invocation();
     let planner = args
         .planner
         .build(capture_planner::PlannerKind::default(), None)?;
@@ -53,16 +62,17 @@ pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
                 weights.blob.len()
             );
             let name = format!("{address}@v{}", weights.version);
-            let (oac, task, episodes, seed) = (oac.clone(), task.clone(), args.episodes, args.seed);
+            let (oac, task, held_out) = (oac.clone(), task.clone(), held_out.clone());
             let blob = weights.blob.to_vec();
             let planner = planner.clone();
             let scoring = tokio::task::spawn_blocking(move || {
-                super::policy::score_weights(blob, &oac, &name, &task, planner, episodes, seed)
+                super::policy::score_weights_on(blob, &oac, &name, &task, planner, &held_out)
             });
-            let report = tokio::select! {
+            let mut report = tokio::select! {
                 _ = &mut stop => break,
                 report = scoring => report??,
             };
+            report.command = Some(command.clone());
             let (successes, episodes) = report.overall();
             let success_rate = successes as f64 / episodes.max(1) as f64;
             metrics::gauge!("capture_evaluator_weights_version").set(weights.version as f64);

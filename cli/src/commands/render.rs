@@ -3,14 +3,17 @@
 //! moments with their times, an animated GIF, and the trajectory as CSV.
 //! Without libEGL the command says so and names `scripts/install-render-deps.sh`.
 
+use super::planner::PlannerArgs;
 use super::policy::{self, Chosen};
 use anyhow::Context;
+use capture_sim::CapturePlanner;
 use capture_sim::render::{Frame, FrameRenderer, View};
 use capture_sim::task::trajectory::{self, Trajectory};
 use capture_sim::task::{CaptureEnv, ScenarioSpec, TaskConfig, scenario};
 use clap::Args;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// What to do when rendering is impossible here.
 pub const INSTALL_HINT: &str = "install Mesa's EGL with `scripts/install-render-deps.sh` (Debian/Ubuntu: libegl1, libegl-mesa0, libgl1-mesa-dri)";
@@ -34,7 +37,9 @@ pub struct RenderArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub pictures: PictureOptions,
-    /// Config file (TOML): the task and extra scenarios.
+    #[command(flatten)]
+    pub planner: PlannerArgs,
+    /// Config file (TOML): the task, the planner and extra scenarios.
     #[arg(long)]
     pub config: Option<PathBuf>,
 }
@@ -71,11 +76,16 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let spec = scenario::find(&args.scenario, &config.scenarios)?;
     let mut chosen = policy::choose(args.policy.as_deref(), args.checkpoint.as_ref())?;
     let task = chosen.task_for(&config.task);
+    // g from the same planner `capture evaluate` scores with (the network by default).
+    let planner = args
+        .planner
+        .build(config.planner, config.planner_weights.clone())?;
     let pictures = capture_pictures(
         &mut chosen,
         &spec,
         args.seed,
         &task,
+        planner,
         &args.pictures,
         &args.out,
     )?;
@@ -96,20 +106,21 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Records one episode of `spec` and renders it into `out`: `<scenario>-filmstrip.png` and
-/// `<scenario>.gif`.
+/// Records one episode of `spec`, with g from `planner`, and renders it into `out`:
+/// `<scenario>-filmstrip.png` and `<scenario>.gif`.
 pub fn capture_pictures(
     chosen: &mut Chosen,
     spec: &ScenarioSpec,
     seed: u64,
     task: &TaskConfig,
+    planner: Arc<dyn CapturePlanner>,
     options: &PictureOptions,
     out: &Path,
 ) -> anyhow::Result<Pictures> {
     anyhow::ensure!(options.frames > 0, "--frames must be positive");
     anyhow::ensure!(options.gif_every > 0, "--gif-every must be positive");
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let mut env = CaptureEnv::new(task.clone())?;
+    let mut env = CaptureEnv::with_planner(task.clone(), planner)?;
     let mut renderer: Option<FrameRenderer> = None;
     let mut frames: Vec<(f64, Frame)> = Vec::new();
     let render_error = |e: capture_sim::SimError| match e {

@@ -180,6 +180,10 @@ pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
     if config.obs_dim == ReplayConfig::default().obs_dim && args.config.is_none() {
         config.obs_dim = OBS_DIM as u32;
     }
+    // Settings that cannot work, and TLS files that are missing or that rustls refuses, fail
+    // here, before anything says "listening".
+    config.validate()?;
+    capture_replay::tls::server_builder(tonic::transport::Server::builder(), config.tls.as_ref())?;
     runtime()?.block_on(async move {
         let listener = tokio::net::TcpListener::bind(&args.listen)
             .await
@@ -246,8 +250,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         let listener = tokio::net::TcpListener::bind(&args.listen)
             .await
             .with_context(|| format!("cannot listen on {}", args.listen))?;
-        println!("learner parameters listening on {}", listener.local_addr()?);
-        install_metrics(args.metrics_listen.as_deref())?;
+        let address = listener.local_addr()?;
         let store = Arc::new(ParameterStore::new());
         let (stop_tx, stop_rx) = watch::channel(false);
         let stopped = move || {
@@ -256,13 +259,17 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
                 let _ = rx.wait_for(|stop| *stop).await;
             }
         };
-        let server = tokio::spawn(capture_learner::serve_parameters(
+        // Bad `[parameters_auth]` tokens and TLS files fail here, before "listening".
+        let serving = capture_learner::serve_parameters(
             listener,
             store.clone(),
             &config.parameters_auth,
             config.parameters_tls.as_ref(),
             stopped(),
-        )?);
+        )?;
+        println!("learner parameters listening on {address}");
+        install_metrics(args.metrics_listen.as_deref())?;
+        let server = tokio::spawn(serving);
         let (status_tx, _status) = watch::channel(LearnerStatus::default());
         let result = capture_learner::run(config, store, status_tx, terminated()).await;
         let _ = stop_tx.send(true);
@@ -403,7 +410,8 @@ pub struct EvaluateArgs {
     /// Picks the held-out set.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Directory for `evaluation.json` (with --watch: `evaluation-v<version>.json`).
+    /// Directory for `evaluation.json` (with --watch: `evaluation-v<version>.json`, the
+    /// version zero-padded to 9 digits).
     #[arg(long, env = "CAPTURE_EVALUATOR_OUT")]
     pub out: Option<PathBuf>,
     #[command(flatten)]

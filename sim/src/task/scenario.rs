@@ -135,15 +135,16 @@ pub fn find(name: &str, extra: &[ScenarioSpec]) -> Result<ScenarioSpec> {
         .cloned()
         .or_else(|| builtin().into_iter().find(|spec| spec.name == name))
         .ok_or_else(|| {
-            let known: Vec<String> = builtin()
-                .into_iter()
-                .chain(extra.iter().cloned())
-                .map(|s| s.name)
-                .collect();
-            SimError::InvalidPose(format!(
-                "unknown scenario `{name}`; known: {}",
-                known.join(", ")
-            ))
+            let mut known: Vec<String> = builtin().into_iter().map(|s| s.name).collect();
+            for spec in extra {
+                if !known.contains(&spec.name) {
+                    known.push(spec.name.clone());
+                }
+            }
+            SimError::UnknownScenario {
+                name: name.to_string(),
+                known,
+            }
         })
 }
 

@@ -301,9 +301,9 @@ impl Trajectory {
 
     /// Writes the CSV text to `path`.
     pub fn write_csv(&self, path: &Path) -> Result<()> {
-        std::fs::write(path, self.to_csv()).map_err(|source| SimError::Io {
+        std::fs::write(path, self.to_csv()).map_err(|error| SimError::Io {
             path: path.display().to_string(),
-            source,
+            error,
         })
     }
 }

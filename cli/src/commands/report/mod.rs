@@ -64,7 +64,9 @@ pub struct ReportArgs {
     pub no_render: bool,
     #[command(flatten)]
     pub pictures: PictureOptions,
-    /// Config file (TOML): the task and extra scenarios.
+    #[command(flatten)]
+    pub planner: super::planner::PlannerArgs,
+    /// Config file (TOML): the task, the planner and extra scenarios.
     #[arg(long)]
     pub config: Option<PathBuf>,
 }
@@ -218,6 +220,10 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
         .no_render
         .then(|| "pictures skipped (--no-render)".to_string());
     let task = chosen.task_for(&config.task);
+    // g from the same planner `capture evaluate` scores with (the network by default).
+    let planner = args
+        .planner
+        .build(config.planner, config.planner_weights.clone())?;
     let mut recordings = Vec::new();
     for spec in &specs {
         let csv = trajectories_dir.join(format!("{}.csv", spec.name));
@@ -228,6 +234,7 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
                 spec,
                 args.seed,
                 &task,
+                planner.clone(),
                 &args.pictures,
                 &frames_dir,
             ) {
@@ -247,7 +254,7 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
         let trajectory = match trajectory {
             Some(t) => t,
             None => {
-                let mut env = CaptureEnv::new(task.clone())?;
+                let mut env = CaptureEnv::with_planner(task.clone(), planner.clone())?;
                 trajectory::record(
                     &mut env,
                     chosen.controller.as_mut(),
