@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 fn shipped() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../docs/training/oac/seed0")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../policies/residual-oac")
 }
 
 #[test]
