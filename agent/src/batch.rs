@@ -113,16 +113,7 @@ impl Batch {
             ("next_obs", &self.next_obs, rows * dims.obs_dim),
             ("terminated", &self.terminated, rows),
         ];
-        for (column, values, expected) in columns {
-            if values.len() != expected {
-                return Err(AgentError::Shape {
-                    column,
-                    expected,
-                    got: values.len(),
-                });
-            }
-            check_finite(column, values)?;
-        }
+        check_columns(&columns)?;
         if let Some((index, &value)) = self
             .terminated
             .iter()
@@ -134,19 +125,10 @@ impl Batch {
         if self.expert_action.is_empty() && self.expert_weight.is_empty() {
             return Ok(());
         }
-        for (column, values, expected) in [
+        check_columns(&[
             ("expert_action", &self.expert_action, rows * dims.act_dim),
             ("expert_weight", &self.expert_weight, rows * dims.act_dim),
-        ] {
-            if values.len() != expected {
-                return Err(AgentError::Shape {
-                    column,
-                    expected,
-                    got: values.len(),
-                });
-            }
-            check_finite(column, values)?;
-        }
+        ])?;
         if let Some((index, &value)) = self
             .expert_weight
             .iter()
@@ -178,6 +160,21 @@ impl Batch {
             },
         })
     }
+}
+
+/// Checks each `(name, values, expected length)`: the length, then that every value is finite.
+fn check_columns(columns: &[(&'static str, &[f32], usize)]) -> Result<()> {
+    for &(column, values, expected) in columns {
+        if values.len() != expected {
+            return Err(AgentError::Shape {
+                column,
+                expected,
+                got: values.len(),
+            });
+        }
+        check_finite(column, values)?;
+    }
+    Ok(())
 }
 
 /// Fails with [`AgentError::NonFinite`] at the first NaN or infinity.
