@@ -52,6 +52,9 @@ pub struct ActorStatus {
     /// (`ActorConfig::roll_in_steps`) ended; they are not in `episodes`, `ends` or the
     /// windowed rates either.
     pub guided_ends: EndCounts,
+    /// Environment steps whose action came from the scripted controller: the demonstrators'
+    /// and the guided roll-ins' (all of them included in `env_steps`).
+    pub expert_env_steps: u64,
 }
 
 /// Episodes by how they ended, counted since the actor started.
@@ -204,6 +207,7 @@ pub async fn run(
                 guided[i] = roll_in[i] > 0;
             }
             let mut guided_ends = EndCounts::default();
+            let mut expert_env_steps = 0u64;
             let mut expert_states = vec![ScriptedState::default(); experts];
             let mut labels = vec![0.0f32; if config.expert_labels { n * ACT_DIM } else { 0 }];
             // Whether each environment's fingers answer to the action (not held open).
@@ -234,6 +238,7 @@ pub async fn run(
                 for (i, state) in expert_states.iter_mut().enumerate() {
                     let action = demonstrator.act(&env.envs()[i], state);
                     if i < config.demonstrators || roll_in[i] > 0 {
+                        expert_env_steps += 1;
                         actions[i * ACT_DIM..(i + 1) * ACT_DIM].copy_from_slice(&action);
                     }
                     if config.expert_labels {
@@ -365,6 +370,7 @@ pub async fn run(
                         ends,
                         demonstration_ends,
                         guided_ends,
+                        expert_env_steps,
                     });
                     window = (Instant::now(), 0, Vec::new(), 0, 0);
                 }
@@ -379,6 +385,7 @@ pub async fn run(
                 s.ends = ends;
                 s.demonstration_ends = demonstration_ends;
                 s.guided_ends = guided_ends;
+                s.expert_env_steps = expert_env_steps;
             });
             Ok(())
         })

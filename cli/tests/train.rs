@@ -81,6 +81,13 @@ fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched
     assert!(episodes >= 1, "{last}");
     assert_eq!(counted(&last["ends"]), episodes, "{last}");
     assert!(counted(&last["demonstration_ends"]) >= 1, "{last}");
+    // One demonstrator of two environments and no roll-ins: the expert acted in exactly half
+    // of the steps.
+    assert_eq!(
+        2 * last["expert_env_steps"].as_u64().expect("expert_env_steps"),
+        last["env_steps"].as_u64().expect("env_steps"),
+        "{last}"
+    );
     let csv = std::fs::read_to_string(out.join("metrics.csv")).expect("csv");
     let header = csv.lines().next().expect("header");
     assert!(header.contains("ends_finger_contact"), "{header}");

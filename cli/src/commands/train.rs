@@ -228,6 +228,9 @@ struct Record {
     /// Seconds of training over every invocation of the run.
     wall_s: f64,
     env_steps: u64,
+    /// Of `env_steps`, those whose action came from the scripted controller (demonstrators and
+    /// guided roll-ins).
+    expert_env_steps: u64,
     /// Training episodes of the policy (not the demonstrators' or the guided ones).
     episodes: u64,
     updates: u64,
@@ -717,6 +720,7 @@ impl Record {
         Self {
             wall_s: before.wall_s + wall_s,
             env_steps: before.env_steps + actor.env_steps,
+            expert_env_steps: before.expert_env_steps + actor.expert_env_steps,
             episodes: before.episodes + actor.episodes,
             updates: if learner_reported {
                 learner.updates
@@ -764,6 +768,7 @@ mod tests {
             "wall_s",
             "episodes",
             "bc_error",
+            "expert_env_steps",
             "ends_captured",
             "demonstration_ends_captured",
             "demonstration_ends_time_limit",
