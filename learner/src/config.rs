@@ -1,7 +1,7 @@
 //! The learner's configuration.
 
 use capture_agent::OacConfig;
-use capture_replay::config::AuthConfig;
+use capture_replay::config::{AuthConfig, ConnectionLimits};
 use capture_replay::tls::{ClientTls, ServerTls};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -64,6 +64,9 @@ pub struct LearnerConfig {
     /// refused whatever the token (the learner publishes in process). A read token needs a
     /// write token, as in the replay server's `[auth]`. Default none: no authentication.
     pub parameters_auth: AuthConfig,
+    /// Bounds on the parameters server's connections and streams (`[parameters_limits]`,
+    /// as the replay's `[limits]`; `max_pending_insert_bytes` does not apply to it).
+    pub parameters_limits: ConnectionLimits,
     /// What runs the updates: `fused` (the default) or `candle` (on a GPU where the build
     /// has the `cuda` feature).
     pub backend: Backend,
@@ -98,6 +101,7 @@ impl Default for LearnerConfig {
             replay_tls: None,
             parameters_tls: None,
             parameters_auth: AuthConfig::default(),
+            parameters_limits: ConnectionLimits::default(),
             backend: Backend::default(),
             oac: OacConfig::oac_reference(),
             obs_dim: capture_agent::CAPTURE_DIMS.obs_dim,

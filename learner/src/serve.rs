@@ -3,13 +3,12 @@
 use crate::LearnerError;
 use capture_proto::learner::v1::parameters_server::ParametersServer;
 use capture_replay::auth::AuthInterceptor;
-use capture_replay::config::AuthConfig;
+use capture_replay::config::{AuthConfig, ConnectionLimits};
 use capture_replay::parameters::{ParameterService, ParameterStore, Publishing};
 use capture_replay::tls::ServerTls;
 use std::future::Future;
 use std::sync::Arc;
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Server;
 use tracing::info;
@@ -22,7 +21,8 @@ pub const PUBLISHING_REFUSED: &str = "the learner's parameters server takes no p
 /// serves it until `shutdown` resolves (spawn it or await it). `GetWeights` and
 /// `WatchWeights` accept either token of `auth`. `PublishWeights` is not served: it is
 /// answered UNIMPLEMENTED ([`PUBLISHING_REFUSED`]) whatever the token, since the learner
-/// publishes into `store` in process. With `tls` the server speaks TLS only. Reflection
+/// publishes into `store` in process. With `tls` the server speaks TLS only. Connections
+/// are bounded by `limits` (`capture_replay::listener`). Reflection
 /// (v1 and v1alpha) lists `capture.learner.v1.Parameters`, health and reflection.
 ///
 /// Everything that can be wrong with the settings fails here, before anything is served:
@@ -34,14 +34,22 @@ pub fn serve_parameters(
     store: Arc<ParameterStore>,
     auth: &AuthConfig,
     tls: Option<&ServerTls>,
+    limits: &ConnectionLimits,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<impl Future<Output = Result<(), LearnerError>> + Send + 'static, LearnerError> {
     auth.validate("parameters_auth")
         .map_err(|error| LearnerError::Config(error.to_string()))?;
+    limits
+        .validate("parameters_limits")
+        .map_err(|error| LearnerError::Config(error.to_string()))?;
     let builder = capture_replay::tls::server_builder(
-        capture_replay::transport::server_keepalive(Server::builder()),
+        capture_replay::transport::bounded(
+            capture_replay::transport::server_keepalive(Server::builder()),
+            limits,
+        ),
         tls,
     )?;
+    let limits = limits.clone();
     let (reflection, reflection_v1alpha) = capture_replay::reflection::services(&[
         capture_proto::learner::v1::parameters_server::SERVICE_NAME,
     ])
@@ -69,10 +77,13 @@ pub fn serve_parameters(
             .add_service(reflection)
             .add_service(reflection_v1alpha)
             .add_service(service)
-            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
-                shutdown.await;
-                store.close();
-            })
+            .serve_with_incoming_shutdown(
+                capture_replay::listener::guarded_incoming(listener, &limits, Default::default()),
+                async move {
+                    shutdown.await;
+                    store.close();
+                },
+            )
             .await
             .map_err(|e| LearnerError::Config(format!("parameters server: {e}")))
     })

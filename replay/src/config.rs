@@ -10,6 +10,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ReplayError;
+pub use crate::listener::ConnectionLimits;
 use crate::tls::ServerTls;
 
 /// Environment variable that overrides [`AuthConfig::write_token`].
@@ -61,6 +62,8 @@ pub struct ReplayConfig {
     pub auth: AuthConfig,
     /// TLS certificate and key; none serves plaintext. Default none.
     pub tls: Option<ServerTls>,
+    /// Bounds on connections, streams and the bytes of inserts waiting (`[limits]`).
+    pub limits: ConnectionLimits,
 }
 
 /// Settings of the samples-per-insert rate limiter (Reverb's SampleToInsertRatio).
@@ -137,6 +140,7 @@ impl Default for ReplayConfig {
             checkpoint: CheckpointConfig::default(),
             auth: AuthConfig::default(),
             tls: None,
+            limits: ConnectionLimits::default(),
         }
     }
 }
@@ -269,6 +273,7 @@ impl ReplayConfig {
                 limiter.min_size_to_sample, self.capacity
             ));
         }
+        self.limits.validate("limits")?;
         self.auth.validate("auth")
     }
 }

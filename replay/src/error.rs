@@ -143,6 +143,20 @@ pub enum ReplayError {
         /// The server's `max_weights_bytes`.
         max: u64,
     },
+    /// An insert arrived while the decoded batches already waiting filled the server's
+    /// `limits.max_pending_insert_bytes`; nothing of it was stored or acknowledged.
+    #[error(
+        "insert backlog full: {pending} bytes of batches are waiting, this one of {bytes} \
+         bytes would exceed limits.max_pending_insert_bytes = {max}; retry later"
+    )]
+    InsertBacklog {
+        /// Bytes of the refused batch.
+        bytes: u64,
+        /// Bytes waiting when it was refused.
+        pending: u64,
+        /// The budget.
+        max: u64,
+    },
     /// `PublishWeights` on a server that does not accept weights over the wire.
     #[error("{0}")]
     PublishingRefused(&'static str),
@@ -207,9 +221,9 @@ pub fn to_status(error: &ReplayError) -> Status {
         | ReplayError::SampleSize { .. }
         | ReplayError::Weights(_)
         | ReplayError::Config(_) => Code::InvalidArgument,
-        ReplayError::BatchTooLarge { .. } | ReplayError::WeightsTooLarge { .. } => {
-            Code::ResourceExhausted
-        }
+        ReplayError::BatchTooLarge { .. }
+        | ReplayError::WeightsTooLarge { .. }
+        | ReplayError::InsertBacklog { .. } => Code::ResourceExhausted,
         ReplayError::PublishingRefused(_) => Code::Unimplemented,
         ReplayError::EmptyBuffer | ReplayError::NoCheckpointDir => Code::FailedPrecondition,
         ReplayError::RateLimiterTimeout { .. } => Code::DeadlineExceeded,

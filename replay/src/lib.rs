@@ -12,6 +12,7 @@
 //! - [`rate_limiter`]: the Reverb-style samples-per-insert limiter.
 //! - [`table`]: [`Table`], buffer + limiter + RNG behind one short lock.
 //! - [`checkpoint`]: the file format, atomic writes and restore.
+//! - [`listener`]: the bounded accept loop every server takes connections through.
 //! - [`auth`]: bearer-token interceptor (write and read-only tokens).
 //! - [`server`]: the tonic service and [`serve`], which takes a bound listener.
 //! - [`schedule`]: periodic checkpoints.
@@ -28,6 +29,7 @@ pub mod checkpoint;
 pub mod client;
 pub mod config;
 pub mod error;
+pub mod listener;
 pub mod parameters;
 pub mod rate_limiter;
 pub mod reflection;

@@ -13,8 +13,7 @@ use capture_proto::replay::v1::{
 };
 use tokio::net::TcpListener;
 use tokio::sync::mpsc;
-use tokio_stream::StreamExt;
-use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tokio_stream::wrappers::ReceiverStream;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Server;
 use tonic::{Request, Response, Status, Streaming};
@@ -39,25 +38,87 @@ pub const CONNECTION_WINDOW_BYTES: u32 = 32 << 20;
 #[derive(Debug, Clone)]
 pub struct ReplayService {
     table: Arc<Table>,
+    pending: Arc<PendingBytes>,
 }
 
 impl ReplayService {
-    /// A service over `table`.
+    /// A service over `table`, holding at most the table's `limits.max_pending_insert_bytes`
+    /// of decoded insert batches at once.
     pub fn new(table: Arc<Table>) -> Self {
-        Self { table }
+        let max = table.config().limits.max_pending_insert_bytes;
+        Self {
+            table,
+            pending: Arc::new(PendingBytes::new(max)),
+        }
     }
 }
 
-async fn insert_one(table: &Table, request: InsertRequest) -> Result<InsertAck, ReplayError> {
+/// The byte budget of decoded insert batches that wait on the rate limiter or the table.
+#[derive(Debug)]
+struct PendingBytes {
+    max: u64,
+    held: std::sync::atomic::AtomicU64,
+}
+
+/// Bytes of the budget one batch holds until it is stored or refused.
+struct PendingGuard<'a> {
+    budget: &'a PendingBytes,
+    bytes: u64,
+}
+
+impl PendingBytes {
+    fn new(max: u64) -> Self {
+        Self {
+            max,
+            held: std::sync::atomic::AtomicU64::new(0),
+        }
+    }
+
+    /// Takes `bytes` of the budget, or refuses with [`ReplayError::InsertBacklog`].
+    fn take(&self, bytes: u64) -> Result<PendingGuard<'_>, ReplayError> {
+        use std::sync::atomic::Ordering;
+        self.held
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |held| {
+                (held + bytes <= self.max).then_some(held + bytes)
+            })
+            .map_err(|pending| ReplayError::InsertBacklog {
+                bytes,
+                pending,
+                max: self.max,
+            })?;
+        Ok(PendingGuard {
+            budget: self,
+            bytes,
+        })
+    }
+}
+
+impl Drop for PendingGuard<'_> {
+    fn drop(&mut self) {
+        self.budget
+            .held
+            .fetch_sub(self.bytes, std::sync::atomic::Ordering::AcqRel);
+    }
+}
+
+async fn insert_one(
+    table: &Table,
+    pending: &PendingBytes,
+    request: InsertRequest,
+) -> Result<InsertAck, ReplayError> {
     let sequence = request.sequence;
     let Some(batch) = request.batch else {
         return Err(ReplayError::MissingBatch { sequence });
     };
+    // Decoding checks the batch (at most `max_batch` rows); the budget then counts what waits.
     let transitions = table.decode(&batch)?;
+    let accepted = batch.count;
+    drop(batch);
+    let _held = pending.take(u64::from(accepted) * table.config().transition_bytes())?;
     let inserted = table.insert(&transitions).await?;
     Ok(InsertAck {
         sequence,
-        accepted: batch.count,
+        accepted,
         size: inserted.size,
         total_inserted: inserted.total_inserted,
     })
@@ -65,6 +126,7 @@ async fn insert_one(table: &Table, request: InsertRequest) -> Result<InsertAck, 
 
 async fn run_insert_stream(
     table: Arc<Table>,
+    pending: Arc<PendingBytes>,
     mut inbound: Streaming<InsertRequest>,
     acks: mpsc::Sender<Result<InsertAck, Status>>,
 ) {
@@ -87,7 +149,7 @@ async fn run_insert_stream(
         };
         let result = tokio::select! {
             _ = acks.closed() => return,
-            result = insert_one(&table, request) => result,
+            result = insert_one(&table, &pending, request) => result,
         };
         let failed = result.is_err();
         if acks.send(result.map_err(Status::from)).await.is_err() || failed {
@@ -108,6 +170,7 @@ impl Replay for ReplayService {
         let (acks, receiver) = mpsc::channel(INSERT_ACK_BUFFER);
         tokio::spawn(run_insert_stream(
             self.table.clone(),
+            self.pending.clone(),
             request.into_inner(),
             acks,
         ));
@@ -219,7 +282,10 @@ pub async fn serve_table(
     // TLS files that are missing or refused fail here, before health or the log says serving
     // and before the checkpoint schedule starts.
     let builder = crate::tls::server_builder(
-        crate::transport::server_keepalive(Server::builder()),
+        crate::transport::bounded(
+            crate::transport::server_keepalive(Server::builder()),
+            &config.limits,
+        ),
         config.tls.as_ref(),
     )?;
     let schedule = config
@@ -228,11 +294,11 @@ pub async fn serve_table(
         .map(|interval| schedule::spawn(table.clone(), interval));
 
     let address = listener.local_addr().ok();
-    let incoming = TcpListenerStream::new(listener).map(|stream| {
-        let stream = stream?;
-        stream.set_nodelay(true)?;
-        Ok::<_, std::io::Error>(stream)
-    });
+    let incoming = crate::listener::guarded_incoming(
+        listener,
+        &config.limits,
+        Arc::new(crate::listener::ListenerCounters::default()),
+    );
     health.set_serving::<ReplayServer<ReplayService>>().await;
     info!(
         address = ?address,

@@ -22,6 +22,15 @@ pub fn server_keepalive(builder: Server) -> Server {
         .http2_keepalive_timeout(Some(KEEPALIVE_TIMEOUT))
 }
 
+/// A server whose connections carry at most `limits.max_streams_per_connection` calls at once
+/// (the HTTP/2 SETTINGS_MAX_CONCURRENT_STREAMS it announces, and the same cap on requests
+/// in service per connection).
+pub fn bounded(builder: Server, limits: &crate::listener::ConnectionLimits) -> Server {
+    builder
+        .max_concurrent_streams(Some(limits.max_streams_per_connection))
+        .concurrency_limit_per_connection(limits.max_streams_per_connection as usize)
+}
+
 /// A client endpoint that pings an idle server, also while no call is open.
 pub fn client_keepalive(endpoint: Endpoint) -> Endpoint {
     endpoint

@@ -1,1 +1,139 @@
-//! Cross-crate tests live in `tests/tests/`.
+//! Cross-crate tests live in `tests/tests/`; this library holds what several of them share:
+//! the `capture` binary of the test's profile, its processes, and readings of their memory
+//! and CPU from `/proc`.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::OnceLock;
+
+/// The `capture` binary of this test's profile, built once per test run.
+///
+/// A package's integration tests only get its own binaries built, so this runs
+/// `cargo build -p capture` (cargo's own `$CARGO`, the same profile and target directory) before
+/// the first process starts. That also keeps a stale binary from being tested.
+pub fn capture_binary() -> PathBuf {
+    static BINARY: OnceLock<PathBuf> = OnceLock::new();
+    BINARY
+        .get_or_init(|| {
+            let exe = std::env::current_exe().expect("test executable");
+            let profile_dir = exe
+                .parent()
+                .and_then(Path::parent)
+                .expect("target/<profile> directory");
+            let target_dir = profile_dir.parent().expect("target directory");
+            let release = profile_dir
+                .file_name()
+                .is_some_and(|name| name == "release");
+            let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+            let mut build = Command::new(cargo);
+            build
+                .args(["build", "--quiet", "-p", "capture", "--bin", "capture"])
+                .arg("--target-dir")
+                .arg(target_dir)
+                .current_dir(env!("CARGO_MANIFEST_DIR"));
+            if release {
+                build.arg("--release");
+            }
+            let status = build.status().expect("run cargo build -p capture");
+            assert!(
+                status.success(),
+                "`cargo build -p capture` failed: {status}"
+            );
+            let binary = profile_dir.join("capture");
+            assert!(
+                binary.exists(),
+                "{} is missing after the build",
+                binary.display()
+            );
+            binary
+        })
+        .clone()
+}
+
+/// A child process killed when dropped.
+#[derive(Debug)]
+pub struct Process(pub Child);
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `capture <args>` and returns it with the address it printed (`… listening on ADDR`).
+pub fn start_server(args: &[&str], dir: &Path) -> (Process, String) {
+    let mut command = Command::new(capture_binary());
+    command.args(args);
+    start_command(command, dir)
+}
+
+/// Starts `capture <args>` with at most `max_open_files` descriptors (`ulimit -n`), and
+/// returns it with the address it printed.
+pub fn start_server_with_open_files(
+    args: &[&str],
+    dir: &Path,
+    max_open_files: u32,
+) -> (Process, String) {
+    let mut command = Command::new("sh");
+    command
+        .arg("-c")
+        .arg(format!("ulimit -n {max_open_files} && exec \"$0\" \"$@\""))
+        .arg(capture_binary())
+        .args(args);
+    start_command(command, dir)
+}
+
+/// Spawns `command` in `dir` and reads the address from its first line of output.
+pub fn start_command(mut command: Command, dir: &Path) -> (Process, String) {
+    let mut child = command
+        .current_dir(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn capture");
+    let stdout = child.stdout.take().expect("stdout");
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("read the listening line");
+    let address = line.trim().rsplit(' ').next().expect("address").to_string();
+    assert!(address.contains(':'), "unexpected first line `{line}`");
+    (Process(child), address)
+}
+
+impl Process {
+    /// The process id.
+    pub fn pid(&self) -> u32 {
+        self.0.id()
+    }
+
+    /// Resident set size, KiB (`VmRSS` of `/proc/<pid>/status`).
+    pub fn rss_kib(&self) -> u64 {
+        let status = std::fs::read_to_string(format!("/proc/{}/status", self.pid()))
+            .expect("read /proc/<pid>/status");
+        status
+            .lines()
+            .find_map(|line| line.strip_prefix("VmRSS:"))
+            .and_then(|value| value.trim().trim_end_matches("kB").trim().parse().ok())
+            .expect("VmRSS in /proc/<pid>/status")
+    }
+
+    /// CPU time used so far, in clock ticks (user + system, fields 14 and 15 of
+    /// `/proc/<pid>/stat`; 100 per second on Linux).
+    pub fn cpu_ticks(&self) -> u64 {
+        let stat = std::fs::read_to_string(format!("/proc/{}/stat", self.pid()))
+            .expect("read /proc/<pid>/stat");
+        // The command name (field 2) may hold spaces; the fields after it follow its `)`.
+        let after = &stat[stat.rfind(')').expect("`)` in stat") + 2..];
+        let fields: Vec<&str> = after.split(' ').collect();
+        let field = |n: usize| -> u64 { fields[n - 3].parse().expect("a tick count") };
+        field(14) + field(15)
+    }
+
+    /// Whether the process is still running (not exited, not a zombie).
+    pub fn alive(&mut self) -> bool {
+        matches!(self.0.try_wait(), Ok(None))
+    }
+}

@@ -53,6 +53,7 @@ async fn an_actor_whose_replay_token_is_refused_stops_with_an_error() {
             store,
             &Default::default(),
             None,
+            &Default::default(),
             stopped(),
         )
         .expect("parameters server settings"),

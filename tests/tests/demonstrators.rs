@@ -49,6 +49,7 @@ async fn a_demonstrator_environment_captures_and_streams_beside_the_policy() {
             store,
             &Default::default(),
             None,
+            &Default::default(),
             stopped(),
         )
         .expect("parameters server settings"),

@@ -122,6 +122,7 @@ async fn trains_and_publishes(
             store.clone(),
             &Default::default(),
             None,
+            &Default::default(),
             stopped(),
         )
         .expect("parameters server settings"),

@@ -99,9 +99,16 @@ async fn parameters_server(
         .expect("bind");
     let address = format!("http://{}", listener.local_addr().expect("address"));
     let (stop, stopped) = oneshot::channel::<()>();
-    let serving = capture_learner::serve_parameters(listener, store, auth, None, async move {
-        let _ = stopped.await;
-    })
+    let serving = capture_learner::serve_parameters(
+        listener,
+        store,
+        auth,
+        None,
+        &Default::default(),
+        async move {
+            let _ = stopped.await;
+        },
+    )
     .expect("parameters server settings");
     Running {
         address,

@@ -56,6 +56,7 @@ impl Server {
             store.clone(),
             auth,
             Some(tls),
+            &Default::default(),
             async move {
                 let _ = stopped.await;
             },
@@ -192,6 +193,7 @@ async fn bad_tls_files_and_tokens_are_errors_of_each_role() {
         store.clone(),
         &tokens(),
         Some(&missing_key),
+        &Default::default(),
         std::future::pending(),
     ) else {
         panic!("a missing key was accepted");
@@ -207,6 +209,7 @@ async fn bad_tls_files_and_tokens_are_errors_of_each_role() {
         store.clone(),
         &read_only,
         None,
+        &Default::default(),
         std::future::pending(),
     ) else {
         panic!("a read token without a write token was accepted");

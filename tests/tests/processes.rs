@@ -4,85 +4,12 @@
 //! sleeps.
 
 use capture_replay::parameters::WeightsVersion;
+use capture_tests::{Process, capture_binary, start_server};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::OnceLock;
+use std::process::{Command, Stdio};
 use std::time::Duration;
 use tokio::sync::watch;
-
-/// The `capture` binary of this test's profile, built once per test run.
-///
-/// A package's integration tests only get its own binaries built, so this runs
-/// `cargo build -p capture` (cargo's own `$CARGO`, the same profile and target directory) before
-/// the first process starts. That also keeps a stale binary from being tested.
-fn capture_binary() -> PathBuf {
-    static BINARY: OnceLock<PathBuf> = OnceLock::new();
-    BINARY
-        .get_or_init(|| {
-            let exe = std::env::current_exe().expect("test executable");
-            let profile_dir = exe
-                .parent()
-                .and_then(Path::parent)
-                .expect("target/<profile> directory");
-            let target_dir = profile_dir.parent().expect("target directory");
-            let release = profile_dir
-                .file_name()
-                .is_some_and(|name| name == "release");
-            let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-            let mut build = Command::new(cargo);
-            build
-                .args(["build", "--quiet", "-p", "capture", "--bin", "capture"])
-                .arg("--target-dir")
-                .arg(target_dir)
-                .current_dir(env!("CARGO_MANIFEST_DIR"));
-            if release {
-                build.arg("--release");
-            }
-            let status = build.status().expect("run cargo build -p capture");
-            assert!(
-                status.success(),
-                "`cargo build -p capture` failed: {status}"
-            );
-            let binary = profile_dir.join("capture");
-            assert!(
-                binary.exists(),
-                "{} is missing after the build",
-                binary.display()
-            );
-            binary
-        })
-        .clone()
-}
-
-/// A child process killed when dropped.
-struct Process(Child);
-
-impl Drop for Process {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Starts `capture <args>` and returns it with the address it printed (`… listening on ADDR`).
-fn start_server(args: &[&str], dir: &Path) -> (Process, String) {
-    let mut child = Command::new(capture_binary())
-        .args(args)
-        .current_dir(dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn capture");
-    let stdout = child.stdout.take().expect("stdout");
-    let mut line = String::new();
-    BufReader::new(stdout)
-        .read_line(&mut line)
-        .expect("read the listening line");
-    let address = line.trim().rsplit(' ').next().expect("address").to_string();
-    assert!(address.contains(':'), "unexpected first line `{line}`");
-    (Process(child), address)
-}
 
 fn start_actor(replay: &str, parameters: &str, seed: u64, dir: &Path) -> Process {
     let child = Command::new(capture_binary())

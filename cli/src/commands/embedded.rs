@@ -63,6 +63,7 @@ impl Services {
             store.clone(),
             &Default::default(),
             None,
+            &Default::default(),
             stopped(&servers_stop),
         )?);
         let learner = LearnerConfig {

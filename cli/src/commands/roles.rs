@@ -265,6 +265,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
             store.clone(),
             &config.parameters_auth,
             config.parameters_tls.as_ref(),
+            &config.parameters_limits,
             stopped(),
         )?;
         println!("learner parameters listening on {address}");
