@@ -102,6 +102,9 @@ pub struct BenchReport {
     pub config: BenchConfig,
     /// One result per writer count.
     pub inserts: Vec<InsertResult>,
+    /// The same inserts with `[durability] mode = "log"` (acknowledged once synced), in a
+    /// log under the system's temporary directory.
+    pub durable_inserts: Vec<InsertResult>,
     /// One result per reader count.
     pub samples: Vec<SampleResult>,
 }
@@ -212,9 +215,43 @@ async fn sample_run(
     })
 }
 
+/// A server of `table` on 127.0.0.1:0: its endpoint, the stop signal and the task.
+async fn start(
+    table: Arc<Table>,
+) -> Result<
+    (
+        String,
+        oneshot::Sender<()>,
+        tokio::task::JoinHandle<Result<(), ReplayError>>,
+    ),
+    ReplayError,
+> {
+    let io = |source| ReplayError::Io {
+        context: "binding the bench listener",
+        source,
+    };
+    let listener = TcpListener::bind("127.0.0.1:0").await.map_err(io)?;
+    let address = listener.local_addr().map_err(io)?;
+    let (stop, stopped) = oneshot::channel::<()>();
+    let server = tokio::spawn(serve_table(listener, table, None, async move {
+        let _ = stopped.await;
+    }));
+    Ok((format!("http://{address}"), stop, server))
+}
+
+async fn stop(
+    stop: oneshot::Sender<()>,
+    server: tokio::task::JoinHandle<Result<(), ReplayError>>,
+) -> Result<(), ReplayError> {
+    let _ = stop.send(());
+    server
+        .await
+        .map_err(|error| ReplayError::Task(error.to_string()))?
+}
+
 /// Runs the benchmark on the current tokio runtime.
 pub async fn run(config: &BenchConfig) -> Result<BenchReport, ReplayError> {
-    let table = Arc::new(Table::new(ReplayConfig {
+    let table_config = ReplayConfig {
         capacity: config.capacity,
         obs_dim: config.obs_dim,
         act_dim: config.act_dim,
@@ -226,22 +263,9 @@ pub async fn run(config: &BenchConfig) -> Result<BenchReport, ReplayError> {
             ..RateLimiterConfig::default()
         },
         ..ReplayConfig::default()
-    })?);
-    let listener = TcpListener::bind("127.0.0.1:0")
-        .await
-        .map_err(|source| ReplayError::Io {
-            context: "binding the bench listener",
-            source,
-        })?;
-    let address = listener.local_addr().map_err(|source| ReplayError::Io {
-        context: "binding the bench listener",
-        source,
-    })?;
-    let endpoint = format!("http://{address}");
-    let (stop, stopped) = oneshot::channel::<()>();
-    let server = tokio::spawn(serve_table(listener, table, None, async move {
-        let _ = stopped.await;
-    }));
+    };
+    let table = Arc::new(Table::new(table_config.clone())?);
+    let (endpoint, stop_memory, server) = start(table).await?;
     let mut rng = StdRng::seed_from_u64(1);
     let batch = random_batch(config, &mut rng)?;
     let mut inserts = Vec::new();
@@ -252,13 +276,29 @@ pub async fn run(config: &BenchConfig) -> Result<BenchReport, ReplayError> {
     for &readers in &config.reader_counts {
         samples.push(sample_run(&endpoint, config, readers.max(1)).await?);
     }
-    let _ = stop.send(());
-    server
-        .await
-        .map_err(|error| ReplayError::Task(error.to_string()))??;
+    stop(stop_memory, server).await?;
+    // The durable mode, on a fresh table whose log is removed afterwards.
+    let log_dir = std::env::temp_dir().join(format!("capture-bench-log-{}", std::process::id()));
+    let mut durable_config = table_config;
+    durable_config.durability = crate::insert_log::DurabilityConfig {
+        mode: crate::insert_log::Durability::Log,
+        dir: Some(log_dir.clone()),
+        ..Default::default()
+    };
+    let mut durable_inserts = Vec::new();
+    for &writers in &config.writer_counts {
+        let _ = std::fs::remove_dir_all(&log_dir);
+        let table = Arc::new(Table::new(durable_config.clone())?);
+        let (endpoint, stop_durable, server) = start(table).await?;
+        let measured = insert_run(&endpoint, config, &batch, writers.max(1)).await;
+        stop(stop_durable, server).await?;
+        durable_inserts.push(measured?);
+    }
+    let _ = std::fs::remove_dir_all(&log_dir);
     Ok(BenchReport {
         config: config.clone(),
         inserts,
+        durable_inserts,
         samples,
     })
 }

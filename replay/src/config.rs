@@ -10,6 +10,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ReplayError;
+pub use crate::insert_log::{Durability, DurabilityConfig};
 pub use crate::listener::ConnectionLimits;
 use crate::tls::ServerTls;
 
@@ -64,6 +65,9 @@ pub struct ReplayConfig {
     pub tls: Option<ServerTls>,
     /// Bounds on connections, streams and the bytes of inserts waiting (`[limits]`).
     pub limits: ConnectionLimits,
+    /// What an acknowledged insert promises: in memory (default) or synced to an insert log
+    /// (`[durability]`, `crate::insert_log`).
+    pub durability: DurabilityConfig,
 }
 
 /// Settings of the samples-per-insert rate limiter (Reverb's SampleToInsertRatio).
@@ -141,6 +145,7 @@ impl Default for ReplayConfig {
             auth: AuthConfig::default(),
             tls: None,
             limits: ConnectionLimits::default(),
+            durability: DurabilityConfig::default(),
         }
     }
 }
@@ -274,6 +279,7 @@ impl ReplayConfig {
             ));
         }
         self.limits.validate("limits")?;
+        self.durability.validate()?;
         self.auth.validate("auth")
     }
 }

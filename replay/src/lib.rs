@@ -11,6 +11,7 @@
 //! - [`buffer`]: [`buffer::RingBuffer`], columnar copy-on-write segments.
 //! - [`rate_limiter`]: the Reverb-style samples-per-insert limiter.
 //! - [`table`]: [`Table`], buffer + limiter + RNG behind one short lock.
+//! - [`insert_log`]: the opt-in durable mode, an fsynced append-only log replayed on start.
 //! - [`checkpoint`]: the file format, atomic writes and restore.
 //! - [`listener`]: the bounded accept loop every server takes connections through.
 //! - [`auth`]: bearer-token interceptor (write and read-only tokens).
@@ -29,6 +30,7 @@ pub mod checkpoint;
 pub mod client;
 pub mod config;
 pub mod error;
+pub mod insert_log;
 pub mod listener;
 pub mod parameters;
 pub mod rate_limiter;

@@ -22,6 +22,7 @@ use tracing::{error, info};
 use crate::auth::{Access, AuthInterceptor, require};
 use crate::config::ReplayConfig;
 use crate::error::ReplayError;
+use crate::insert_log::InsertLog;
 use crate::parameters::{ParameterService, ParameterStore, Publishing};
 use crate::schedule;
 use crate::table::Table;
@@ -39,6 +40,7 @@ pub const CONNECTION_WINDOW_BYTES: u32 = 32 << 20;
 pub struct ReplayService {
     table: Arc<Table>,
     pending: Arc<PendingBytes>,
+    log: Option<Arc<InsertLog>>,
 }
 
 impl ReplayService {
@@ -49,7 +51,14 @@ impl ReplayService {
         Self {
             table,
             pending: Arc::new(PendingBytes::new(max)),
+            log: None,
         }
+    }
+
+    /// The same service acknowledging an insert only once `log` has synced it.
+    pub fn with_log(mut self, log: Option<Arc<InsertLog>>) -> Self {
+        self.log = log;
+        self
     }
 }
 
@@ -102,20 +111,28 @@ impl Drop for PendingGuard<'_> {
 }
 
 async fn insert_one(
-    table: &Table,
-    pending: &PendingBytes,
+    service: &ReplayService,
     request: InsertRequest,
 ) -> Result<InsertAck, ReplayError> {
+    let table = &service.table;
     let sequence = request.sequence;
     let Some(batch) = request.batch else {
         return Err(ReplayError::MissingBatch { sequence });
     };
-    // Decoding checks the batch (at most `max_batch` rows); the budget then counts what waits.
+    // Decoding checks the batch (at most `max_batch` rows); the budget then counts what waits
+    // (twice the rows with the log, which writes the wire batch as it came).
     let transitions = table.decode(&batch)?;
     let accepted = batch.count;
-    drop(batch);
-    let _held = pending.take(u64::from(accepted) * table.config().transition_bytes())?;
+    let copies = if service.log.is_some() { 2 } else { 1 };
+    let _held = service
+        .pending
+        .take(copies * u64::from(accepted) * table.config().transition_bytes())?;
+    let batch = service.log.is_some().then_some(batch);
     let inserted = table.insert(&transitions).await?;
+    if let (Some(log), Some(batch)) = (&service.log, batch) {
+        log.append(inserted.total_inserted - u64::from(accepted), &batch)
+            .await?;
+    }
     Ok(InsertAck {
         sequence,
         accepted,
@@ -125,15 +142,14 @@ async fn insert_one(
 }
 
 async fn run_insert_stream(
-    table: Arc<Table>,
-    pending: Arc<PendingBytes>,
+    service: ReplayService,
     mut inbound: Streaming<InsertRequest>,
     acks: mpsc::Sender<Result<InsertAck, Status>>,
 ) {
     loop {
         let request = tokio::select! {
             _ = acks.closed() => return,
-            _ = table.closed() => {
+            _ = service.table.closed() => {
                 let _ = acks.send(Err(ReplayError::ShuttingDown.into())).await;
                 return;
             }
@@ -149,7 +165,7 @@ async fn run_insert_stream(
         };
         let result = tokio::select! {
             _ = acks.closed() => return,
-            result = insert_one(&table, &pending, request) => result,
+            result = insert_one(&service, request) => result,
         };
         let failed = result.is_err();
         if acks.send(result.map_err(Status::from)).await.is_err() || failed {
@@ -168,12 +184,7 @@ impl Replay for ReplayService {
     ) -> Result<Response<Self::InsertStream>, Status> {
         require(&request, Access::Write)?;
         let (acks, receiver) = mpsc::channel(INSERT_ACK_BUFFER);
-        tokio::spawn(run_insert_stream(
-            self.table.clone(),
-            self.pending.clone(),
-            request.into_inner(),
-            acks,
-        ));
+        tokio::spawn(run_insert_stream(self.clone(), request.into_inner(), acks));
         Ok(Response::new(ReceiverStream::new(receiver)))
     }
 
@@ -269,7 +280,14 @@ pub async fn serve_table(
     }
     let (reflection, reflection_v1alpha) = crate::reflection::services(&served)?;
     let auth = AuthInterceptor::new(&config.auth);
-    let replay = ReplayServer::new(ReplayService::new(table.clone()))
+    // The insert log is replayed into the table before anything is served.
+    let log_table = table.clone();
+    let log = tokio::task::spawn_blocking(move || InsertLog::open(&log_table))
+        .await
+        .map_err(|error| ReplayError::Task(error.to_string()))??
+        .map(|(log, _)| Arc::new(log));
+    let durable = log.is_some();
+    let replay = ReplayServer::new(ReplayService::new(table.clone()).with_log(log))
         .max_decoding_message_size(config.max_message_bytes)
         .max_encoding_message_size(config.max_message_bytes);
     let closing_parameters = parameters.clone();
@@ -305,6 +323,7 @@ pub async fn serve_table(
         size = table.info().size,
         auth = auth.enabled(),
         tls = config.tls.is_some(),
+        durable,
         "replay server serving"
     );
     let closing_table = table.clone();

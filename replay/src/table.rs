@@ -259,6 +259,17 @@ impl Table {
         Ok(inserted)
     }
 
+    /// Stores rows replayed from the insert log at start, without waiting on the rate limiter
+    /// (which counts them as inserted): `total_inserted` becomes at least
+    /// `first_row + rows`.
+    pub fn restore_rows(&self, first_row: u64, transitions: &Transitions) {
+        let count = transitions.count() as u64;
+        let mut state = self.lock();
+        state.buffer.push(transitions);
+        state.limiter.record_insert(count);
+        state.total_inserted = state.total_inserted.max(first_row + count);
+    }
+
     /// Draws `batch_size` transitions once the rate limiter admits it; a
     /// zero `timeout` waits as long as the caller does.
     pub async fn sample(&self, batch_size: u32, timeout: Duration) -> Result<Sampled, ReplayError> {

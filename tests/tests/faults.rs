@@ -87,6 +87,26 @@ fn batch(rows: usize) -> capture_proto::replay::v1::TransitionBatch {
     transitions.to_proto()
 }
 
+/// Streams `batches` batches of `rows` rows to the replay at `address` on one insert stream
+/// (no token) and returns the rows acknowledged.
+async fn insert_batches(address: &str, batches: u64, rows: usize) -> u64 {
+    let mut writer = RawReplayClient::new(channel(address).await);
+    let requests = (0..batches).map(move |k| InsertRequest {
+        sequence: k,
+        batch: Some(batch(rows)),
+    });
+    let mut acks = writer
+        .insert(tokio_stream::iter(requests))
+        .await
+        .expect("insert")
+        .into_inner();
+    let mut acknowledged = 0;
+    while let Some(ack) = acks.message().await.expect("ack") {
+        acknowledged += u64::from(ack.accepted);
+    }
+    acknowledged
+}
+
 /// 200 writers each stream 8 batches of 1024 rows (610 KB each, 976 MB offered in all) while
 /// the rate limiter holds every insert after the first 1000 rows. Without a bound the server
 /// held about 5.4 MiB per connection (1,096 MiB for 200); now the decoded batches waiting are
@@ -376,17 +396,7 @@ async fn publishing_to_the_learner_is_refused_and_it_keeps_training() {
         dir.path(),
     );
     // Feed the replay so that the learner trains and publishes.
-    let mut writer = RawReplayClient::new(channel(&replay_address).await);
-    let requests = (0..20).map(|k| InsertRequest {
-        sequence: k,
-        batch: Some(batch(64)),
-    });
-    let mut acks = writer
-        .insert(tokio_stream::iter(requests))
-        .await
-        .expect("insert")
-        .into_inner();
-    while acks.message().await.expect("ack").is_some() {}
+    insert_batches(&replay_address, 20, 64).await;
     let mut weights =
         ParametersClient::new(channel(&parameters).await).max_decoding_message_size(64 << 20);
     let first = served_version(&mut weights).await;
@@ -446,4 +456,55 @@ async fn served_version(weights: &mut ParametersClient<Channel>) -> u64 {
             Err(status) => panic!("GetWeights: {status:?}"),
         }
     }
+}
+
+/// The durable mode: a replay with `[durability] mode = "log"` acknowledges an insert only
+/// once it is synced, so `kill -9` right after the last acknowledgement loses none of them
+/// (the default mode lost the 20k rows acknowledged since its last checkpoint). A torn write
+/// appended to the log's end, as a crash in the middle of one leaves, is cut off at restart.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_durable_mode_loses_nothing_acknowledged_across_kill_9() {
+    const BATCHES: u64 = 40;
+    const ROWS: usize = 500;
+    let dir = test_dir(
+        "durable",
+        &format!(
+            "obs_dim = {OBS}\nact_dim = {ACT}\ncapacity = 100000\n\
+             [rate_limiter]\nenabled = false\n\
+             [durability]\nmode = \"log\"\ndir = \"log\"\nsegment_bytes = 4194304\n"
+        ),
+    );
+    let (mut server, address) = start_replay(dir.path());
+    let acknowledged = insert_batches(&address, BATCHES, ROWS).await;
+    assert_eq!(acknowledged, BATCHES * ROWS as u64);
+    server.0.kill().expect("kill -9");
+    let _ = server.0.wait();
+    // A torn record at the end, as a crash while writing leaves it.
+    let log_dir = dir.path().join("log");
+    let newest = std::fs::read_dir(&log_dir)
+        .expect("log dir")
+        .filter_map(|entry| entry.ok().map(|entry| entry.path()))
+        .max()
+        .expect("a segment");
+    let mut file = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&newest)
+        .expect("open segment");
+    std::io::Write::write_all(&mut file, b"CRIL\x10\x00\x00\x00 torn").expect("tear");
+    drop(file);
+    let (_restarted, address) = start_replay(dir.path());
+    let info = RawReplayClient::new(channel(&address).await)
+        .info(InfoRequest {})
+        .await
+        .expect("Info after the restart")
+        .into_inner();
+    println!(
+        "durable: {acknowledged} rows acknowledged before kill -9; {} restored ({} total inserted), \
+         {} bytes of log",
+        info.size,
+        info.total_inserted,
+        capture_replay::insert_log::log_bytes(&log_dir).expect("log bytes")
+    );
+    assert_eq!(info.size, acknowledged, "acknowledged rows were lost");
+    assert_eq!(info.total_inserted, acknowledged);
 }

@@ -29,10 +29,19 @@ pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
         "insert over loopback gRPC (obs {}, act {}, batches of {})",
         config.obs_dim, config.act_dim, config.insert_batch
     );
-    for row in &report.inserts {
+    println!(
+        "  acknowledged in memory (the default) against durable (`[durability] mode = \"log\"`, \
+         acknowledged once fdatasync'ed)"
+    );
+    for (memory, durable) in report.inserts.iter().zip(&report.durable_inserts) {
         println!(
-            "  {} writers: {:>10.0} transitions/s ({:.0} MB/s)",
-            row.writers, row.transitions_per_second, row.megabytes_per_second
+            "  {} writers: {:>10.0} transitions/s ({:.0} MB/s) in memory, {:>10.0} durable ({:.0} MB/s): {:.2}x",
+            memory.writers,
+            memory.transitions_per_second,
+            memory.megabytes_per_second,
+            durable.transitions_per_second,
+            durable.megabytes_per_second,
+            durable.transitions_per_second / memory.transitions_per_second
         );
     }
     println!("sample batches of {}", config.sample_batch);
