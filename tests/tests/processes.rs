@@ -181,6 +181,14 @@ async fn training_survives_killed_actors_and_a_killed_learner() {
         resumed.version > saved_version,
         "versions continue after the checkpoint"
     );
+    // Versions published after the checkpoint and before the kill are never reissued for
+    // other weights: the restarted learner starts above every version it served.
+    assert!(
+        resumed.version > joined.version,
+        "version {} after the restart, {} served before the kill, {saved_version} checkpointed",
+        resumed.version,
+        joined.version
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
