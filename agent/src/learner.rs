@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use candle_core::{DType, Device, Var};
+use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{AdamW, Init, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -40,6 +40,9 @@ pub struct Learner {
     pub(crate) rng: ChaCha8Rng,
     pub(crate) target_entropy: f64,
     pub(crate) updates: u64,
+    /// The gradients of the last update, by blob name, when [`Learner::record_gradients`]
+    /// asked for them.
+    pub(crate) last_gradients: Option<Vec<(String, Tensor)>>,
 }
 
 impl std::fmt::Debug for Learner {
@@ -132,7 +135,21 @@ impl Learner {
             target_pairs,
             rng,
             updates: 0,
+            last_gradients: None,
         })
+    }
+
+    /// Keeps the gradients of every update from now on for [`Learner::last_gradients`]
+    /// (tests: the fused learner's hand-written gradients are checked against these).
+    pub fn record_gradients(&mut self) {
+        self.last_gradients.get_or_insert_with(Vec::new);
+    }
+
+    /// The gradients of the policy, both critics and log α of the last update, by blob name
+    /// (`policy.fc1.weight`, …, `log_alpha`); empty unless [`Learner::record_gradients`] was
+    /// called before it.
+    pub fn last_gradients(&self) -> &[(String, Tensor)] {
+        self.last_gradients.as_deref().unwrap_or(&[])
     }
 
     /// The configuration it was built with.

@@ -9,6 +9,7 @@ use crate::error::Result;
 use crate::learner::Learner;
 use crate::losses;
 use crate::noise::standard_normal;
+use crate::weights::{LOG_ALPHA, POLICY, Q1, Q2};
 
 /// What one update measured (all on the batch it was given).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -50,6 +51,43 @@ fn scalar(t: &Tensor) -> Result<f64> {
 }
 
 impl Learner {
+    /// The gradient of every variable of `networks` in each store, by name, on the CPU (zeros
+    /// for a variable the loss does not reach).
+    fn named_gradients(
+        &self,
+        stores: &[(&candle_core::backprop::GradStore, &[&str])],
+    ) -> Result<Vec<(String, Tensor)>> {
+        let data = self.varmap.data().lock().map_err(|_| {
+            crate::error::AgentError::Weights("the variable map's lock is poisoned".into())
+        })?;
+        let mut out = Vec::new();
+        for (store, networks) in stores {
+            let mut names: Vec<&String> = data
+                .keys()
+                .filter(|name| {
+                    networks.iter().any(|network| {
+                        name.as_str() == *network || name.starts_with(&format!("{network}."))
+                    })
+                })
+                .collect();
+            names.sort();
+            for name in names {
+                let var = &data[name];
+                let grad = match store.get(var.as_tensor()) {
+                    Some(grad) => grad.to_device(&candle_core::Device::Cpu)?,
+                    None => var
+                        .as_tensor()
+                        .zeros_like()?
+                        .to_device(&candle_core::Device::Cpu)?,
+                };
+                out.push((name.clone(), grad));
+            }
+        }
+        Ok(out)
+    }
+}
+
+impl Learner {
     /// Validates `batch` (see [`Batch::validate`]), then one update of temperature, critics,
     /// policy and targets (critics and targets alone during `OacConfig::critic_burn_in_updates`).
     pub fn update(&mut self, batch: &Batch) -> Result<UpdateMetrics> {
@@ -77,8 +115,9 @@ impl Learner {
             &sample.log_prob,
             self.target_entropy,
         )?;
+        let alpha_grads = alpha_loss.backward()?;
         if train_policy {
-            self.alpha_opt.backward_step(&alpha_loss)?;
+            self.alpha_opt.step(&alpha_grads)?;
         }
 
         // Bootstrap target, eqs. (10)/(13), with a' ~ π(·|s') and no gradient.
@@ -132,6 +171,13 @@ impl Learner {
         }
         let policy_grads = policy_loss.backward()?;
         let policy_grad_norm = losses::grad_norm(&policy_grads, &self.policy_vars)?;
+        if self.last_gradients.is_some() {
+            self.last_gradients = Some(self.named_gradients(&[
+                (&alpha_grads, &[LOG_ALPHA][..]),
+                (&critic_grads, &[Q1, Q2][..]),
+                (&policy_grads, &[POLICY][..]),
+            ])?);
+        }
         if train_policy {
             self.policy_opt.step(&policy_grads)?;
         }

@@ -455,3 +455,43 @@ impl Adam {
         }
     }
 }
+
+#[cfg(test)]
+mod adam_tests {
+    use super::*;
+
+    /// Kingma & Ba (2015), Algorithm 1, written out in f64 for one parameter: three steps
+    /// with gradients 0.5, −2 and 1e-3 from θ = 1, lr 0.1.
+    fn reference(grads: &[f64]) -> f64 {
+        let (mut theta, mut m, mut v) = (1.0f64, 0.0f64, 0.0f64);
+        for (t, g) in grads.iter().enumerate() {
+            let t = (t + 1) as i32;
+            m = 0.9 * m + 0.1 * g;
+            v = 0.999 * v + 0.001 * g * g;
+            let m_hat = m / (1.0 - 0.9f64.powi(t));
+            let v_hat = v / (1.0 - 0.999f64.powi(t));
+            theta -= 0.1 * m_hat / (v_hat.sqrt() + 1e-8);
+        }
+        theta
+    }
+
+    #[test]
+    fn adam_steps_match_the_written_out_algorithm_with_bias_correction() {
+        let grads = [0.5, -2.0, 1e-3];
+        let mut adam = Adam::new(1, 0.1);
+        let mut theta = [1.0f32];
+        for (k, g) in grads.iter().enumerate() {
+            adam.step(&mut theta, &[*g as f32]);
+            let want = reference(&grads[..=k]);
+            assert!(
+                (f64::from(theta[0]) - want).abs() < 1e-6,
+                "step {}: {} against {want}",
+                k + 1,
+                theta[0]
+            );
+        }
+        // Without bias correction the first step would be 0.1 · 0.05 / (√0.00025) ≈ 0.0316,
+        // not lr: the reference's first step is lr · sign(g).
+        assert!((reference(&grads[..1]) - 0.9).abs() < 1e-6);
+    }
+}

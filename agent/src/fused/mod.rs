@@ -185,6 +185,8 @@ pub struct FusedLearner {
     buffers: Buffers,
     threads: usize,
     updates: u64,
+    /// ∂J(α)/∂log α of the last update.
+    last_alpha_grad: f32,
 }
 
 impl FusedLearner {
@@ -234,7 +236,30 @@ impl FusedLearner {
             buffers: Buffers::default(),
             threads,
             updates: 0,
+            last_alpha_grad: 0.0,
         })
+    }
+
+    /// The gradients the last update computed for the policy, both critics and log α, by
+    /// blob name (`policy.fc1.weight` `[out, in]`, …, `log_alpha`), as
+    /// [`Learner::last_gradients`] names them. The critics' are those of eq. (11), the
+    /// policy's those of eq. (12) against the updated critics.
+    pub fn last_gradients(&self) -> Result<Vec<(String, Tensor)>> {
+        let mut out = Vec::new();
+        for (net, prefix) in [(&self.policy, POLICY), (&self.q1, Q1), (&self.q2, Q2)] {
+            out.extend(export_flat(&net.layout, &net.grads, prefix, "")?);
+        }
+        out.push((
+            LOG_ALPHA.to_owned(),
+            Tensor::new(&[self.last_alpha_grad], &Device::Cpu)?,
+        ));
+        Ok(out)
+    }
+
+    /// Sets how many threads an update uses (1: the single-thread path; the default is
+    /// candle's thread count).
+    pub fn set_threads(&mut self, threads: usize) {
+        self.threads = threads.max(1);
     }
 
     /// A fresh learner, as `Learner::new(cfg, dims, &Device::Cpu)` would build it.

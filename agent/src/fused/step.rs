@@ -181,6 +181,7 @@ impl FusedLearner {
         // Temperature: ∂J/∂log α = −(mean log π + target entropy).
         let gap = mean(&b.current.log_prob) + self.target_entropy;
         let alpha_loss = -(self.log_alpha as f64) * gap;
+        self.last_alpha_grad = -gap as f32;
         if train_policy {
             let mut log_alpha = [self.log_alpha];
             self.alpha_adam.step(&mut log_alpha, &[-gap as f32]);
