@@ -15,10 +15,17 @@ pub fn standard_normal(
     cols: usize,
     device: &Device,
 ) -> Result<Tensor> {
-    let values: Vec<f32> = (0..rows * cols)
-        .map(|_| rng.sample(StandardNormal))
-        .collect();
-    Ok(Tensor::from_vec(values, (rows, cols), device)?)
+    Ok(Tensor::from_vec(
+        standard_normal_values(rng, rows * cols),
+        (rows, cols),
+        device,
+    )?)
+}
+
+/// The same draws as [`standard_normal`], `count` of them as a plain vector, for the fused
+/// CPU paths (no tensor round trip).
+pub fn standard_normal_values(rng: &mut ChaCha8Rng, count: usize) -> Vec<f32> {
+    (0..count).map(|_| rng.sample(StandardNormal)).collect()
 }
 
 /// Uniform actions in [−1, 1): `rows × cols` values, row-major (the warm-up policy).

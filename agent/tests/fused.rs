@@ -230,3 +230,18 @@ fn expert_columns_are_checked() -> TestResult {
     assert!(error.contains("expert_action"), "{error}");
     Ok(())
 }
+
+#[test]
+fn a_fused_copy_keeps_the_update_count() -> TestResult {
+    let cfg = OacConfig {
+        hidden_sizes: [16, 16],
+        ..OacConfig::oac_reference()
+    };
+    let mut reference = Learner::new(&cfg, CAPTURE_DIMS, &Device::Cpu)?;
+    let batch = random_batch(CAPTURE_DIMS, 8, 1)?;
+    for _ in 0..3 {
+        reference.update(&batch)?;
+    }
+    assert_eq!(FusedLearner::from_learner(&reference)?.updates(), 3);
+    Ok(())
+}

@@ -12,7 +12,7 @@ use crate::batch::check_finite;
 use crate::config::{Dims, OacConfig};
 use crate::error::{AgentError, Result};
 use crate::exploration::GRAD_NORM_EPS;
-use crate::noise::standard_normal;
+use crate::noise::standard_normal_values;
 use crate::weights::{self, POLICY, Q1, Q2};
 
 /// Acts like [`crate::Actor::explore`] (same formulas, same RNG draws) on the CPU in f32.
@@ -81,9 +81,7 @@ impl FusedActor {
         }
         check_finite("obs", obs)?;
         let rows = obs.len() / obs_dim;
-        let eps = standard_normal(&mut self.rng, rows, act, &Device::Cpu)?
-            .flatten_all()?
-            .to_vec1::<f32>()?;
+        let eps = standard_normal_values(&mut self.rng, rows * act);
         let par = Parallelism::None;
 
         // μ_T, σ_T and a = tanh(μ_T).

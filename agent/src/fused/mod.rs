@@ -190,8 +190,9 @@ pub struct FusedLearner {
 }
 
 impl FusedLearner {
-    /// Copies parameters, α, configuration and the noise RNG state of `learner` (Adam moments
-    /// start at zero, as in a fresh learner).
+    /// Copies parameters, α, configuration, the update count and the noise RNG state of
+    /// `learner`. Adam moments start at zero: candle's `AdamW` does not expose its moments
+    /// (a fused checkpoint, `restore_checkpoint`, carries them).
     pub fn from_learner(learner: &Learner) -> Result<Self> {
         let cfg = learner.cfg.clone();
         let dims = learner.dims;
@@ -235,7 +236,7 @@ impl FusedLearner {
             q2_target,
             buffers: Buffers::default(),
             threads,
-            updates: 0,
+            updates: learner.updates,
             last_alpha_grad: 0.0,
         })
     }

@@ -2,7 +2,6 @@
 //! thread the two critics (and the two policy passes) run side by side on rayon's pool, each
 //! with a single-threaded `gemm`; only the policy's backward pass splits its matmuls.
 
-use candle_core::Device;
 use gemm::Parallelism;
 
 use super::dense::{Cache, Layout, Wants, backward, forward};
@@ -10,7 +9,7 @@ use super::{CriticPass, FusedLearner, Net, PolicyPass};
 use crate::batch::Batch;
 use crate::config::Dims;
 use crate::error::Result;
-use crate::noise::standard_normal;
+use crate::noise::standard_normal_values;
 use crate::policy::HALF_LN_2PI;
 use crate::update::UpdateMetrics;
 
@@ -157,12 +156,8 @@ impl FusedLearner {
         let parallel = self.threads > 1;
         let bounds = (self.cfg.log_std_min as f32, self.cfg.log_std_max as f32);
         let b = &mut self.buffers;
-        b.current.eps = standard_normal(&mut self.rng, rows, act, &Device::Cpu)?
-            .flatten_all()?
-            .to_vec1::<f32>()?;
-        b.next.eps = standard_normal(&mut self.rng, rows, act, &Device::Cpu)?
-            .flatten_all()?
-            .to_vec1::<f32>()?;
+        b.current.eps = standard_normal_values(&mut self.rng, rows * act);
+        b.next.eps = standard_normal_values(&mut self.rng, rows * act);
         let (policy, q1, q2) = (&mut self.policy, &mut self.q1, &mut self.q2);
         let (q1_target, q2_target) = (&mut self.q1_target, &mut self.q2_target);
         let layout = q1.layout;
