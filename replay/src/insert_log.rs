@@ -30,7 +30,7 @@
 //! stay in memory.
 
 use std::fs::{File, OpenOptions};
-use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
+use std::io::{BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 
@@ -234,8 +234,10 @@ impl InsertLog {
         let found = segments(&dir)?;
         let mut recovered = Recovered::default();
         let mut records = Vec::new();
+        // Each existing segment, with the first row it holds, for the writer's deletions.
+        let mut closed = Vec::with_capacity(found.len());
         let max_payload = config.max_message_bytes;
-        for (index, (_, path)) in found.iter().enumerate() {
+        for (index, (number, path)) in found.iter().enumerate() {
             let Segment {
                 records: mut read,
                 valid,
@@ -262,6 +264,8 @@ impl InsertLog {
                     })?;
                 recovered.truncated_bytes = length - valid;
             }
+            let first_row = read.iter().map(|(row, _)| *row).min();
+            closed.push((*number, path.clone(), first_row));
             records.append(&mut read);
         }
         records.sort_by_key(|(first_row, _)| *first_row);
@@ -300,10 +304,7 @@ impl InsertLog {
             written: 0,
             segment_bytes: durability.segment_bytes,
             capacity: config.capacity,
-            closed: found
-                .iter()
-                .map(|(number, path)| (*number, path.clone(), segment_first_row(path, max_payload)))
-                .collect(),
+            closed,
             first_row_of_current: None,
             newest_row: records
                 .last()
@@ -345,13 +346,6 @@ impl InsertLog {
             .map_err(|_| failed("the insert log writer stopped".into()))?
             .map_err(failed)
     }
-}
-
-/// First row of a closed segment's first record (`None` when it holds none).
-fn segment_first_row(path: &Path, max_payload: usize) -> Option<u64> {
-    read_segment(path, max_payload)
-        .ok()
-        .and_then(|segment| segment.records.iter().map(|(row, _)| *row).min())
 }
 
 fn open_segment(dir: &Path, number: u64) -> Result<BufWriter<File>, ReplayError> {
@@ -452,13 +446,9 @@ impl Writer {
 pub fn log_bytes(dir: &Path) -> Result<u64, ReplayError> {
     let mut total = 0;
     for (_, path) in segments(dir)? {
-        let mut file = File::open(&path).map_err(|source| ReplayError::CheckpointIo {
-            path: path.clone(),
-            source,
-        })?;
-        total += file
-            .seek(SeekFrom::End(0))
-            .map_err(|source| ReplayError::CheckpointIo { path, source })?;
+        total += std::fs::metadata(&path)
+            .map_err(|source| ReplayError::CheckpointIo { path, source })?
+            .len();
     }
     Ok(total)
 }

@@ -212,7 +212,8 @@ fn exhausted(error: &io::Error) -> bool {
     )
 }
 
-/// The errno values of Linux (and every other Unix the service builds on) for running out.
+/// Linux's errno values for running out (ENOBUFS differs on other Unixes; the service's
+/// images and CI are Linux).
 mod libc_codes {
     pub const ENOMEM: i32 = 12;
     pub const ENFILE: i32 = 23;
