@@ -107,12 +107,51 @@ fn id(model: &MjModel, kind: MjtObjBase, kind_name: &'static str, name: &str) ->
         })
 }
 
+/// Scales the compiled model's masses, inertias, target friction and joint damping
+/// (`SceneOptions::scales`).
+fn scale_model(model: &mut MjModel, scales: &crate::scene::ModelScales) -> Result<()> {
+    let target = id(model, MjtObjBase::mjOBJ_BODY, "body", "target")?;
+    let mut bodies = vec![(target, scales.target_mass)];
+    for (link, &scale) in robot::ARM.iter().zip(&scales.arm_mass) {
+        bodies.push((id(model, MjtObjBase::mjOBJ_BODY, "body", link.body)?, scale));
+    }
+    for &(body, scale) in &bodies {
+        model.body_mass_mut()[body] *= scale;
+        for value in &mut model.body_inertia_mut()[body] {
+            *value *= scale;
+        }
+    }
+    let target_geoms: Vec<usize> = model
+        .geom_bodyid()
+        .iter()
+        .enumerate()
+        .filter(|&(_, &body)| body as usize == target)
+        .map(|(geom, _)| geom)
+        .collect();
+    for geom in target_geoms {
+        for value in &mut model.geom_friction_mut()[geom] {
+            *value *= scales.target_friction;
+        }
+    }
+    for (k, name) in robot::joint_names().iter().enumerate() {
+        let joint = id(model, MjtObjBase::mjOBJ_JOINT, "joint", name)?;
+        let dof = model.jnt_dofadr()[joint] as usize;
+        model.dof_damping_mut()[dof] *= scales.joint_damping[k];
+    }
+    Ok(())
+}
+
 impl Physics {
     /// Compiles the scene and computes the initial kinematics.
     pub fn new(options: &SceneOptions) -> Result<Self> {
         crate::check_mujoco_version()?;
-        let model = MjModel::from_xml_string(&options.to_mjcf())
+        let mut model = MjModel::from_xml_string(&options.to_mjcf())
             .map_err(|error| SimError::Compile(error.to_string()))?;
+        if !options.scales.is_nominal() {
+            scale_model(&mut model, &options.scales)?;
+            // Derived constants (subtree masses, inverse weights) follow the new masses.
+            MjData::new(&mut model).set_const();
+        }
         let model = Arc::new(model);
         let index = Self::resolve(&model)?;
         let data = MjData::new(model.clone());

@@ -20,6 +20,39 @@ pub struct SceneOptions {
     /// reports robot–target contacts from this distance on, with `gap` equal to it so that
     /// they push nothing: a path checker's copy of the scene sees a near miss as a contact.
     pub clearance: f64,
+    /// The simulated model against the nominal one (mass, inertia, friction, damping),
+    /// applied to the compiled model (`Physics::new`).
+    pub scales: ModelScales,
+}
+
+/// Scale factors of the simulated model against the nominal one (all 1: nominal).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ModelScales {
+    /// The target's mass and inertia.
+    pub target_mass: f64,
+    /// The friction of the target's geoms.
+    pub target_friction: f64,
+    /// Each arm link's mass and inertia (links 1…6).
+    pub arm_mass: [f64; crate::physics::N_ARM],
+    /// Each robot joint's damping (actuator order).
+    pub joint_damping: [f64; crate::physics::NJ],
+}
+
+impl Default for ModelScales {
+    fn default() -> Self {
+        Self {
+            target_mass: 1.0,
+            target_friction: 1.0,
+            arm_mass: [1.0; crate::physics::N_ARM],
+            joint_damping: [1.0; crate::physics::NJ],
+        }
+    }
+}
+
+impl ModelScales {
+    pub fn is_nominal(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 /// MuJoCo integrator of the scene. The task uses `implicitfast`, as MuJoCo recommends for
@@ -49,6 +82,7 @@ impl SceneOptions {
             timestep: TIMESTEP,
             integrator: Integrator::default(),
             clearance: 0.0,
+            scales: ModelScales::default(),
         }
     }
 
@@ -63,6 +97,12 @@ impl SceneOptions {
 
     pub fn with_integrator(mut self, integrator: Integrator) -> Self {
         self.integrator = integrator;
+        self
+    }
+
+    /// The scene with its model scaled by `scales`.
+    pub fn with_scales(mut self, scales: ModelScales) -> Self {
+        self.scales = scales;
         self
     }
 

@@ -3,7 +3,7 @@
 //! arm joint speed (over the episode and during the approach), peak contact force and time to capture.
 
 use capture_sim::task::distribution::Distribution;
-use capture_sim::task::evaluate::{EvaluationReport, TargetSummary};
+use capture_sim::task::evaluate::{AFTER_CAPTURE_S, EvaluationReport, SuiteReport, TargetSummary};
 use std::fmt::Write as _;
 
 /// `median (p95)` of a distribution, or `-` when there were no values.
@@ -134,6 +134,59 @@ pub fn comparison_markdown(evaluations: &[(String, EvaluationReport)]) -> String
             }
         }
         out.push('\n');
+    }
+    out
+}
+
+/// The hold after capture of one suite level: per target, the captures still held
+/// `AFTER_CAPTURE_S` later and the target's spin relative to the palm then.
+fn hold_cells(row: &TargetSummary) -> [String; 2] {
+    [
+        row.held_after_capture
+            .map_or("-".into(), |[held, measured]| format!("{held}/{measured}")),
+        median_p95(row.relative_spin_after_capture_deg_per_s.as_ref(), 2),
+    ]
+}
+
+/// The non-cooperative suite for a terminal: one table per level, each followed by the hold
+/// after capture.
+pub fn suite_text(report: &SuiteReport) -> String {
+    let mut out = String::new();
+    for level in &report.levels {
+        let (captured, episodes) = level.report.overall();
+        let _ = writeln!(out, "\n== {}: {captured}/{episodes} captured", level.level);
+        out += &text(&level.report);
+        let _ = writeln!(
+            out,
+            "held {AFTER_CAPTURE_S} s after capture (of the captures that ran on that long or were lost sooner), and the target's spin in the hand then, deg/s median (p95):"
+        );
+        for row in &level.report.targets {
+            let [held, spin] = hold_cells(row);
+            let _ = writeln!(out, "  {:<10} held {held:<8} spin {spin}", row_label(row));
+        }
+    }
+    out
+}
+
+/// The suite as Markdown: success per level and target type, then the hold after capture.
+pub fn suite_markdown(report: &SuiteReport) -> String {
+    let mut out = String::from(
+        "| level | target | captured | success (Wilson 95 %) | peak contact force N, median (p95) | held 5 s after capture | spin in the hand then, deg/s median (p95) |\n|---|---|---|---|---|---|---|\n",
+    );
+    for level in &report.levels {
+        for row in &level.report.targets {
+            let [held, spin] = hold_cells(row);
+            let _ = writeln!(
+                out,
+                "| {} | {} | {}/{} | {} | {} | {held} | {spin} |",
+                level.level,
+                row_label(row),
+                row.successes,
+                row.episodes,
+                success_cell(row),
+                median_p95(Some(&row.peak_contact_force_n), 1),
+            );
+        }
     }
     out
 }

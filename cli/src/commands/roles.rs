@@ -408,6 +408,19 @@ pub struct EvaluateArgs {
     /// Held-out episodes per scenario (a fixed scenario such as `fig11` runs once).
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
+    /// `noncooperative`: score the same held-out draws at each perturbation level of
+    /// `--levels` (spinning, drifting, unknown and mis-modelled targets, noisy and late
+    /// sensing), each episode run on 5 s past its capture to measure the hold.
+    #[arg(long, value_parser = ["noncooperative"])]
+    pub suite: Option<String>,
+    /// With --suite: a comma-separated list of levels (static, spin-1, spin-3, spin-5, drift,
+    /// model, sensing, all).
+    #[arg(
+        long,
+        requires = "suite",
+        default_value = "static,spin-1,spin-3,spin-5,drift,model,sensing,all"
+    )]
+    pub levels: String,
     /// Picks the held-out set.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -505,6 +518,44 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
     };
     let planner = args.planner.build(PlannerKind::default(), None)?;
     let task = chosen.task_for(task);
+    if args.suite.is_some() {
+        let levels: Vec<String> = args
+            .levels
+            .split(',')
+            .map(|l| l.trim().to_string())
+            .collect();
+        for level in &levels {
+            capture_sim::task::perturbation::Perturbations::level(level)?;
+        }
+        let mut report = evaluate::evaluate_suite(
+            chosen.controller.as_mut(),
+            &chosen.label,
+            &task,
+            planner,
+            &specs,
+            &levels,
+            args.episodes,
+            args.seed,
+        )?;
+        report.command = Some(super::invocation());
+        if let Some(out) = &args.out {
+            std::fs::create_dir_all(out)
+                .with_context(|| format!("cannot create {}", out.display()))?;
+            let path = out.join("suite.json");
+            std::fs::write(&path, serde_json::to_vec_pretty(&report)?)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        if args.json {
+            println!("{}", serde_json::to_string(&report)?);
+        } else {
+            println!(
+                "{}: non-cooperative suite, {} held-out episodes per scenario, seed {}",
+                chosen.label, args.episodes, args.seed
+            );
+            print!("{}", super::evaluation_table::suite_text(&report));
+        }
+        return Ok(());
+    }
     let mut report = evaluate::evaluate_scenarios(
         chosen.controller.as_mut(),
         &chosen.label,

@@ -208,6 +208,9 @@ pub struct TaskConfig {
     /// off the episode runs on to the time limit (a truncation), the capture is recorded in
     /// `StepInfo::captured_at`, and holding the target is what pays most.
     pub end_on_success: bool,
+    /// Spin, drift, unknown masses, a wrong model, noisy and late sensing
+    /// (`task::perturbation`); all off by default.
+    pub perturbations: super::perturbation::Perturbations,
 }
 
 impl Default for TaskConfig {
@@ -222,6 +225,7 @@ impl Default for TaskConfig {
             action: super::action::ActionConfig::default(),
             approach_only: false,
             end_on_success: true,
+            perturbations: Default::default(),
         }
     }
 }

@@ -20,6 +20,16 @@
 //! **Approach only** (`TaskConfig::approach_only`): the switch to enclose is itself the
 //! success and terminates the episode.
 //!
+//! **Perturbations** (`TaskConfig::perturbations`, `task::perturbation`; all off by
+//! default). With a perturbed model or sensing, the episode runs on its own *world* (the
+//! scaled model) while the controllers and the observation see a *belief*: the nominal model
+//! set, every control step, to the measured (noisy, late) joint state and target pose. The
+//! computed-torque inner loop and the open-hand hold take M(q) and C(q, q̇) from the belief,
+//! g in the observation is planned from the observed target pose, and the scripted controller
+//! reads the belief ([`CaptureEnv::belief`]). The task's own rules (stage switch, contacts,
+//! hold, reward, end) are judged on the world. Without perturbations the two are one
+//! simulation, exactly as before.
+//!
 //! **Success** (measured): in the enclose stage, all four fingers touch the target and the
 //! target's motion relative to the grasp centre stays below `max_relative_speed_m_per_s` and
 //! `max_relative_angular_speed_rad_per_s` for `hold_s` without a break; and the pose error when
@@ -28,6 +38,7 @@
 use super::action;
 use super::config::TaskConfig;
 use super::observation::{self, ACT_DIM, OBS_DIM, ObservationParts};
+use super::perturbation::{self, Draw, Measurement};
 use super::reward::{self, RewardInputs, RewardTerms};
 use super::scenario::{Scenario, ScenarioSpec, simulation};
 use super::scripted::{ScriptedController, ScriptedState};
@@ -36,8 +47,10 @@ use crate::planner::{AnalyticPlanner, CapturePlanner};
 use crate::pose::Pose;
 use crate::targets::TargetKind;
 use crate::{Result, SimError};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
 /// The two stages of §4.1.
@@ -131,7 +144,11 @@ pub struct CaptureEnv {
     config: TaskConfig,
     /// Where g = (P | R) comes from, each control step, for the target where it is then.
     planner: Arc<dyn CapturePlanner>,
+    /// One nominal simulation per target type: the world when nothing perturbs the model or
+    /// the sensing, the belief otherwise.
     simulations: BTreeMap<TargetKind, Physics>,
+    /// The present episode's world when the model or the sensing is perturbed.
+    world: Option<Physics>,
     episode: Option<Episode>,
     /// Time spent inside MuJoCo's step over the environment's life (for the wrapper-cost
     /// benchmark: the rest of `step` is the wrapper).
@@ -161,6 +178,13 @@ struct Episode {
     last_ee_position: nalgebra::Vector3<f64>,
     last_observation: Vec<f32>,
     done: bool,
+    /// The episode's drawn perturbations.
+    draw: Draw,
+    /// g as the robot plans it, from the observed target pose.
+    planned_seen: Pose,
+    /// Measurements not yet observed (the latency queue), oldest first.
+    measurements: VecDeque<Measurement>,
+    sensing_rng: ChaCha8Rng,
 }
 
 impl CaptureEnv {
@@ -179,10 +203,12 @@ impl CaptureEnv {
             )));
         }
         config.action.validate().map_err(SimError::Config)?;
+        config.perturbations.validate()?;
         Ok(Self {
             config,
             planner,
             simulations: BTreeMap::new(),
+            world: None,
             episode: None,
             physics_time: std::time::Duration::ZERO,
             base: ScriptedState::default(),
@@ -203,23 +229,61 @@ impl CaptureEnv {
         self.episode.as_ref().map(|e| &e.scenario)
     }
 
-    /// The simulation of the current episode.
+    /// The simulation of the current episode: the truth.
     pub fn physics(&self) -> Option<&Physics> {
+        if self.world.is_some() {
+            return self.world.as_ref();
+        }
         let kind = self.episode.as_ref()?.scenario.target;
         self.simulations.get(&kind)
     }
 
-    /// Starts an episode of `spec` drawn with `seed`; returns the first observation.
-    pub fn reset(&mut self, seed: u64, spec: &ScenarioSpec) -> Result<Vec<f32>> {
-        let scenario = spec.draw(seed, &mut self.simulations)?;
-        self.reset_to(scenario)
+    /// What the robot knows: the nominal model at the measured state (the same simulation as
+    /// [`CaptureEnv::physics`] when nothing is perturbed). Controllers read this.
+    pub fn belief(&self) -> Option<&Physics> {
+        let kind = self.episode.as_ref()?.scenario.target;
+        self.simulations.get(&kind)
     }
 
-    /// Starts an episode of an already drawn scenario.
+    /// The present episode's drawn perturbations.
+    pub fn perturbation(&self) -> Option<&Draw> {
+        self.episode.as_ref().map(|e| &e.draw)
+    }
+
+    /// Starts an episode of `spec` drawn with `seed` (the perturbations too); returns the first
+    /// observation.
+    pub fn reset(&mut self, seed: u64, spec: &ScenarioSpec) -> Result<Vec<f32>> {
+        let scenario = spec.draw(seed, &mut self.simulations)?;
+        let draw = self.config.perturbations.draw(seed);
+        self.reset_with(scenario, draw)
+    }
+
+    /// Starts an episode of an already drawn scenario, unperturbed.
     pub fn reset_to(&mut self, scenario: Scenario) -> Result<Vec<f32>> {
-        let physics = simulation(&mut self.simulations, scenario.target)?;
+        self.reset_with(scenario, Draw::default())
+    }
+
+    /// Starts an episode of an already drawn scenario with drawn perturbations.
+    pub fn reset_with(&mut self, scenario: Scenario, draw: Draw) -> Result<Vec<f32>> {
+        let perturbations = &self.config.perturbations;
+        let separate = perturbations.perturbs_model() || perturbations.perturbs_sensing();
+        self.world = if separate {
+            let options = simulation(&mut self.simulations, scenario.target)?
+                .options()
+                .clone()
+                .with_scales(draw.model);
+            Some(Physics::new(&options)?)
+        } else {
+            None
+        };
+        let separate = self.world.is_some();
+        let physics = match self.world.as_mut() {
+            Some(world) => world,
+            None => simulation(&mut self.simulations, scenario.target)?,
+        };
         physics.reset_robot(&crate::ik::with_open_hand(&scenario.start_arm));
         physics.set_target_pose(&scenario.target_pose);
+        physics.set_target_velocity(draw.drift_m_per_s, draw.spin_rad_per_s);
         physics.reset_time();
         physics.forward();
         let region = scenario.target.grasp_region();
@@ -238,10 +302,16 @@ impl CaptureEnv {
             .grasp_center_pose()
             .inverse()
             .compose(&physics.target_pose());
+        let mut sensing_rng = ChaCha8Rng::seed_from_u64(draw.sensing_seed);
+        let first = perturbation::measure(perturbations, measurement(physics), &mut sensing_rng);
         let mut episode = Episode {
             scenario,
             symmetry,
             planned: candidates[symmetry],
+            planned_seen: candidates[symmetry],
+            draw,
+            measurements: VecDeque::from([first]),
+            sensing_rng,
             stage: Stage::Approach,
             steps: 0,
             touching_since: [None; 4],
@@ -253,9 +323,17 @@ impl CaptureEnv {
             last_observation: vec![0.0; OBS_DIM],
             done: false,
         };
-        let physics = &*physics;
         let contacts = physics.target_contacts();
-        episode.last_observation = observe(physics, &episode.planned, false, contacts.finger);
+        if separate {
+            let belief = simulation(&mut self.simulations, episode.scenario.target)?;
+            belief.reset_time();
+            sync(belief, &episode.measurements[0]);
+            episode.planned_seen = planned_pose(belief, self.planner.as_ref(), episode.symmetry)?;
+            episode.last_observation =
+                observe(belief, &episode.planned_seen, false, contacts.finger);
+        } else {
+            episode.last_observation = observe(physics, &episode.planned, false, contacts.finger);
+        }
         let observation = episode.last_observation.clone();
         self.episode = Some(episode);
         self.base = ScriptedState::default();
@@ -288,14 +366,15 @@ impl CaptureEnv {
         if episode.done {
             return Err(SimError::EpisodeOver);
         }
-        let physics = self
+        // The controllers' view: the nominal model at the measured state.
+        let belief = self
             .simulations
             .get_mut(&episode.scenario.target)
             .ok_or(SimError::EpisodeOver)?;
         if action.iter().any(|a| !a.is_finite()) {
             return Err(SimError::NonFinite {
                 what: "action",
-                time: physics.time(),
+                time: belief.time(),
             });
         }
         let limits = crate::robot::torque_limits();
@@ -306,17 +385,17 @@ impl CaptureEnv {
             .collect();
         let hold =
             episode.stage == Stage::Approach && self.config.stage.hold_fingers_open_in_approach;
-        match action::desired_joint_speeds(&self.config.action, physics, action) {
-            None if hold => open_hand_hold(physics, &limits, &mut tau),
+        match action::desired_joint_speeds(&self.config.action, belief, action) {
+            None if hold => open_hand_hold(belief, &limits, &mut tau),
             None => {}
             Some(qdot_des) => {
                 let finger_qacc = if hold {
-                    action::open_hand_qacc(physics)
+                    action::open_hand_qacc(belief)
                 } else {
                     [0.0; NJ - N_ARM]
                 };
                 let tracked = action::track_joint_speeds(
-                    physics,
+                    belief,
                     &qdot_des,
                     &finger_qacc,
                     self.config.action.k_velocity,
@@ -326,6 +405,15 @@ impl CaptureEnv {
                 tau[..driven].copy_from_slice(&tracked[..driven]);
             }
         }
+        // The motors' gain errors act on the world only.
+        for (t, gain) in tau.iter_mut().zip(&episode.draw.torque_gains) {
+            *t *= gain;
+        }
+        let separate = self.world.is_some();
+        let physics = match self.world.as_mut() {
+            Some(world) => world,
+            None => belief,
+        };
         physics.set_torques(&tau)?;
 
         let config = &self.config;
@@ -430,7 +518,8 @@ impl CaptureEnv {
             episode.captured_at = Some(time);
         }
 
-        let start = episode.scenario.target_pose.position;
+        // Where the target would be now on its own (its drawn drift; no gravity in orbit).
+        let start = episode.scenario.target_pose.position + episode.draw.drift_m_per_s * time;
         let range = &config.capture_range;
         let outside =
             (0..3).any(|k| target.position[k] < range.min[k] || target.position[k] > range.max[k]);
@@ -470,9 +559,26 @@ impl CaptureEnv {
                 approach_finger_contact: approaching && finger_hit,
             },
         );
+        let joint_velocities = physics.joint_velocities();
+        let truth = measurement(physics);
         let observation = if diverged {
             episode.last_observation.clone()
+        } else if separate {
+            // Measure now; observe what was measured `latency_steps` control periods ago.
+            let now = perturbation::measure(&config.perturbations, truth, &mut episode.sensing_rng);
+            episode.measurements.push_back(now);
+            while episode.measurements.len() > config.perturbations.latency_steps + 1 {
+                episode.measurements.pop_front();
+            }
+            let belief = self
+                .simulations
+                .get_mut(&episode.scenario.target)
+                .ok_or(SimError::EpisodeOver)?;
+            sync(belief, &episode.measurements[0]);
+            episode.planned_seen = planned_pose(belief, self.planner.as_ref(), episode.symmetry)?;
+            observe(belief, &episode.planned_seen, enclosing, contacts.finger)
         } else {
+            episode.planned_seen = planned;
             observe(physics, &planned, enclosing, contacts.finger)
         };
         episode.last_observation.clone_from(&observation);
@@ -494,7 +600,7 @@ impl CaptureEnv {
             target_pose: target.to_xyz_euler(),
             planned_pose: planned.to_xyz_euler(),
             joint_positions: q,
-            joint_velocities: physics.joint_velocities(),
+            joint_velocities,
             enclose_start_error: episode.enclose_start_error,
             hold_time: episode.hold_time,
             captured_at: episode.captured_at,
@@ -520,6 +626,12 @@ impl CaptureEnv {
         self.episode.as_ref().map(|e| e.planned)
     }
 
+    /// g as the robot plans it: from the observed target pose (the same as
+    /// [`CaptureEnv::planned_pose`] without sensing perturbations). Controllers read this.
+    pub fn planned_pose_seen(&self) -> Option<Pose> {
+        self.episode.as_ref().map(|e| e.planned_seen)
+    }
+
     /// The stage of the current episode.
     pub fn stage(&self) -> Option<Stage> {
         self.episode.as_ref().map(|e| e.stage)
@@ -533,6 +645,24 @@ fn planned_pose(physics: &Physics, planner: &dyn CapturePlanner, symmetry: usize
     let planned = planner.plan(kind, &physics.target_pose())?;
     let candidates = kind.grasp_region().equivalents_of(&planned);
     Ok(candidates[symmetry.min(candidates.len() - 1)])
+}
+
+/// The true joint state and target pose.
+fn measurement(physics: &Physics) -> Measurement {
+    Measurement {
+        q: physics.joint_positions(),
+        qdot: physics.joint_velocities(),
+        target: physics.target_pose(),
+    }
+}
+
+/// Sets the belief to a measurement: robot joints, their speeds and the target's pose (at
+/// rest: the nominal model does not know the target's motion).
+fn sync(belief: &mut Physics, seen: &Measurement) {
+    belief.reset_robot(&seen.q);
+    belief.set_joint_velocities(&seen.qdot);
+    belief.set_target_pose(&seen.target);
+    belief.forward();
 }
 
 fn observe(

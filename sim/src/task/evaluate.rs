@@ -67,7 +67,19 @@ pub struct EpisodeRecord {
     /// that never came near (absent in files written before it was recorded).
     #[serde(default)]
     pub end_d_p_mm: Option<f64>,
+    /// The target's angular speed relative to the palm [`AFTER_CAPTURE_S`] after the capture,
+    /// over the last control period, °/s (the suite's measure of a grasp that holds and
+    /// detumbles; absent where the episode ended sooner or was not run on).
+    #[serde(default)]
+    pub relative_spin_after_capture_deg_per_s: Option<f64>,
+    /// Whether the episode was still running, the target in the hand, [`AFTER_CAPTURE_S`]
+    /// after the capture (the suite's runs only).
+    #[serde(default)]
+    pub held_after_capture: Option<bool>,
 }
+
+/// How long after the capture the suite keeps an episode running to measure the hold, s.
+pub const AFTER_CAPTURE_S: f64 = 5.0;
 
 /// The summary of one scenario and target type (units in the field names).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -95,6 +107,14 @@ pub struct TargetSummary {
     /// Over the successful episodes.
     pub time_to_capture_s: Option<Distribution>,
     pub mean_return: f64,
+    /// Over the captures measured [`AFTER_CAPTURE_S`] later (suite runs only).
+    #[serde(default)]
+    pub relative_spin_after_capture_deg_per_s: Option<Distribution>,
+    /// [held, measured]: of the captures whose episode ran on [`AFTER_CAPTURE_S`] or ended
+    /// sooner by a termination (the time limit leaves one unmeasured), those still holding the
+    /// target then (suite runs only).
+    #[serde(default)]
+    pub held_after_capture: Option<[usize; 2]>,
 }
 
 /// An evaluation.
@@ -213,6 +233,18 @@ pub fn run_episode(
     spec: &ScenarioSpec,
     seed: u64,
 ) -> Result<EpisodeRecord> {
+    run_episode_on(env, controller, spec, seed, None)
+}
+
+/// Runs one episode; with `after_capture` = Some(h) (and an environment that does not end on
+/// success) it runs on h seconds past the capture and measures the hold then.
+pub fn run_episode_on(
+    env: &mut CaptureEnv,
+    controller: &mut dyn Controller,
+    spec: &ScenarioSpec,
+    seed: u64,
+    after_capture: Option<f64>,
+) -> Result<EpisodeRecord> {
     let mut observation = env.reset(seed, spec)?;
     controller.reset();
     let target = env
@@ -234,7 +266,10 @@ pub fn run_episode(
         peak_contact_force_n: 0.0,
         time_to_capture_s: None,
         end_d_p_mm: None,
+        relative_spin_after_capture_deg_per_s: None,
+        held_after_capture: None,
     };
+    let mut last_in_hand: Option<crate::pose::Pose> = None;
     // Whether the step about to run starts in the approach stage.
     let mut approaching = true;
     loop {
@@ -262,12 +297,39 @@ pub fn run_episode(
             record.orientation_error_deg = Some(o.to_degrees());
         }
         observation = result.observation;
-        if result.terminated || result.truncated {
-            record.end = info.end;
+        let in_hand = match (
+            crate::pose::Pose::from_xyz_euler(info.ee_pose),
+            crate::pose::Pose::from_xyz_euler(info.target_pose),
+        ) {
+            (Ok(hand), Ok(target)) => Some(hand.inverse().compose(&target)),
+            _ => None,
+        };
+        let held_long_enough = after_capture
+            .zip(info.captured_at)
+            .is_some_and(|(h, at)| info.time + 1e-9 >= at + h);
+        if held_long_enough {
+            if let (Some(now), Some(before)) = (in_hand, last_in_hand) {
+                let dt = env.config().control_period_s;
+                record.relative_spin_after_capture_deg_per_s =
+                    Some(now.rotation.angle_to(&before.rotation).to_degrees() / dt);
+            }
+            record.held_after_capture = Some(!result.terminated);
+        }
+        last_in_hand = in_hand;
+        if result.terminated || result.truncated || held_long_enough {
+            record.end = if held_long_enough && !result.terminated {
+                Some(EndReason::Success)
+            } else {
+                info.end
+            };
             record.end_d_p_mm = Some(info.d_p * 1e3);
-            record.success = info.end == Some(EndReason::Success);
+            record.success = info.end == Some(EndReason::Success) || info.captured_at.is_some();
             if record.success {
-                record.time_to_capture_s = Some(info.time);
+                record.time_to_capture_s = info.captured_at.or(Some(info.time));
+            }
+            // Lost before the measurement: not held. Cut off by the time limit: not measured.
+            if after_capture.is_some() && info.captured_at.is_some() && result.terminated {
+                record.held_after_capture.get_or_insert(false);
             }
             return Ok(record);
         }
@@ -341,9 +403,49 @@ pub fn summarise(episodes: &[EpisodeRecord]) -> Vec<TargetSummary> {
                 .unwrap_or(empty),
             time_to_capture_s: Distribution::of(these.iter().filter_map(|e| e.time_to_capture_s)),
             mean_return: mean(these.iter().map(|e| e.episode_return)).unwrap_or(0.0),
+            relative_spin_after_capture_deg_per_s: Distribution::of(
+                these
+                    .iter()
+                    .filter_map(|e| e.relative_spin_after_capture_deg_per_s),
+            ),
+            held_after_capture: these
+                .iter()
+                .any(|e| e.held_after_capture.is_some())
+                .then(|| {
+                    [
+                        these
+                            .iter()
+                            .filter(|e| e.held_after_capture == Some(true))
+                            .count(),
+                        these
+                            .iter()
+                            .filter(|e| e.held_after_capture.is_some())
+                            .count(),
+                    ]
+                }),
         });
     }
     summaries
+}
+
+/// The held-out episodes of `specs` (`episodes` draws each; a fixed scenario once).
+fn run_held_out(
+    env: &mut CaptureEnv,
+    controller: &mut dyn Controller,
+    specs: &[ScenarioSpec],
+    episodes: usize,
+    seed: u64,
+    after_capture: Option<f64>,
+) -> Result<Vec<EpisodeRecord>> {
+    let mut records = Vec::new();
+    for spec in specs {
+        let runs = if spec.is_fixed() { 1 } else { episodes };
+        for episode in 0..runs {
+            let seed = held_out_seed_for(seed, spec, episode);
+            records.push(run_episode_on(env, controller, spec, seed, after_capture)?);
+        }
+    }
+    Ok(records)
 }
 
 /// Evaluates `controller` on `episodes` held-out draws of `random-<target>` per target type,
@@ -381,26 +483,104 @@ pub fn evaluate_scenarios(
         ));
     }
     let mut env = CaptureEnv::with_planner(config.clone(), planner)?;
-    let mut records = Vec::new();
-    for spec in specs {
-        let runs = if spec.is_fixed() { 1 } else { episodes };
-        for episode in 0..runs {
-            records.push(run_episode(
-                &mut env,
-                controller,
-                spec,
-                held_out_seed_for(seed, spec, episode),
-            )?);
+    let records = run_held_out(&mut env, controller, specs, episodes, seed, None)?;
+    Ok(EvaluationReport::of(name, specs, episodes, seed, records))
+}
+
+impl EvaluationReport {
+    /// The report of `records`, the held-out episodes of `specs`.
+    fn of(
+        name: &str,
+        specs: &[ScenarioSpec],
+        episodes: usize,
+        seed: u64,
+        records: Vec<EpisodeRecord>,
+    ) -> Self {
+        Self {
+            policy: name.to_string(),
+            command: None,
+            seed,
+            episodes_per_scenario: episodes,
+            scenarios: specs.iter().map(|s| s.name.clone()).collect(),
+            targets: summarise(&records),
+            episodes: records,
         }
     }
-    Ok(EvaluationReport {
+}
+
+/// One level of the non-cooperative suite.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SuiteLevel {
+    /// The level's name (`task::perturbation::LEVELS`).
+    pub level: String,
+    pub perturbations: super::perturbation::Perturbations,
+    pub report: EvaluationReport,
+}
+
+/// `capture evaluate --suite noncooperative`: the same held-out draws at every level.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SuiteReport {
+    pub policy: String,
+    #[serde(default)]
+    pub command: Option<String>,
+    pub seed: u64,
+    pub episodes_per_scenario: usize,
+    pub levels: Vec<SuiteLevel>,
+}
+
+/// Evaluates `controller` at each perturbation level of `levels` on the held-out draws of
+/// `specs`: each episode runs on [`AFTER_CAPTURE_S`] past its capture to measure the hold.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_suite(
+    controller: &mut dyn Controller,
+    name: &str,
+    config: &TaskConfig,
+    planner: Arc<dyn CapturePlanner>,
+    specs: &[ScenarioSpec],
+    levels: &[String],
+    episodes: usize,
+    seed: u64,
+) -> Result<SuiteReport> {
+    if episodes == 0 || levels.is_empty() {
+        return Err(SimError::Config(
+            "a suite needs at least one level and one episode".into(),
+        ));
+    }
+    let mut out = Vec::new();
+    for level in levels {
+        let perturbations = super::perturbation::Perturbations::level(level)?;
+        let config = TaskConfig {
+            perturbations: perturbations.clone(),
+            end_on_success: false,
+            ..config.clone()
+        };
+        let mut env = CaptureEnv::with_planner(config, planner.clone())?;
+        let records = run_held_out(
+            &mut env,
+            controller,
+            specs,
+            episodes,
+            seed,
+            Some(AFTER_CAPTURE_S),
+        )?;
+        tracing::info!(
+            level = level.as_str(),
+            captured = records.iter().filter(|r| r.success).count(),
+            episodes = records.len(),
+            "suite level done"
+        );
+        out.push(SuiteLevel {
+            level: level.clone(),
+            perturbations,
+            report: EvaluationReport::of(name, specs, episodes, seed, records),
+        });
+    }
+    Ok(SuiteReport {
         policy: name.to_string(),
         command: None,
         seed,
         episodes_per_scenario: episodes,
-        scenarios: specs.iter().map(|s| s.name.clone()).collect(),
-        targets: summarise(&records),
-        episodes: records,
+        levels: out,
     })
 }
 

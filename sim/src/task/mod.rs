@@ -5,6 +5,7 @@
 //! - [`config`]: every coefficient and threshold, in one typed struct;
 //! - [`scenario`]: named scenarios of the paper and the seeded sampler;
 //! - [`observation`]: the state vector and the index of every entry;
+//! - [`perturbation`]: spin, drift, unknown masses, a wrong model, noisy and late sensing;
 //! - [`reward`]: r = k_t r_t + k_p r_p + k_g r_g as a pure function;
 //! - [`env`]: `reset(seed, scenario)` and `step(action)`, two stages, termination vs truncation;
 //! - [`vec_env`]: N environments stepped together on worker threads;
@@ -22,6 +23,7 @@ pub mod env;
 pub mod evaluate;
 pub mod joint_path;
 pub mod observation;
+pub mod perturbation;
 pub mod reward;
 pub mod scenario;
 pub mod scripted;

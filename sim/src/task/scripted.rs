@@ -63,7 +63,15 @@ pub struct ScriptedState {
     /// Where the present segment of the path began (the arm's angles when it was planned,
     /// then each waypoint as it is reached).
     segment_start: Option<[f64; N_ARM]>,
+    /// g when the path was planned: a target that has since moved (spin, drift) is planned
+    /// for again.
+    planned_for: Option<Pose>,
 }
+
+/// How far g may move from where the path was planned for before the path is planned again,
+/// m and rad (well above the observation noise of `task::perturbation`'s sensing level).
+const REPLAN_DISTANCE: f64 = 0.05;
+const REPLAN_ANGLE: f64 = 0.05;
 
 /// How far every part of the robot keeps from the target on a planned path, m: room for the
 /// tracking error of the computed-torque law between the checked samples.
@@ -81,7 +89,7 @@ const PRE_GRASP_FALLBACKS: [f64; 4] = [PRE_GRASP_DISTANCE, 0.2, 0.12, 0.06];
 /// along a shortcut RRT-Connect path; failing all three, the straight path to the first
 /// solution.
 fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
-    let Some(physics) = env.physics() else {
+    let Some(physics) = env.belief() else {
         return Plan::default();
     };
     let target = physics.target_pose();
@@ -338,14 +346,24 @@ impl ScriptedController {
     pub fn command(&self, env: &CaptureEnv, state: &mut ScriptedState) -> [f32; ACT_DIM] {
         let mut action = [0.0f32; ACT_DIM];
         let (Some(physics), Some(goal), Some(stage)) =
-            (env.physics(), env.planned_pose(), env.stage())
+            (env.belief(), env.planned_pose_seen(), env.stage())
         else {
             return action;
         };
         let limits = robot::torque_limits();
         let ee = physics.grasp_center_pose();
+        let moved = state.planned_for.is_some_and(|then| {
+            (then.position - goal.position).norm() > REPLAN_DISTANCE
+                || then.rotation.angle_to(&goal.rotation) > REPLAN_ANGLE
+        });
+        if moved && !state.reached_pre_grasp && stage == Stage::Approach {
+            tracing::debug!("g moved since the plan: planning again");
+            state.planned = false;
+            state.segment_start = None;
+        }
         if !state.planned {
             state.planned = true;
+            state.planned_for = Some(goal);
             let plan = plan_pre_grasp(env, &goal);
             state.standoff = plan.standoff;
             state.waypoints = plan.waypoints;

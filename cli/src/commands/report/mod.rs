@@ -20,7 +20,7 @@ pub(super) mod plot;
 use super::policy::{self, Chosen};
 use super::render::{self, PictureOptions};
 use anyhow::Context;
-use capture_sim::task::evaluate::EvaluationReport;
+use capture_sim::task::evaluate::{EvaluationReport, SuiteReport};
 use capture_sim::task::strategy::{self, CaptureStrategy};
 use capture_sim::task::trajectory::{self, Trajectory};
 use capture_sim::task::{CaptureEnv, scenario};
@@ -53,6 +53,11 @@ pub struct ReportArgs {
     /// repeatable.
     #[arg(long = "evaluation", value_name = "LABEL=FILE")]
     pub evaluations: Vec<String>,
+    /// A non-cooperative suite to tabulate, as LABEL=FILE (a `suite.json` of `capture evaluate
+    /// --suite noncooperative`); repeatable. `RUN_DIR/evaluations/<label>/suite.json` files are
+    /// found too.
+    #[arg(long = "suite", value_name = "LABEL=FILE")]
+    pub suites: Vec<String>,
     /// The named scenarios to record (comma-separated).
     #[arg(long, default_value = PAPER_SCENARIOS)]
     pub scenarios: String,
@@ -92,6 +97,7 @@ pub struct Report {
     pub fallback_reason: Option<String>,
     pub curves: Vec<curves::AlgoCurve>,
     pub evaluations: Vec<(String, PathBuf, EvaluationReport)>,
+    pub suites: Vec<(String, PathBuf, SuiteReport)>,
     pub recordings: Vec<Recording>,
     /// Figure files by figure name (`fig09`, …).
     pub figures: Vec<(String, Vec<PathBuf>)>,
@@ -153,19 +159,26 @@ fn read_evaluation(path: &Path) -> anyhow::Result<EvaluationReport> {
     })
 }
 
-fn evaluations(args: &ReportArgs) -> anyhow::Result<Vec<(String, PathBuf, EvaluationReport)>> {
+/// The files a report tabulates: `LABEL=FILE` items of `flag`, then
+/// `RUN_DIR/evaluations/<label>/<file_name>` for labels not given, each read with `read`.
+fn labelled<T>(
+    items: &[String],
+    flag: &str,
+    run_dir: &Path,
+    file_name: &str,
+    read: impl Fn(&Path) -> anyhow::Result<T>,
+) -> anyhow::Result<Vec<(String, PathBuf, T)>> {
     let mut out = Vec::new();
-    for item in &args.evaluations {
+    for item in items {
         let (label, file) = item
             .split_once('=')
-            .with_context(|| format!("--evaluation `{item}` is not LABEL=FILE"))?;
+            .with_context(|| format!("--{flag} `{item}` is not LABEL=FILE"))?;
         let path = PathBuf::from(file);
-        out.push((label.to_string(), path.clone(), read_evaluation(&path)?));
+        out.push((label.to_string(), path.clone(), read(&path)?));
     }
-    let dir = args.run_dir.join("evaluations");
-    if let Ok(entries) = std::fs::read_dir(&dir) {
+    if let Ok(entries) = std::fs::read_dir(run_dir.join("evaluations")) {
         let mut found: Vec<PathBuf> = entries
-            .filter_map(|e| e.ok().map(|e| e.path().join("evaluation.json")))
+            .filter_map(|e| e.ok().map(|e| e.path().join(file_name)))
             .filter(|p| p.is_file())
             .collect();
         found.sort();
@@ -176,11 +189,22 @@ fn evaluations(args: &ReportArgs) -> anyhow::Result<Vec<(String, PathBuf, Evalua
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default();
             if !out.iter().any(|(l, _, _)| *l == label) {
-                out.push((label, path.clone(), read_evaluation(&path)?));
+                out.push((label, path.clone(), read(&path)?));
             }
         }
     }
     Ok(out)
+}
+
+fn read_suite(path: &Path) -> anyhow::Result<SuiteReport> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read suite {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{} is not a suite.json of capture evaluate --suite",
+            path.display()
+        )
+    })
 }
 
 pub fn run(args: ReportArgs) -> anyhow::Result<()> {
@@ -205,7 +229,20 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
     let frames_dir = out.join("frames");
     std::fs::create_dir_all(&trajectories_dir)
         .with_context(|| format!("cannot create {}", trajectories_dir.display()))?;
-    let evaluations = evaluations(&args)?;
+    let evaluations = labelled(
+        &args.evaluations,
+        "evaluation",
+        &args.run_dir,
+        "evaluation.json",
+        read_evaluation,
+    )?;
+    let suites = labelled(
+        &args.suites,
+        "suite",
+        &args.run_dir,
+        "suite.json",
+        read_suite,
+    )?;
     let (mut chosen, fallback_reason) = choose_policy(&args)?;
     if let Some(reason) = &fallback_reason {
         println!("{reason}: recording the scripted baseline instead");
@@ -336,6 +373,7 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
         fallback_reason,
         curves: algo_curves,
         evaluations,
+        suites,
         recordings,
         figures: figure_files,
         render_skipped,

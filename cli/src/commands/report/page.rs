@@ -192,6 +192,30 @@ pub fn markdown(report: &Report, page: &Path) -> String {
         );
     }
 
+    if !report.suites.is_empty() {
+        out.push_str(
+            "## Non-cooperative targets\n\nThe same held-out draws at each perturbation level \
+             (`sim/src/task/perturbation.rs`); every episode runs on 5 s past its capture, and \
+             the hold is measured then.\n\n",
+        );
+    }
+    for (label, path, suite) in &report.suites {
+        let _ = writeln!(
+            out,
+            "### {label}\n\n`{}`, held-out seed {}, {} episodes per scenario and level \
+             ([suite.json]({})); produced by\n\n```bash\n{}\n```\n\n{}",
+            suite.policy,
+            suite.seed,
+            suite.episodes_per_scenario,
+            link(path, page_dir),
+            suite
+                .command
+                .as_deref()
+                .unwrap_or("(the file records no command)"),
+            evaluation_table::suite_markdown(suite)
+        );
+    }
+
     out.push_str("## Fig. 8: training process\n\n");
     if report.curves.is_empty() {
         let _ = writeln!(
