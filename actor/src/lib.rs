@@ -17,6 +17,7 @@
 
 pub mod config;
 mod error;
+pub mod metrics;
 pub mod policy;
 mod run;
 pub mod weights;

@@ -15,6 +15,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod engine;
 mod error;
+pub mod metrics;
 mod run;
 mod serve;
 pub mod versions;

@@ -95,9 +95,11 @@ pub async fn run(
     let prefetch = tokio::spawn(async move {
         let mut client = client;
         let mut failures = 0u32;
+        let mut sampled = false;
         loop {
             match client.sample(batch_size, timeout).await {
                 Ok(response) => {
+                    sampled = true;
                     failures = 0;
                     let Some(wire) = response.batch else { continue };
                     let decoded = match Transitions::from_proto(&wire, &limits) {
@@ -127,7 +129,17 @@ pub async fn run(
                 }
                 Err(error) => {
                     failures += 1;
-                    if failures % 10 == 1 {
+                    // Until the replay holds enough rows for a batch its rate limiter makes
+                    // every sample wait out its deadline: the expected warm-up, not a fault.
+                    let warming_up = !sampled
+                        && matches!(
+                            &error,
+                            capture_replay::error::ReplayError::Status(status)
+                                if status.code() == tonic::Code::DeadlineExceeded
+                        );
+                    if warming_up {
+                        tracing::debug!(%error, failures, "waiting for the replay to fill");
+                    } else if failures % 10 == 1 {
                         warn!(%error, failures, "sampling failed; retrying");
                     }
                     tokio::time::sleep(Duration::from_millis(100 * u64::from(failures.min(20))))

@@ -32,6 +32,7 @@ pub mod config;
 pub mod error;
 pub mod insert_log;
 pub mod listener;
+pub mod metrics;
 pub mod parameters;
 pub mod rate_limiter;
 pub mod reflection;

@@ -21,7 +21,6 @@ use sha2::{Digest, Sha256};
 use tokio::sync::{mpsc, watch};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
-use tracing::info;
 
 use crate::auth::{Access, require};
 use crate::error::ReplayError;
@@ -278,7 +277,7 @@ impl ParameterStore {
                 weights.version
             )));
         }
-        info!(
+        tracing::debug!(
             version = weights.version,
             training_step = weights.training_step,
             bytes = weights.blob.len(),

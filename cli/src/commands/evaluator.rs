@@ -5,7 +5,10 @@
 //! by version (`evaluation-v000000636.json`); versions published while an evaluation runs are
 //! skipped and the newest is scored next.
 
-use super::roles::{EvaluateArgs, evaluation_setup, install_metrics, runtime, terminated};
+use super::roles::{
+    EvaluateArgs, describe_evaluator_metrics, evaluation_setup, install_metrics, runtime,
+    terminated,
+};
 use anyhow::Context;
 use capture_replay::parameters::WeightsVersion;
 use tokio::sync::watch;
@@ -34,7 +37,7 @@ pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     }
     runtime()?.block_on(async move {
-        install_metrics(args.metrics_listen.as_deref())?;
+        install_metrics(args.metrics_listen.as_deref(), &[describe_evaluator_metrics])?;
         let (sender, mut receiver) = watch::channel::<Option<WeightsVersion>>(None);
         let watcher = tokio::spawn(capture_actor::weights::watch_versions(source, sender));
         println!("evaluator following weights at {address}");

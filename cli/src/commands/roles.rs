@@ -111,8 +111,32 @@ pub(crate) fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .build()?)
 }
 
-/// Serves Prometheus `/metrics` on `listen` (host:port) when given. Call inside the runtime.
-pub fn install_metrics(listen: Option<&str>) -> anyhow::Result<()> {
+/// Describes the evaluator's metrics and sets them to zero.
+pub fn describe_evaluator_metrics() {
+    let gauges = [
+        (
+            "capture_evaluator_weights_version",
+            "Weights version of the latest evaluation.",
+        ),
+        (
+            "capture_evaluator_training_step",
+            "Learner updates behind the latest evaluated weights.",
+        ),
+        (
+            "capture_evaluator_success_rate",
+            "Held-out success rate of the latest evaluation.",
+        ),
+    ];
+    for (name, help) in gauges {
+        metrics::describe_gauge!(name, help);
+        metrics::gauge!(name).set(0.0);
+    }
+}
+
+/// Serves Prometheus `/metrics` on `listen` (host:port) when given, with every metric of
+/// `roles` (their `describe` functions) present at zero from the start. Call inside the
+/// runtime.
+pub fn install_metrics(listen: Option<&str>, roles: &[fn()]) -> anyhow::Result<()> {
     let Some(listen) = listen else { return Ok(()) };
     let address: std::net::SocketAddr = listen
         .parse()
@@ -121,6 +145,9 @@ pub fn install_metrics(listen: Option<&str>) -> anyhow::Result<()> {
         .with_http_listener(address)
         .install()
         .with_context(|| format!("cannot serve metrics on {listen}"))?;
+    for describe in roles {
+        describe();
+    }
     println!("metrics on http://{address}/metrics");
     Ok(())
 }
@@ -189,7 +216,10 @@ pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("cannot listen on {}", args.listen))?;
         println!("replay listening on {}", listener.local_addr()?);
-        install_metrics(args.metrics_listen.as_deref())?;
+        install_metrics(
+            args.metrics_listen.as_deref(),
+            &[capture_replay::metrics::describe],
+        )?;
         capture_replay::server::serve(listener, config, terminated()).await?;
         Ok(())
     })
@@ -269,7 +299,10 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
             stopped(),
         )?;
         println!("learner parameters listening on {address}");
-        install_metrics(args.metrics_listen.as_deref())?;
+        install_metrics(
+            args.metrics_listen.as_deref(),
+            &[capture_learner::metrics::describe],
+        )?;
         let server = tokio::spawn(serving);
         let (status_tx, _status) = watch::channel(LearnerStatus::default());
         let result = capture_learner::run(config, store, status_tx, terminated()).await;
@@ -373,7 +406,10 @@ pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
         .planner
         .resolve(config.planner, config.planner_weights.take());
     runtime()?.block_on(async move {
-        install_metrics(args.metrics_listen.as_deref())?;
+        install_metrics(
+            args.metrics_listen.as_deref(),
+            &[capture_actor::metrics::describe],
+        )?;
         let (status_tx, _status) = watch::channel(ActorStatus::default());
         capture_actor::run(config, status_tx, terminated()).await?;
         Ok(())

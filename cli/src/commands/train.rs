@@ -274,6 +274,15 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
 }
 
 async fn train(args: TrainArgs) -> anyhow::Result<()> {
+    super::roles::install_metrics(
+        args.metrics_listen.as_deref(),
+        &[
+            capture_replay::metrics::describe,
+            capture_learner::metrics::describe,
+            capture_actor::metrics::describe,
+            super::roles::describe_evaluator_metrics,
+        ],
+    )?;
     let preset: Preset = args.preset.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut oac = preset.config();
     oac.seed = args.seed;
@@ -547,7 +556,16 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     );
     metrics_files.append(&final_record)?;
     services.join().await?;
-    progress.finish_with_message("done");
+    // The bar stays where the run stopped (`finish` would fill it to the budget).
+    progress.set_position(final_record.env_steps.max(progress.position()));
+    if interrupted {
+        progress.abandon_with_message(format!(
+            "interrupted at {} env steps: continue with --resume",
+            final_record.env_steps
+        ));
+    } else {
+        progress.abandon_with_message("done");
+    }
     let plots = match write_plots(&args.out, if args.sac { "sac" } else { "oac" }) {
         Ok(plots) => plots,
         Err(error) => {
