@@ -48,6 +48,31 @@ impl Engine {
         })
     }
 
+    /// Updates run so far.
+    pub fn updates(&self) -> u64 {
+        match self {
+            Self::Fused(learner) => learner.updates(),
+            Self::Candle(learner) => learner.updates(),
+        }
+    }
+
+    /// The entropy temperature α.
+    pub fn alpha(&self) -> Result<f64, LearnerError> {
+        Ok(match self {
+            Self::Fused(learner) => learner.alpha(),
+            Self::Candle(learner) => learner.alpha()?,
+        })
+    }
+
+    /// Writes the learner's weights (safetensors) to `path`.
+    pub fn save(&self, path: &std::path::Path) -> Result<(), LearnerError> {
+        match self {
+            Self::Fused(learner) => learner.save(path)?,
+            Self::Candle(learner) => learner.save(path)?,
+        }
+        Ok(())
+    }
+
     /// The actor blob the actors and evaluators load (policy, q1, q2).
     pub fn actor_bytes(&self) -> Result<Vec<u8>, LearnerError> {
         Ok(match self {

@@ -3,7 +3,8 @@
 //! Per seed: K environments; uniformly random actions for the warm-up steps, then the
 //! exploration policy (OAC's optimistic shift, or plain SAC sampling when β_UB = δ = 0) from a
 //! [`FusedActor`] refreshed from the learner every `--refresh-every` updates; a local replay
-//! ring; one [`FusedLearner`] update per environment step once the warm-up is over (UTD 1).
+//! ring; one learner update (fused or candle, `--learner-backend`) per environment step once the
+//! warm-up is over (UTD 1).
 //! Terminations mask the bootstrap, truncations do not (`next_obs` is the true final
 //! observation either way). With `--demonstrators N`, the first N environments act with the
 //! task's scripted expert from the first step on (`Environment::demonstration`), and their
@@ -19,7 +20,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use capture_agent::{Actor, Batch, Dims, FusedActor, FusedLearner, OacConfig};
+use capture_agent::{Actor, Batch, Dims, FusedActor, OacConfig};
+use capture_learner::engine::Engine;
 use capture_sim::control::{ApproachEnv, Environment, Reacher, ReacherConfig};
 use capture_sim::task::config::CorridorMeasure;
 use capture_sim::task::{TaskConfig, scenario};
@@ -73,6 +75,10 @@ pub struct LearnArgs {
     /// Threads for the learner's matrix products.
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
+    /// What runs the updates: `fused` (hand-written CPU kernels) or `candle` (candle's
+    /// autograd, on CUDA when built with the `cuda` feature and a GPU is present).
+    #[arg(long, default_value = "fused")]
+    pub learner_backend: capture_learner::config::Backend,
     /// Overrides the preset's β_UB (OAC only; SAC keeps 0).
     #[arg(long)]
     pub beta_ub: Option<f64>,
@@ -266,7 +272,8 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
             "seed": seed,
             "steps": args.steps, "envs": args.envs, "eval_every": eval_every,
             "eval_episodes": eval_episodes, "refresh_every": args.refresh_every,
-            "threads": args.threads, "scenario": args.scenario,
+            "threads": args.threads, "learner_backend": args.learner_backend,
+            "scenario": args.scenario,
             "approach_time_limit_s": args.approach_time_limit_s,
             "arm_action": args.arm_action, "action_repeat": args.action_repeat,
             "progress_reward": args.progress_reward, "corridor": args.corridor,
@@ -275,7 +282,7 @@ fn train_seed(args: &LearnArgs, seed: u64, dir: &Path) -> anyhow::Result<()> {
         }))?,
     )?;
     let mut metrics = Metrics(File::create(dir.join("metrics.jsonl"))?);
-    let mut learner = FusedLearner::new(&cfg, dims)?;
+    let mut learner = Engine::new(args.learner_backend, &cfg, dims)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0FAC_7105);
     let mut refreshes = 0u64;
     let mut actor = FusedActor::from_bytes(&learner.actor_bytes()?, &cfg, dims, seed)?;
@@ -413,7 +420,7 @@ impl Best {
     }
 
     /// Saves `learner` when `eval_return` beats every earlier one; says whether it did.
-    fn offer(&mut self, eval_return: f64, learner: &FusedLearner) -> anyhow::Result<bool> {
+    fn offer(&mut self, eval_return: f64, learner: &Engine) -> anyhow::Result<bool> {
         // False for NaN too: a non-finite return is never kept.
         let better = eval_return > self.return_;
         if !better {
@@ -431,7 +438,7 @@ impl Best {
 fn eval_line(
     eval: &Evaluation,
     env_steps: usize,
-    learner: &FusedLearner,
+    learner: &Engine,
     totals: &UpdateTotals,
     start: &Instant,
     last: bool,
@@ -445,7 +452,7 @@ fn eval_line(
         "eval_end_o_p_rad": eval.end_errors.map(|e| e.1),
         "critic_loss": totals.mean(totals.critic_loss),
         "policy_loss": totals.mean(totals.policy_loss),
-        "alpha": totals.mean(totals.alpha).unwrap_or(learner.alpha()),
+        "alpha": totals.mean(totals.alpha).or(learner.alpha().ok()),
         "entropy": totals.mean(totals.entropy), "mean_q": totals.mean(totals.mean_q),
         "wall_s": start.elapsed().as_secs_f64(), "final": last, "best": best,
     })
@@ -466,7 +473,7 @@ struct Evaluation {
 /// Deterministic episodes tanh(μ_T) of the learner's current policy on fixed seeds.
 fn evaluate(
     env: &mut dyn Environment,
-    learner: &FusedLearner,
+    learner: &Engine,
     cfg: &OacConfig,
     dims: Dims,
     episodes: usize,
