@@ -8,6 +8,7 @@ use capture_sim::task::TaskConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::ActorError;
+use crate::hand_over::RollInCurriculum;
 use crate::weights::WeightsSource;
 
 /// Everything an actor needs; every field has a typed default.
@@ -74,6 +75,13 @@ pub struct ActorConfig {
     /// (`ActorStatus::guided_ends`). 0 (the default) turns roll-ins off. Needs an action space
     /// that is not a residual.
     pub roll_in_steps: usize,
+    /// Share of the policy environments' episodes that begin with a guided roll-in, in
+    /// [0, 1]. Default 0.5.
+    pub roll_in_fraction: f64,
+    /// Moves the hand-over point back as the policy learns to finish from it
+    /// (`crate::hand_over`): h is then drawn from a band below the present horizon, which
+    /// starts at `roll_in_steps`. Default none: h uniform in `0..=roll_in_steps`.
+    pub roll_in_curriculum: Option<RollInCurriculum>,
 }
 
 impl Default for ActorConfig {
@@ -100,6 +108,8 @@ impl Default for ActorConfig {
             demonstrators: 0,
             expert_labels: false,
             roll_in_steps: 0,
+            roll_in_fraction: 0.5,
+            roll_in_curriculum: None,
         }
     }
 }

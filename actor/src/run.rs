@@ -3,6 +3,7 @@
 //! runtime. The two meet in a bounded queue, which is the local buffer kept while the replay
 //! server is unreachable.
 
+use crate::hand_over::{GuidedEnd, HandOver};
 use crate::{ActorConfig, ActorError};
 use capture_agent::Dims;
 use capture_agent::fused::FusedActor;
@@ -52,9 +53,15 @@ pub struct ActorStatus {
     /// (`ActorConfig::roll_in_steps`) ended; they are not in `episodes`, `ends` or the
     /// windowed rates either.
     pub guided_ends: EndCounts,
+    /// Of `guided_ends`, the episodes that were handed over, in which the policy acted after
+    /// the roll-in (`crate::hand_over::GuidedEnd`).
+    pub handed_over_ends: EndCounts,
     /// Environment steps whose action came from the scripted controller: the demonstrators'
     /// and the guided roll-ins' (all of them included in `env_steps`).
     pub expert_env_steps: u64,
+    /// The present hand-over horizon of the guided roll-ins, in decisions
+    /// (`crate::hand_over`; `ActorConfig::roll_in_steps` until a curriculum moves it back).
+    pub roll_in_horizon: usize,
 }
 
 /// Episodes by how they ended, counted since the actor started.
@@ -129,6 +136,19 @@ pub async fn run(
                 .into(),
         ));
     }
+    if !(0.0..=1.0).contains(&config.roll_in_fraction) {
+        return Err(ActorError::Config(format!(
+            "roll_in_fraction ({}) must be in [0, 1]",
+            config.roll_in_fraction
+        )));
+    }
+    if let Some(c) = config.roll_in_curriculum
+        && (c.step == 0 || c.window == 0 || !(0.0..=1.0).contains(&c.threshold))
+    {
+        return Err(ActorError::Config(format!(
+            "roll_in_curriculum needs step > 0, window > 0 and threshold in [0, 1], not {c:?}"
+        )));
+    }
     let spec = scenario::find(&config.scenario, &[])?;
     let planner = capture_planner::build(config.planner, config.planner_weights.as_deref())?;
     let mut env = VecEnv::with_planner(
@@ -193,20 +213,23 @@ pub async fn run(
             };
             // Decisions left in each environment's guided roll-in (0: the policy acts).
             let mut roll_in = vec![0usize; n];
-            // Whether each environment's present episode began with a roll-in.
-            let mut guided = vec![false; n];
-            let draw_roll_in = |rng: &mut rand_chacha::ChaCha8Rng| -> usize {
-                if config.roll_in_steps > 0 && rng.random_bool(0.5) {
-                    rng.random_range(0..=config.roll_in_steps)
+            // The roll-in length each environment's present episode began with (0: none).
+            let mut guided = vec![0usize; n];
+            let mut hand_over = HandOver::new(config.roll_in_steps, config.roll_in_curriculum);
+            let fraction = config.roll_in_fraction;
+            let draw_roll_in = |rng: &mut rand_chacha::ChaCha8Rng, hand_over: &HandOver| {
+                if hand_over.horizon() > 0 && rng.random_bool(fraction) {
+                    hand_over.draw(rng)
                 } else {
                     0
                 }
             };
             for i in config.demonstrators..n {
-                roll_in[i] = draw_roll_in(&mut rng);
-                guided[i] = roll_in[i] > 0;
+                roll_in[i] = draw_roll_in(&mut rng, &hand_over);
+                guided[i] = roll_in[i];
             }
             let mut guided_ends = EndCounts::default();
+            let mut handed_over_ends = EndCounts::default();
             let mut expert_env_steps = 0u64;
             let mut expert_states = vec![ScriptedState::default(); experts];
             let mut labels = vec![0.0f32; if config.expert_labels { n * ACT_DIM } else { 0 }];
@@ -279,13 +302,39 @@ pub async fn run(
                                 result.info.captured_at.is_some(),
                             );
                         }
-                    } else if guided[i] {
+                    } else if guided[i] > 0 {
                         if let Some(end) = result.info.end {
+                            let captured = result.info.captured_at.is_some();
                             guided_ends.add(
                                 end,
                                 result.info.enclose_start_error.is_some(),
-                                result.info.captured_at.is_some(),
+                                captured,
                             );
+                            // Training episodes go on after a capture, so a target the
+                            // controller captured before the hand-over is the controller's.
+                            let handed_over_at =
+                                guided[i] as f64 * env.envs()[i].config().control_period_s;
+                            let by_controller = result
+                                .info
+                                .captured_at
+                                .is_some_and(|t| t <= handed_over_at + 1e-9);
+                            let guided_end = if roll_in[i] > 0 || by_controller {
+                                GuidedEnd::ControllerFinished
+                            } else {
+                                handed_over_ends.add(
+                                    end,
+                                    result.info.enclose_start_error.is_some(),
+                                    captured,
+                                );
+                                if captured {
+                                    GuidedEnd::Captured
+                                } else {
+                                    GuidedEnd::Failed
+                                }
+                            };
+                            if let Some(horizon) = hand_over.record(guided[i], guided_end) {
+                                info!(horizon, "the roll-ins hand over earlier");
+                            }
                         }
                     } else if result.terminated || result.truncated {
                         returns[i] += result.reward;
@@ -317,8 +366,8 @@ pub async fn run(
                     }
                     if i >= config.demonstrators {
                         if result.terminated || result.truncated {
-                            roll_in[i] = draw_roll_in(&mut rng);
-                            guided[i] = roll_in[i] > 0;
+                            roll_in[i] = draw_roll_in(&mut rng, &hand_over);
+                            guided[i] = roll_in[i];
                         } else {
                             roll_in[i] = roll_in[i].saturating_sub(1);
                         }
@@ -370,7 +419,9 @@ pub async fn run(
                         ends,
                         demonstration_ends,
                         guided_ends,
+                        handed_over_ends,
                         expert_env_steps,
+                        roll_in_horizon: hand_over.horizon(),
                     });
                     window = (Instant::now(), 0, Vec::new(), 0, 0);
                 }
@@ -385,6 +436,7 @@ pub async fn run(
                 s.ends = ends;
                 s.demonstration_ends = demonstration_ends;
                 s.guided_ends = guided_ends;
+                s.handed_over_ends = handed_over_ends;
                 s.expert_env_steps = expert_env_steps;
             });
             Ok(())

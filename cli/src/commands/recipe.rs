@@ -2,6 +2,7 @@
 //! flag of `capture train` that a recipe sets overrides it; `docs/training/README.md` records
 //! why each value is what it is.
 
+use capture_actor::hand_over::RollInCurriculum;
 use capture_sim::task::action::ResidualBound;
 use serde::Serialize;
 
@@ -14,6 +15,12 @@ pub enum RecipeName {
     /// and a behaviour-cloning term pulls the policy towards it beside the RL losses; half of
     /// the policy's training episodes begin with the controller rolling in for up to 25 s.
     Standalone,
+    /// `standalone` with the hand-over point of the roll-ins moving back (Jump-Start RL):
+    /// three quarters of the policy's episodes begin with the controller acting for about
+    /// 30 s, and that roll-in shortens by 50 decisions (2.5 s) each time the policy captures in half
+    /// of the last 12 episodes handed over at the present length, or the controller itself
+    /// finished half of the last 12 drawn there before handing over, down to none.
+    JumpStart,
     /// The policy's action is a bounded correction to the scripted controller's command.
     Residual,
 }
@@ -39,6 +46,10 @@ pub struct Recipe {
     pub bc_weight: f64,
     /// `ActorConfig::roll_in_steps`.
     pub roll_in_steps: usize,
+    /// `ActorConfig::roll_in_fraction`.
+    pub roll_in_fraction: f64,
+    /// `ActorConfig::roll_in_curriculum`.
+    pub roll_in_curriculum: Option<RollInCurriculum>,
 }
 
 impl RecipeName {
@@ -55,6 +66,14 @@ impl RecipeName {
                 expert_labels: true,
                 bc_weight: 10.0,
                 roll_in_steps: 500,
+                roll_in_fraction: 0.5,
+                roll_in_curriculum: None,
+            },
+            RecipeName::JumpStart => Recipe {
+                roll_in_steps: 600,
+                roll_in_fraction: 0.75,
+                roll_in_curriculum: Some(RollInCurriculum::default()),
+                ..RecipeName::Standalone.recipe()
             },
             RecipeName::Residual => Recipe {
                 residual_scale: 0.2,
@@ -66,6 +85,8 @@ impl RecipeName {
                 expert_labels: false,
                 bc_weight: 0.0,
                 roll_in_steps: 0,
+                roll_in_fraction: 0.5,
+                roll_in_curriculum: None,
             },
         }
     }
@@ -82,5 +103,8 @@ mod tests {
         assert!(recipe.expert_labels && recipe.bc_weight > 0.0);
         let residual = RecipeName::Residual.recipe();
         assert!(residual.residual_scale > 0.0 && !residual.expert_labels);
+        let jump_start = RecipeName::JumpStart.recipe();
+        assert_eq!(jump_start.residual_scale, 0.0);
+        assert!(jump_start.roll_in_curriculum.is_some() && jump_start.roll_in_steps > 0);
     }
 }

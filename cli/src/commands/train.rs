@@ -112,12 +112,23 @@ pub struct TrainArgs {
     /// Overrides the recipe.
     #[arg(long)]
     pub bc_weight: Option<f64>,
-    /// Guided roll-ins: half of the policy environments' episodes begin with the scripted
-    /// controller acting for a number of decisions drawn uniformly from 0..=N, then the policy
-    /// takes over (`ActorConfig::roll_in_steps`); they are counted apart (`guided_ends`). 0
-    /// turns them off. Overrides the recipe.
+    /// Guided roll-ins: a share (`--roll-in-fraction`) of the policy environments' episodes
+    /// begin with the scripted controller acting for a number of decisions drawn uniformly
+    /// from 0..=N, then the policy takes over (`ActorConfig::roll_in_steps`); they are counted
+    /// apart (`guided_ends`). 0 turns them off. Overrides the recipe.
     #[arg(long)]
     pub roll_in_steps: Option<usize>,
+    /// Share of the policy environments' episodes that begin with a guided roll-in
+    /// (`ActorConfig::roll_in_fraction`), in [0, 1]. Overrides the recipe.
+    #[arg(long)]
+    pub roll_in_fraction: Option<f64>,
+    /// Moves the roll-ins' hand-over point back by this many decisions each time the policy
+    /// captures in half of the last 12 guided episodes handed over at the present point, or
+    /// the controller finished half of the last 12 before handing over
+    /// (`ActorConfig::roll_in_curriculum`; `--roll-in-steps` is where it starts); 0 draws the
+    /// point uniformly instead. Overrides the recipe.
+    #[arg(long)]
+    pub roll_in_curriculum_step: Option<usize>,
     /// Environments stepped by the embedded actor.
     #[arg(long, default_value_t = 4)]
     pub envs: usize,
@@ -172,6 +183,15 @@ impl TrainArgs {
             expert_labels: self.expert_labels.unwrap_or(base.expert_labels),
             bc_weight: self.bc_weight.unwrap_or(base.bc_weight),
             roll_in_steps: self.roll_in_steps.unwrap_or(base.roll_in_steps),
+            roll_in_fraction: self.roll_in_fraction.unwrap_or(base.roll_in_fraction),
+            roll_in_curriculum: match self.roll_in_curriculum_step {
+                None => base.roll_in_curriculum,
+                Some(0) => None,
+                Some(step) => Some(capture_actor::hand_over::RollInCurriculum {
+                    step,
+                    ..base.roll_in_curriculum.unwrap_or_default()
+                }),
+            },
         }
     }
 }
@@ -260,6 +280,11 @@ struct Record {
     /// How the policy's episodes that began with a guided roll-in ended (cumulative;
     /// `--roll-in-steps`).
     guided_ends: Ends,
+    /// Of `guided_ends`, the episodes handed over to the policy before they ended.
+    handed_over_ends: Ends,
+    /// The roll-ins' hand-over horizon, in decisions (`--roll-in-curriculum-step` moves it
+    /// back); a resumed run starts from it.
+    roll_in_horizon: Option<usize>,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -418,7 +443,13 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         max_env_steps: Some(args.env_steps.saturating_sub(previous_steps)),
         demonstrators: recipe.demonstrators,
         expert_labels: recipe.expert_labels,
-        roll_in_steps: recipe.roll_in_steps,
+        // A curriculum goes on from where the resumed run's hand-over point had moved.
+        roll_in_steps: match (recipe.roll_in_curriculum, before.roll_in_horizon) {
+            (Some(_), Some(horizon)) => horizon,
+            _ => recipe.roll_in_steps,
+        },
+        roll_in_fraction: recipe.roll_in_fraction,
+        roll_in_curriculum: recipe.roll_in_curriculum,
         ..ActorConfig::default()
     };
     let (actor_status_tx, actor_status) = watch::channel(ActorStatus::default());
@@ -532,7 +563,13 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
             record.episodes,
             record.ends.enclosed,
             record.ends.captured,
-        ));
+        ) + &match recipe.roll_in_curriculum {
+            Some(_) => format!(
+                "  hand-over {} (captured {}/{} handed over)",
+                actor.roll_in_horizon, record.handed_over_ends.captured, record.handed_over_ends.episodes()
+            ),
+            None => String::new(),
+        });
     }
     let _ = shutdown_tx.send(true);
     let actor_result = match actor_result {
@@ -771,6 +808,12 @@ impl Record {
             ends: before.ends.plus(actor.ends),
             demonstration_ends: before.demonstration_ends.plus(actor.demonstration_ends),
             guided_ends: before.guided_ends.plus(actor.guided_ends),
+            handed_over_ends: before.handed_over_ends.plus(actor.handed_over_ends),
+            roll_in_horizon: if actor.env_steps > 0 {
+                Some(actor.roll_in_horizon)
+            } else {
+                before.roll_in_horizon
+            },
         }
     }
 }

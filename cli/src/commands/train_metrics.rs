@@ -55,6 +55,17 @@ impl Ends {
             time_limit: self.time_limit + time_limit,
         }
     }
+
+    /// Episodes counted: one end reason each.
+    pub fn episodes(&self) -> u64 {
+        self.success
+            + self.arm_contact
+            + self.palm_contact
+            + self.finger_contact
+            + self.target_lost
+            + self.diverged
+            + self.time_limit
+    }
 }
 
 /// The CSV column names of `record`: its fields in order, a nested struct's fields prefixed
