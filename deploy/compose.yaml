@@ -80,7 +80,7 @@ services:
     deploy:
       endpoint_mode: dnsrr
       placement:
-        # The learner runs where the GPU is (label that node; see README "Scaling out").
+        # The learner runs where the GPU is (label that node; see docs/deployment.md, "Scaling out").
         constraints: ["node.labels.capture.gpu == true"]
 
   actor:

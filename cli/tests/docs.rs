@@ -1,14 +1,14 @@
-//! The documentation's commands, run: the README and the pages of `docs/cli/` as CLI snapshot
-//! tests with `trycmd`, and every other `capture …` line of the README parsed by the real
-//! argument parser.
+//! The documentation's commands, run: the README, `docs/tools.md` and the pages of `docs/cli/`
+//! as CLI snapshot tests with `trycmd`, and every other `capture …` line of the README and of
+//! every page at the top of `docs/` ([`pages`]) parsed by the real argument parser.
 //!
-//! - Every ```` ```console ```` block of `README.md` and `docs/cli/*.md` is a session: each
+//! - Every ```` ```console ```` block of `README.md`, `docs/tools.md` and `docs/cli/*.md` is a session: each
 //!   `$ capture …` line runs the debug binary from the repository root, and what it prints
 //!   (stdout and stderr) must match the lines below it; `? failed` marks a command that must
 //!   fail. `[..]` stands for the rest of a line and `...` for whole lines, where the output
 //!   varies (times, paths, rates). After a deliberate change, `TRYCMD=overwrite cargo test -p
 //!   capture --test docs` rewrites the outputs in the pages (review the diff).
-//! - The README's ```` ```bash ```` blocks hold what cannot run in a test (servers, training,
+//! - The pages' ```` ```bash ```` blocks hold what cannot run in a test (servers, training,
 //!   Docker). Each of their lines that starts with `capture` and names no placeholder runs with
 //!   `--help` appended: the parser reads every flag and value before it prints the help, so a
 //!   renamed flag or a value it no longer takes fails the test.
@@ -34,7 +34,23 @@ fn the_readme_and_docs_cli_console_blocks_print_what_they_show() {
         .env("RUST_LOG", "error")
         .env("NO_COLOR", "1")
         .case(root.join("README.md"))
+        .case(root.join("docs/tools.md"))
         .case(root.join("docs/cli/*.md"));
+}
+
+/// The pages whose ```` ```bash ```` blocks' `capture` lines must parse: the README and every
+/// page at the top of `docs/` (the ones the README links to, and `docs/RESULTS.md`).
+fn pages() -> Vec<PathBuf> {
+    let root = repository();
+    let mut pages = vec![root.join("README.md")];
+    let mut docs: Vec<PathBuf> = std::fs::read_dir(root.join("docs"))
+        .expect("docs/")
+        .map(|entry| entry.expect("docs/ entry").path())
+        .filter(|path| path.extension().is_some_and(|e| e == "md"))
+        .collect();
+    docs.sort();
+    pages.extend(docs);
+    pages
 }
 
 /// The `capture …` command lines of the ```` ```bash ```` blocks of `markdown`, with `\`
@@ -84,12 +100,17 @@ fn bash_block_commands(markdown: &str) -> Vec<String> {
 }
 
 #[test]
-fn every_capture_line_of_the_readme_bash_blocks_parses() {
-    let readme = std::fs::read_to_string(repository().join("README.md")).expect("README.md");
-    let commands = bash_block_commands(&readme);
+fn every_capture_line_of_the_pages_bash_blocks_parses() {
+    let mut commands = Vec::new();
+    let pages = pages();
+    assert!(pages.len() >= 9, "{pages:?}");
+    for page in &pages {
+        let text = std::fs::read_to_string(page).expect("a page");
+        commands.extend(bash_block_commands(&text));
+    }
     assert!(
         commands.len() >= 10,
-        "expected the README's role, evaluation and tool commands, found {commands:?}"
+        "expected the pages' role, evaluation and tool commands, found {commands:?}"
     );
     for command in &commands {
         eprintln!("parsing `{command} --help`");
@@ -111,5 +132,42 @@ fn placeholders_and_continuations_are_handled() {
     assert_eq!(
         bash_block_commands(markdown),
         ["capture a --x 1 --y 2", "capture c --json"]
+    );
+}
+
+/// The relative links of `markdown` (`](target)`, without a scheme), anchors dropped.
+fn relative_links(markdown: &str) -> Vec<String> {
+    let mut links = Vec::new();
+    let mut rest = markdown;
+    while let Some(start) = rest.find("](") {
+        rest = &rest[start + 2..];
+        let Some(end) = rest.find(')') else { break };
+        let target = rest[..end].split('#').next().unwrap_or_default().trim();
+        if !target.is_empty() && !target.contains("://") && !target.starts_with("mailto:") {
+            links.push(target.to_string());
+        }
+        rest = &rest[end..];
+    }
+    links
+}
+
+#[test]
+fn every_relative_link_of_the_pages_names_a_file_that_exists() {
+    let mut checked = 0;
+    for page in pages() {
+        let text = std::fs::read_to_string(&page).expect("a page");
+        let dir = page.parent().expect("a page's folder");
+        for link in relative_links(&text) {
+            assert!(
+                dir.join(&link).exists(),
+                "{}: the link {link} names no file",
+                page.display()
+            );
+            checked += 1;
+        }
+    }
+    assert!(
+        checked >= 20,
+        "expected the pages' links, checked {checked}"
     );
 }

@@ -1,6 +1,6 @@
 //! The fault-and-abuse suite (issue 21): real `capture` processes on 127.0.0.1, attacked the way
 //! an outside client could, each test reproducing one failure that was found and checking that
-//! it now holds. Figures (RSS, CPU) are printed for the README's reliability section; the
+//! it now holds. Figures (RSS, CPU) are printed for the reliability section of docs/operations.md; the
 //! assertions are bounds, not timings.
 //!
 //! The rest of the suite lives beside the code it checks: publishing without a token, with a
