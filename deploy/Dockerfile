@@ -3,14 +3,20 @@
 #
 # Stage `build` compiles the release binary. The build fetches MuJoCo 3.17.0 from PyPI's
 # `mujoco==3.17.0` wheel exactly as on a developer's machine (scripts/fetch-mujoco.sh, pinned
-# by sha256, run by the rustc wrapper); it needs python3 and curl, and crates.io and PyPI.
+# by sha256, run by the rustc wrapper; a wheel already in third_party/wheels/ is used once its
+# hash checks out); it needs python3 and curl, and crates.io and PyPI. CI runs this file
+# verbatim with no network (deploy/ci/source-image.sh), on vendored crates and that wheel.
 # Stage `runtime` holds only the binary, libmujoco (which links libc alone) and a user.
 ARG RUST_VERSION=1.95
 
 FROM rust:${RUST_VERSION}-bookworm AS build
-RUN apt-get update \
- && apt-get install -y --no-install-recommends python3 curl ca-certificates \
- && rm -rf /var/lib/apt/lists/*
+# The MuJoCo fetch needs python3 and curl; installed from Debian where the base lacks them
+# (the CI's offline stand-in for this base, deploy/ci/rust-image.sh, carries both).
+RUN if ! command -v python3 >/dev/null || ! command -v curl >/dev/null; then \
+      apt-get update \
+      && apt-get install -y --no-install-recommends python3 curl ca-certificates \
+      && rm -rf /var/lib/apt/lists/*; \
+    fi
 WORKDIR /src
 COPY . .
 # The release profile keeps line tables (108 MB); the image keeps symbols, not debug info.

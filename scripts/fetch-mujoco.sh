@@ -28,17 +28,27 @@ fi
 
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-echo "capture: fetching MuJoCo $MUJOCO_VERSION from PyPI ($WHEEL)" >&2
-if ! curl -fsSL --retry 3 -o "$work/$WHEEL" "$WHEEL_URL"; then
-  echo "capture: direct download failed, trying pip download" >&2
-  python3 -m pip download --quiet --no-deps --only-binary=:all: --python-version 3.11 \
-    --platform manylinux_2_28_x86_64 --implementation cp -d "$work" "mujoco==$MUJOCO_VERSION"
+# The wheel is kept in third_party/wheels/: a later --force, or a Docker build whose context
+# carries it (deploy/ci/source-image.sh), reuses it once its hash checks out.
+wheels="$root/third_party/wheels"
+mkdir -p "$wheels"
+if [[ -f "$wheels/$WHEEL" ]] && [[ "$(sha256sum "$wheels/$WHEEL" | cut -d' ' -f1)" == "$WHEEL_SHA256" ]]; then
+  echo "capture: MuJoCo $MUJOCO_VERSION from the verified wheel in $wheels" >&2
+  cp "$wheels/$WHEEL" "$work/$WHEEL"
+else
+  echo "capture: fetching MuJoCo $MUJOCO_VERSION from PyPI ($WHEEL)" >&2
+  if ! curl -fsSL --retry 3 -o "$work/$WHEEL" "$WHEEL_URL"; then
+    echo "capture: direct download failed, trying pip download" >&2
+    python3 -m pip download --quiet --no-deps --only-binary=:all: --python-version 3.11 \
+      --platform manylinux_2_28_x86_64 --implementation cp -d "$work" "mujoco==$MUJOCO_VERSION"
+  fi
 fi
 got=$(sha256sum "$work/$WHEEL" | cut -d' ' -f1)
 if [[ "$got" != "$WHEEL_SHA256" ]]; then
   echo "capture: sha256 mismatch for $WHEEL: expected $WHEEL_SHA256, got $got" >&2
   exit 1
 fi
+cp "$work/$WHEEL" "$wheels/$WHEEL.tmp" && mv "$wheels/$WHEEL.tmp" "$wheels/$WHEEL"
 
 python3 - "$work/$WHEEL" "$work/x" <<'PY'
 import sys, zipfile

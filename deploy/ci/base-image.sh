@@ -7,27 +7,14 @@
 set -euo pipefail
 
 TAG=debian:bookworm-slim
-MIRROR=${DEBIAN_MIRROR:-http://deb.debian.org/debian}
 
 if docker image inspect "$TAG" >/dev/null 2>&1; then
   echo "base image: $TAG is present, reused"
   exit 0
 fi
-if ! command -v debootstrap >/dev/null; then
-  echo "base image: installing debootstrap"
-  apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq debootstrap >/dev/null
-fi
 root=$(mktemp -d)
 trap 'rm -rf "$root"' EXIT
-echo "base image: debootstrap --variant=minbase bookworm from $MIRROR"
-debootstrap --variant=minbase bookworm "$root/rootfs" "$MIRROR" >"$root/debootstrap.log" 2>&1 || {
-  tail -20 "$root/debootstrap.log" >&2
-  exit 1
-}
-# What an image needs no copy of: package lists and caches.
-rm -rf "$root/rootfs/var/lib/apt/lists/"* "$root/rootfs/var/cache/apt/"*.bin \
-  "$root/rootfs/var/cache/apt/archives/"*.deb
+"$(dirname "${BASH_SOURCE[0]}")/debootstrap.sh" "$root/rootfs"
 tar -C "$root/rootfs" -c . | docker import \
   --change 'CMD ["bash"]' \
   --change 'ENV PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin' \

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The deployment test, run by .ci/run after the cargo tests. On this machine's Docker engine,
 # with nothing pulled, it:
-#   1. builds the base image (base-image.sh) and the capture image (build-image.sh);
+#   1. builds the base image (base-image.sh) and the capture image (build-image.sh), or takes
+#      the one built from source (CAPTURE_SOURCE_IMAGE);
 #   2. brings deploy/compose.yaml up with 2 actors (and deploy/ci/ configs and CPU shares);
 #   3. waits on health, then checks that the learner's step and weights version rise and that
 #      the evaluator fetched weights;
@@ -10,8 +11,9 @@
 #   5. stops one actor (training goes on), restarts the replay container (it restores its
 #      snapshot, everyone reconnects, training goes on);
 #   6. tears everything down and checks that no container, network or volume is left.
-# It cleans up on failure too. Environment: CAPTURE_BINARY (default target/debug/capture),
-# CAPTURE_TEST_WINDOW_S (seconds per throughput reading, default 30).
+# It cleans up on failure too. Environment: CAPTURE_SOURCE_IMAGE (an image built from source by
+# source-image.sh, tested instead of one over the host's binary), CAPTURE_BINARY (default
+# target/debug/capture), CAPTURE_TEST_WINDOW_S (seconds per throughput reading, default 30).
 set -euo pipefail
 
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
@@ -99,8 +101,24 @@ insert_rate() {
 docker info >/dev/null 2>&1 || fail "no Docker engine answers (docker info)"
 find_compose
 log "compose: $("${compose[@]}" version | sed -n 1p)"
+# The GPU override renders: every service on the CUDA image, the learner reading
+# learner.cuda.toml (backend candle, which cli's tests parse) and reserving an NVIDIA GPU. The
+# CUDA image itself is not built here (docs/deployment.md, "The GPU image").
+gpu=$("${compose[@]}" --project-directory "$deploy" -f "$deploy/compose.yaml" \
+  -f "$deploy/compose.gpu.yaml" config --format json) || fail "compose.gpu.yaml does not render"
+python3 - "$gpu" <<'EOF_GPU' || fail "compose.gpu.yaml does not give the learner a GPU"
+import json, sys
+config = json.loads(sys.argv[1])
+services = config["services"]
+assert all(s["image"] == "capture:cuda" for s in services.values()), "the CUDA image everywhere"
+devices = services["learner"]["deploy"]["resources"]["reservations"]["devices"]
+assert devices == [{"capabilities": ["gpu"], "count": 1, "driver": "nvidia"}], devices
+assert config["configs"]["learner"]["file"].endswith("/config/learner.cuda.toml")
+assert services["replay"]["build"]["dockerfile"].endswith("Dockerfile.cuda")
+EOF_GPU
+log "compose.gpu.yaml: the learner reserves one NVIDIA GPU and runs learner.cuda.toml"
 "$deploy/ci/base-image.sh"
-"$deploy/ci/build-image.sh" "$binary" "$image"
+test_image "$binary" "$image"
 
 # 2. The stack with 2 actors; `--wait` returns once replay and learner report healthy.
 export CAPTURE_IMAGE=$image CAPTURE_CONFIG_DIR=./ci/config CAPTURE_EVAL_EPISODES=1

@@ -50,3 +50,16 @@ training_goes_on() {
 }
 health_of() { docker inspect --format '{{.State.Health.Status}}' "$1"; }
 healthy() { [[ "$(health_of "$1")" == healthy ]]; }
+# test_image BINARY IMAGE: tags the image under test as IMAGE: the one deploy/Dockerfile built
+# from source (source-image.sh) when CAPTURE_SOURCE_IMAGE names it, else the runtime stage over
+# the host's BINARY (build-image.sh).
+test_image() {
+  if [[ -n "${CAPTURE_SOURCE_IMAGE:-}" ]]; then
+    docker image inspect "$CAPTURE_SOURCE_IMAGE" >/dev/null 2>&1 ||
+      fail "CAPTURE_SOURCE_IMAGE $CAPTURE_SOURCE_IMAGE is not in the local store"
+    docker tag "$CAPTURE_SOURCE_IMAGE" "$2"
+    log "image: $CAPTURE_SOURCE_IMAGE, built from source"
+  else
+    "$deploy/ci/build-image.sh" "$1" "$2"
+  fi
+}

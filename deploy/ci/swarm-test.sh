@@ -5,7 +5,8 @@
 # version rise and the evaluator fetches weights, and that `docker service scale` adds an
 # actor without touching the replay or the learner. The engine is left as found: the swarm
 # is created and left here, so the test is skipped where the engine already is in one.
-# Environment: CAPTURE_BINARY (default target/debug/capture).
+# Environment: CAPTURE_SOURCE_IMAGE (an image built from source by source-image.sh, tested
+# instead of one over the host's binary), CAPTURE_BINARY (default target/debug/capture).
 set -euo pipefail
 
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
@@ -75,7 +76,7 @@ service_healthy() {
 evaluator_fetched() { docker service logs --raw "${stack}_evaluator" 2>&1 | grep "fetched weights v" >/dev/null; }
 
 "$deploy/ci/base-image.sh"
-"$deploy/ci/build-image.sh" "$binary" "$image"
+test_image "$binary" "$image"
 docker swarm init --advertise-addr 127.0.0.1 --listen-addr 127.0.0.1:2377 >/dev/null
 node=$(docker node ls -q)
 docker node update --label-add capture.gpu=true --label-add capture.replay=true "$node" >/dev/null

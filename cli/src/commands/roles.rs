@@ -624,6 +624,34 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
 mod tests {
     use super::*;
 
+    #[test]
+    fn every_deployment_config_reads_as_its_role_config() -> anyhow::Result<()> {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let mut read = 0;
+        for dir in ["deploy/config", "deploy/ci/config"] {
+            for entry in std::fs::read_dir(root.join(dir))? {
+                let path = entry?.path();
+                let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+                let path = Some(path.as_path());
+                if name.starts_with("learner") {
+                    let config: LearnerConfig = read_config(path)?;
+                    if name == "learner.cuda.toml" {
+                        assert_eq!(config.backend, capture_learner::Backend::Candle);
+                    }
+                } else if name.starts_with("actor") {
+                    read_config::<ActorConfig>(path)?;
+                } else if name.starts_with("replay") {
+                    read_config::<ReplayConfig>(path)?;
+                } else {
+                    anyhow::bail!("{dir}/{name}: no role reads it");
+                }
+                read += 1;
+            }
+        }
+        assert_eq!(read, 7, "the deployment configs");
+        Ok(())
+    }
+
     fn file_with(name: &str, content: &str) -> PathBuf {
         let path = std::env::temp_dir().join(format!("capture-{name}-{}", std::process::id()));
         std::fs::write(&path, content).expect("write");
