@@ -3,6 +3,7 @@
 
 mod commands;
 mod config;
+mod terminal;
 
 use clap::Parser;
 
@@ -12,7 +13,7 @@ fn main() -> std::process::ExitCode {
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
-        .with_writer(std::io::stderr)
+        .with_writer(terminal::LogWriter::default)
         .init();
     let cli = commands::Cli::parse();
     match commands::run(cli) {

@@ -140,6 +140,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} steps, {msg}")
             .context("progress bar template")?,
     );
+    let _logs_above_the_bar = crate::terminal::logs_above(&bar);
     let started = std::time::Instant::now();
     let planner = train::train(&data, &options, 100, |point| {
         bar.set_position(point.step as u64 + 1);

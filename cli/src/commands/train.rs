@@ -467,6 +467,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     progress.set_position(previous_steps);
+    let _logs_above_the_bar = crate::terminal::logs_above(&progress);
     let columns = metrics::csv_columns(&Record::default())?;
     let mut metrics_files = metrics::MetricsFiles::open::<Record>(&args.out, &columns)?;
     // Until the actor's first insert is acknowledged it knows no replay size; then it is
