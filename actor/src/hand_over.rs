@@ -55,6 +55,15 @@ pub enum GuidedEnd {
     Failed,
 }
 
+/// A move of the horizon back ([`HandOver::record`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Moved {
+    /// The new horizon, in decisions.
+    pub horizon: usize,
+    /// Whether the policy's captures moved it (else the controller finishing in the band).
+    pub by_policy: bool,
+}
+
 /// The hand-over state of one actor: the horizon and, with a curriculum, the outcomes of the
 /// guided episodes drawn in the present band.
 #[derive(Debug, Clone)]
@@ -92,9 +101,9 @@ impl HandOver {
         rng.random_range(low..=self.horizon)
     }
 
-    /// Counts a finished guided episode whose roll-in was `h` decisions long; returns the new
-    /// horizon when it moved back. Episodes drawn from an earlier band do not count.
-    pub fn record(&mut self, h: usize, end: GuidedEnd) -> Option<usize> {
+    /// Counts a finished guided episode whose roll-in was `h` decisions long; says so when the
+    /// horizon moved back. Episodes drawn from an earlier band do not count.
+    pub fn record(&mut self, h: usize, end: GuidedEnd) -> Option<Moved> {
         let c = self.curriculum?;
         if self.horizon == 0 || h + c.step < self.horizon || h > self.horizon {
             return None;
@@ -114,11 +123,15 @@ impl HandOver {
             queue.len() >= window
                 && queue.iter().filter(|&&x| x).count() as f64 >= c.threshold * window as f64
         };
-        if reached(&self.handed_over) || reached(&self.ended_before) {
+        let by_policy = reached(&self.handed_over);
+        if by_policy || reached(&self.ended_before) {
             self.horizon = self.horizon.saturating_sub(c.step);
             self.handed_over.clear();
             self.ended_before.clear();
-            return Some(self.horizon);
+            return Some(Moved {
+                horizon: self.horizon,
+                by_policy,
+            });
         }
         None
     }
@@ -168,7 +181,13 @@ mod tests {
             assert_eq!(hand_over.record(25, end(captured)), None);
         }
         // The window slides: the next capture makes it 2 of the last 4.
-        assert_eq!(hand_over.record(22, end(true)), Some(20));
+        assert_eq!(
+            hand_over.record(22, end(true)),
+            Some(Moved {
+                horizon: 20,
+                by_policy: true
+            })
+        );
         assert_eq!(hand_over.horizon(), 20);
         // An episode drawn from the old band (h = 30 > 20) no longer counts.
         for _ in 0..10 {
@@ -177,7 +196,7 @@ mod tests {
         for _ in 0..3 {
             assert_eq!(hand_over.record(15, end(true)), None);
         }
-        assert_eq!(hand_over.record(15, end(true)), Some(10));
+        assert_eq!(hand_over.record(15, end(true)).map(|m| m.horizon), Some(10));
         for _ in 0..4 {
             hand_over.record(5, end(true));
         }
@@ -224,6 +243,10 @@ mod tests {
             GuidedEnd::ControllerFinished,
         ];
         let moved: Vec<_> = ends.iter().map(|&e| hand_over.record(24, e)).collect();
-        assert_eq!(moved, [None, None, None, Some(20)]);
+        let controller = Moved {
+            horizon: 20,
+            by_policy: false,
+        };
+        assert_eq!(moved, [None, None, None, Some(controller)]);
     }
 }

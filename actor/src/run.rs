@@ -332,8 +332,16 @@ pub async fn run(
                                     GuidedEnd::Failed
                                 }
                             };
-                            if let Some(horizon) = hand_over.record(guided[i], guided_end) {
-                                info!(horizon, "the roll-ins hand over earlier");
+                            if let Some(moved) = hand_over.record(guided[i], guided_end) {
+                                let by = if moved.by_policy {
+                                    "the policy's captures after the hand-over"
+                                } else {
+                                    "the controller finishing before the hand-over"
+                                };
+                                info!(
+                                    horizon = moved.horizon,
+                                    by, "the roll-ins hand over earlier"
+                                );
                             }
                         }
                     } else if result.terminated || result.truncated {
