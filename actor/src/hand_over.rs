@@ -11,11 +11,13 @@
 //! the first decision (h = 0), which is how it acts at evaluation.
 //!
 //! An episode whose target the controller captured during its roll-in, or that ended before
-//! the hand-over, tells nothing of the policy and never counts as the policy's capture. It does say that
-//! the band lies past where the controller itself finishes, so the horizon also moves back
-//! when at least `threshold` of the last `window` episodes drawn in the band were finished
-//! by the controller: a starting horizon longer than the controller's own episodes calibrates
-//! itself down to where the policy first acts.
+//! the hand-over, tells nothing of the policy and never counts as the policy's capture. It
+//! does say that the band lies past where the controller itself finishes, so the horizon also
+//! moves back when at least `threshold` of the last `window` episodes drawn in the band were
+//! finished by the controller: a starting horizon longer than the controller's own episodes
+//! calibrates itself down to where the policy first acts. Both rules look at a sliding window,
+//! so a run of luck in the window also moves the horizon: over many episodes a band where the
+//! controller finishes a third of the episodes will, by chance, show half of 12 at some point.
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};

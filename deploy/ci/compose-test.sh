@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The deployment test, run by .ci/run after the cargo tests. On this machine's Docker engine,
 # with nothing pulled, it:
-#   1. builds the base image (base-image.sh) and the capture image (build-image.sh), or takes
-#      the one built from source (CAPTURE_SOURCE_IMAGE);
+#   1. renders the GPU override (compose.gpu.yaml) and checks the learner's GPU reservation,
+#      then builds the base image (base-image.sh) and the capture image (build-image.sh), or
+#      takes the one built from source (CAPTURE_SOURCE_IMAGE);
 #   2. brings deploy/compose.yaml up with 2 actors (and deploy/ci/ configs and CPU shares);
 #   3. waits on health, then checks that the learner's step and weights version rise and that
 #      the evaluator fetched weights;

@@ -10,7 +10,7 @@
 #   - the pinned MuJoCo wheel is fetched and checked by hash on this host
 #     (scripts/fetch-mujoco.sh keeps it in third_party/wheels/, which the context carries).
 # The context is the repository's tracked and unignored files (git ls-files), in a temporary
-# directory, so a developer's target/ never enters it. The build log and timings go to
+# directory under target/ci, so a developer's target/ never enters it. The build log and timings go to
 # target/ci/source-image.log.
 #
 #   deploy/ci/source-image.sh [TAG]    # default capture:source

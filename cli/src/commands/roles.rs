@@ -631,7 +631,10 @@ mod tests {
         for dir in ["deploy/config", "deploy/ci/config"] {
             for entry in std::fs::read_dir(root.join(dir))? {
                 let path = entry?.path();
-                let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+                let name = path
+                    .file_name()
+                    .and_then(|n| n.to_str())
+                    .unwrap_or_default();
                 let path = Some(path.as_path());
                 if name.starts_with("learner") {
                     let config: LearnerConfig = read_config(path)?;

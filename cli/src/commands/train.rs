@@ -114,8 +114,9 @@ pub struct TrainArgs {
     pub bc_weight: Option<f64>,
     /// Guided roll-ins: a share (`--roll-in-fraction`) of the policy environments' episodes
     /// begin with the scripted controller acting for a number of decisions drawn uniformly
-    /// from 0..=N, then the policy takes over (`ActorConfig::roll_in_steps`); they are counted
-    /// apart (`guided_ends`). 0 turns them off. Overrides the recipe.
+    /// from 0..=N (with `--roll-in-curriculum-step`, from a band below a horizon that starts at
+    /// N), then the policy takes over (`ActorConfig::roll_in_steps`); they are counted apart
+    /// (`guided_ends`). 0 turns them off. Overrides the recipe.
     #[arg(long)]
     pub roll_in_steps: Option<usize>,
     /// Share of the policy environments' episodes that begin with a guided roll-in
