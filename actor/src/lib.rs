@@ -13,10 +13,12 @@
 //! - the [`weights`] module fetches and watches weight versions over gRPC;
 //! - the [`policy`] module wraps the agent's policy as a
 //!   [`capture_sim::task::evaluate::Controller`];
+//! - the [`dagger`] module clones the scripted controller in DAgger rounds (no RL term);
 //! - the [`hand_over`] module says where a guided roll-in hands over to the policy;
 //! - [`run`] is the actor loop.
 
 pub mod config;
+pub mod dagger;
 mod error;
 pub mod hand_over;
 pub mod metrics;

@@ -56,7 +56,7 @@ impl std::fmt::Debug for Learner {
     }
 }
 
-fn adam(vars: Vec<Var>, lr: f64) -> Result<AdamW> {
+pub(crate) fn adam(vars: Vec<Var>, lr: f64) -> Result<AdamW> {
     let params = ParamsAdamW {
         lr,
         beta1: 0.9,

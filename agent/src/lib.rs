@@ -11,6 +11,8 @@
 //! - [`fused`]: [`FusedLearner`], the same update hand-written over flat CPU buffers (about 2×
 //!   faster than [`Learner`] on the CPU; see `agent/PERF.md`), tested against [`Learner`].
 //! - [`exploration`]: Q_UB, its gradient and the KL-bounded mean shift μ_E.
+//! - [`cloning`]: [`Cloning`](cloning::Cloning), behaviour cloning of the policy alone on
+//!   expert-labelled rows (pre-training, DAgger).
 //! - [`actor`]: [`Actor`], what an environment worker holds (policy + both critics).
 //! - [`weights`]: names, seeded init, safetensors blobs (actor and learner).
 //! - [`noise`], [`device`], [`error`]; [`bench`](mod@bench): learner and actor throughput.
@@ -21,6 +23,7 @@
 pub mod actor;
 pub mod batch;
 pub mod bench;
+pub mod cloning;
 pub mod config;
 pub mod critic;
 pub mod device;

@@ -91,6 +91,10 @@ pub struct LearnerConfig {
     /// (`capture_agent::expert_extras_dim` values per row: â, then w), which feed the policy
     /// loss's behaviour-cloning term (`oac.bc_weight`). Default false: no extras.
     pub expert_labels: bool,
+    /// A learner blob (31 tensors, e.g. the `learner.safetensors` of `capture imitate`) whose
+    /// weights the learner starts from instead of drawing them, when `checkpoint_dir` holds no
+    /// checkpoint to resume. Default none: fresh weights from `oac.seed`.
+    pub initial_weights: Option<PathBuf>,
 }
 
 impl Default for LearnerConfig {
@@ -113,6 +117,7 @@ impl Default for LearnerConfig {
             max_updates: None,
             sample_timeout_ms: 2_000,
             expert_labels: false,
+            initial_weights: None,
         }
     }
 }

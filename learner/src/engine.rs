@@ -73,6 +73,15 @@ impl Engine {
         Ok(())
     }
 
+    /// Replaces every parameter with those of a learner blob (31 tensors).
+    pub fn load_bytes(&mut self, bytes: &[u8]) -> Result<(), LearnerError> {
+        match self {
+            Self::Fused(learner) => learner.load_bytes(bytes)?,
+            Self::Candle(learner) => learner.load_bytes(bytes)?,
+        }
+        Ok(())
+    }
+
     /// The actor blob the actors and evaluators load (policy, q1, q2).
     pub fn actor_bytes(&self) -> Result<Vec<u8>, LearnerError> {
         Ok(match self {

@@ -61,6 +61,18 @@ pub async fn run(
             version = counters.version,
             "learner resumed from checkpoint"
         );
+    } else if let Some(path) = &config.initial_weights {
+        let bytes = std::fs::read(path).map_err(|e| LearnerError::Checkpoint {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        learner
+            .load_bytes(&bytes)
+            .map_err(|e| LearnerError::Checkpoint {
+                path: path.display().to_string(),
+                message: format!("not a learner blob of this shape: {e}"),
+            })?;
+        info!(path = %path.display(), "learner starts from the given weights");
     }
     let mut versions = Versions::open(config.checkpoint_dir.as_deref(), counters.version)?;
     counters.version = publish(

@@ -416,3 +416,95 @@ async fn the_learner_lists_its_services_to_a_v1alpha_reflection_client() {
         .await
         .expect("parameters server stopped cleanly");
 }
+
+/// The tensors of a safetensors blob, as f32 vectors by name.
+fn tensors(blob: &[u8]) -> std::collections::BTreeMap<String, Vec<f32>> {
+    capture_agent::weights::from_safetensors(blob, &candle_core::Device::Cpu)
+        .expect("a blob")
+        .into_iter()
+        .map(|(name, t)| {
+            let values = t
+                .flatten_all()
+                .and_then(|t| t.to_vec1::<f32>())
+                .expect("f32");
+            (name, values)
+        })
+        .collect()
+}
+
+/// Given initial weights (`capture train --init-from`, e.g. a behaviour-cloned policy), the
+/// learner starts from them instead of drawing its own: its first published version holds
+/// exactly their policy and critics. A file that is not a learner blob of its shape stops it
+/// with an error naming the file.
+#[tokio::test]
+async fn a_learner_given_initial_weights_starts_from_them() {
+    let replay = replay().await;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let config = learner_config(&replay.address, &dir.path().join("checkpoints"), Some(0));
+    let other = capture_agent::Learner::new(
+        &OacConfig {
+            seed: 99,
+            ..config.oac.clone()
+        },
+        capture_agent::Dims {
+            obs_dim: OBS_DIM,
+            act_dim: ACT_DIM,
+        },
+        &candle_core::Device::Cpu,
+    )
+    .expect("a learner");
+    let initial = dir.path().join("initial.safetensors");
+    other.save(&initial).expect("saved");
+
+    let store = Arc::new(ParameterStore::new());
+    Learner::start(
+        LearnerConfig {
+            initial_weights: Some(initial.clone()),
+            ..config.clone()
+        },
+        store.clone(),
+    )
+    .finish(false)
+    .await;
+    let published = store.latest().expect("a version");
+    let expected = tensors(&other.actor_bytes().expect("actor blob"));
+    assert_eq!(tensors(&published.blob), expected);
+    // Without them, the learner draws its own (seed 3), which differ.
+    let fresh_store = Arc::new(ParameterStore::new());
+    Learner::start(
+        learner_config(&replay.address, &dir.path().join("fresh"), Some(0)),
+        fresh_store.clone(),
+    )
+    .finish(false)
+    .await;
+    assert_ne!(
+        tensors(&fresh_store.latest().expect("a version").blob),
+        expected
+    );
+
+    let bad = dir.path().join("bad.safetensors");
+    std::fs::write(&bad, b"not weights").expect("write");
+    let (_stop, stopped) = watch::channel(false);
+    let (status, _) = watch::channel(LearnerStatus::default());
+    let result = tokio::time::timeout(
+        WITHIN,
+        capture_learner::run(
+            LearnerConfig {
+                initial_weights: Some(bad.clone()),
+                checkpoint_dir: Some(dir.path().join("bad-run")),
+                ..config
+            },
+            Arc::new(ParameterStore::new()),
+            status,
+            async move {
+                let mut stopped = stopped;
+                let _ = stopped.wait_for(|stop| *stop).await;
+            },
+        ),
+    )
+    .await
+    .expect("ends within 60 s");
+    let error = result.expect_err("not a blob");
+    assert!(error.to_string().contains("bad.safetensors"), "{error}");
+    replay.stop().await.expect("replay stopped cleanly");
+}

@@ -7,6 +7,7 @@ mod evaluation_table;
 mod evaluator;
 mod experiment;
 mod health;
+mod imitate;
 mod model;
 pub(crate) mod planner;
 mod policy;
@@ -31,6 +32,9 @@ pub struct Cli {
 enum Command {
     /// Train on the embedded single-machine default (replay, learner, actors, evaluator).
     Train(train::TrainArgs),
+    /// Behaviour cloning of the scripted controller in DAgger rounds: the policy alone, no RL
+    /// term; writes a checkpoint that `capture evaluate` scores.
+    Imitate(imitate::ImitateArgs),
     /// Run the replay server (a separate process of the distributed setup).
     Replay(roles::ReplayArgs),
     /// Run the learner and its parameters service.
@@ -76,6 +80,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
     match cli.command {
         Command::Train(args) => train::run(args),
+        Command::Imitate(args) => imitate::run(args),
         Command::Replay(args) => roles::replay(args),
         Command::Learner(args) => roles::learner(args),
         Command::Actor(args) => roles::actor(args),

@@ -166,6 +166,12 @@ pub struct TrainArgs {
     /// the evaluations use the file's task as it is.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Start the learner from this learner blob instead of fresh weights: the
+    /// `learner.safetensors` of `capture imitate`, for behaviour cloning followed by RL. It
+    /// must have the preset's network sizes. A `--resume` goes on from the run's own
+    /// checkpoint and ignores it.
+    #[arg(long)]
+    pub init_from: Option<PathBuf>,
 }
 
 impl TrainArgs {
@@ -239,6 +245,8 @@ struct RunConfig<'a> {
     planner: PlannerKind,
     planner_weights: Option<&'a std::path::Path>,
     replay: &'a ReplayConfig,
+    /// The learner blob the run's weights started from (`--init-from`), if any.
+    init_from: Option<&'a std::path::Path>,
 }
 
 /// One metrics record (JSONL line and CSV row; `train_metrics.rs`). The counters run over
@@ -403,6 +411,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         planner: planner_kind,
         planner_weights: planner_weights.as_deref(),
         replay: &replay,
+        init_from: args.init_from.as_deref(),
     };
     std::fs::write(
         args.out.join("config.json"),
@@ -418,6 +427,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         checkpoint_dir: Some(checkpoints.join("learner")),
         backend: args.learner_backend,
         expert_labels: recipe.expert_labels,
+        initial_weights: args.init_from.clone(),
         ..LearnerConfig::default()
     };
     let services = Services::start(replay.clone(), learner_config, &shutdown).await?;

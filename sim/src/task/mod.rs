@@ -11,6 +11,8 @@
 //! - [`vec_env`]: N environments stepped together on worker threads;
 //! - [`scripted`]: a classical controller that solves the task without learning, with
 //!   [`joint_path`] planning its way around the target;
+//! - [`labelled`]: episodes labelled by the scripted controller, whoever acts (behaviour
+//!   cloning, DAgger);
 //! - [`evaluate`]: held-out scoring per scenario and target type ([`distribution`] holds the
 //!   statistics);
 //! - [`trajectory`]: one episode recorded step by step (Figs. 9–13), and [`strategy`]: the
@@ -22,6 +24,7 @@ pub mod distribution;
 pub mod env;
 pub mod evaluate;
 pub mod joint_path;
+pub mod labelled;
 pub mod observation;
 pub mod perturbation;
 pub mod reward;

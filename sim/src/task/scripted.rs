@@ -33,6 +33,12 @@ pub struct ScriptedController {
     pub damping: f64,
     /// Pre-grasp reached when closer than this, m.
     pub pre_grasp_tolerance: f64,
+    /// Gain back onto the planned joint-space segment, 1/s (0: head for the next waypoint
+    /// from wherever the arm is).
+    pub line_gain: f64,
+    /// Whether a waypoint that is not the last also counts as reached once the arm has passed
+    /// it along its segment, not only when every joint is within 0.02 rad of it.
+    pub pass_waypoints: bool,
 }
 
 impl Default for ScriptedController {
@@ -45,6 +51,25 @@ impl Default for ScriptedController {
             k_velocity: 8.0,
             damping: 0.05,
             pre_grasp_tolerance: 0.05,
+            line_gain: LINE_GAIN,
+            pass_waypoints: false,
+        }
+    }
+}
+
+impl ScriptedController {
+    /// The controller as a teacher of a policy that acts on its own (DAgger's labels): from
+    /// a state off its planned segment it heads for the next waypoint from where the arm is,
+    /// instead of back onto the segment at 4 /s, and a waypoint passed counts as reached. Its
+    /// command is then a function of the state and of the plan alone: the segment's start and
+    /// whether the arm came within 0.02 rad of a waypoint, which the state does not show, no
+    /// longer matter, and a small error in the policy's guess of the plan changes the command
+    /// by a small amount instead of saturating it.
+    pub fn teacher() -> Self {
+        Self {
+            line_gain: 0.0,
+            pass_waypoints: true,
+            ..Self::default()
         }
     }
 }
@@ -308,25 +333,32 @@ fn follow(
     segment_start: &mut Option<[f64; N_ARM]>,
     q: &[f64; NJ],
     gain_last: f64,
+    line_gain: f64,
+    pass_waypoints: bool,
 ) -> DVector<f64> {
-    while path.len() > 1 && (0..N_ARM).all(|k| (path[0][k] - q[k]).abs() < WAYPOINT_TOLERANCE) {
-        *segment_start = Some(path.remove(0));
+    // Where the arm is along the segment from `from` to `to`: 0 at its start, 1 at its end.
+    let along = |from: &[f64; N_ARM], to: &[f64; N_ARM]| {
+        let dot: f64 = (0..N_ARM)
+            .map(|k| (q[k] - from[k]) * (to[k] - from[k]))
+            .sum();
+        let length2: f64 = (0..N_ARM).map(|k| (to[k] - from[k]).powi(2)).sum();
+        if length2 > 0.0 { dot / length2 } else { 1.0 }
+    };
+    let start = *segment_start.get_or_insert(std::array::from_fn(|k| q[k]));
+    let mut from = start;
+    while path.len() > 1
+        && ((0..N_ARM).all(|k| (path[0][k] - q[k]).abs() < WAYPOINT_TOLERANCE)
+            || (pass_waypoints && along(&from, &path[0]) >= 1.0))
+    {
+        from = path.remove(0);
+        *segment_start = Some(from);
     }
     let waypoint = path[0];
     let gain = if path.len() > 1 { VIA_GAIN } else { gain_last };
-    let from = *segment_start.get_or_insert(std::array::from_fn(|k| q[k]));
-    let along: f64 = (0..N_ARM)
-        .map(|k| (q[k] - from[k]) * (waypoint[k] - from[k]))
-        .sum();
-    let length2: f64 = (0..N_ARM).map(|k| (waypoint[k] - from[k]).powi(2)).sum();
-    let s = if length2 > 0.0 {
-        (along / length2).clamp(0.0, 1.0)
-    } else {
-        1.0
-    };
+    let s = along(&from, &waypoint).clamp(0.0, 1.0);
     DVector::from_fn(N_ARM, |k, _| {
         let on_line = from[k] + s * (waypoint[k] - from[k]);
-        gain * (waypoint[k] - q[k]) + LINE_GAIN * (on_line - q[k])
+        gain * (waypoint[k] - q[k]) + line_gain * (on_line - q[k])
     })
 }
 
@@ -404,6 +436,8 @@ impl ScriptedController {
                 &mut state.segment_start,
                 &q,
                 self.k_position,
+                self.line_gain,
+                self.pass_waypoints,
             );
         }
         action::cap_joint_speeds(&mut qdot_des, self.max_joint_speed);
@@ -431,5 +465,66 @@ impl ScriptedController {
             }
         }
         action
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arm(values: [f64; N_ARM]) -> [f64; NJ] {
+        let mut q = [0.0; NJ];
+        q[..N_ARM].copy_from_slice(&values);
+        q
+    }
+
+    /// Off its segment, the controller pulls back onto it while the teacher heads straight for
+    /// the waypoint from where the arm is; both agree on the segment.
+    #[test]
+    fn the_teacher_heads_for_the_waypoint_from_where_the_arm_is() {
+        let start = [0.0; N_ARM];
+        let waypoint = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let off = arm([0.5, 0.2, 0.0, 0.0, 0.0, 0.0]);
+        let run = |line_gain: f64, q: &[f64; NJ]| {
+            let mut path = vec![waypoint];
+            let mut segment_start = Some(start);
+            follow(&mut path, &mut segment_start, q, 0.8, line_gain, true)
+        };
+        let teacher = run(0.0, &off);
+        for k in 0..N_ARM {
+            assert!((teacher[k] - 0.8 * (waypoint[k] - off[k])).abs() < 1e-12);
+        }
+        let controller = run(LINE_GAIN, &off);
+        assert!(
+            controller[1] < teacher[1] - 0.5,
+            "pulled back onto the line: {controller}"
+        );
+        let on = arm([0.5, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert!((run(0.0, &on) - run(LINE_GAIN, &on)).norm() < 1e-12);
+    }
+
+    /// A waypoint the arm has passed along its segment counts as reached for the teacher
+    /// even when a joint is still more than 0.02 rad from it; the controller waits for every
+    /// joint to come within 0.02 rad.
+    #[test]
+    fn a_passed_waypoint_counts_as_reached_for_the_teacher() {
+        let via = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let last = [1.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+        let q = arm([1.05, 0.1, 0.0, 0.0, 0.0, 0.0]);
+        let run = |pass: bool| {
+            let mut path = vec![via, last];
+            let mut segment_start = Some([0.0; N_ARM]);
+            let command = follow(&mut path, &mut segment_start, &q, 0.8, 0.0, pass);
+            (path.len(), command)
+        };
+        let (left, command) = run(true);
+        assert_eq!(left, 1);
+        assert!(command[1] > 0.0 && command[0] < 0.0, "{command}");
+        let (left, command) = run(false);
+        assert_eq!(left, 2);
+        assert!(
+            command[0] < 0.0 && command[1] < 0.0,
+            "back to the via point: {command}"
+        );
     }
 }

@@ -1,0 +1,387 @@
+//! [`Dagger`]: behaviour cloning of the scripted controller in rounds, DAgger style (Ross et
+//! al. 2011). Round 0 is the controller's own episodes; in round r a share β^r of the episodes
+//! is still the controller's and the rest the policy's, and in every episode, whoever acts,
+//! the controller labels each state with what it would command there
+//! ([`capture_sim::task::labelled`]). The rows of all rounds are kept, and after each round
+//! the policy is fitted to all of them ([`capture_agent::cloning::Cloning`]).
+//!
+//! No RL term enters: this tells whether the network can learn the controller's mapping from
+//! the paper's state at all, and its weights are the "BC" of "BC, then RL". Every env step,
+//! the controller's and the policy's, is counted.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use capture_agent::cloning::{Cloning, LabelledBatch};
+use capture_agent::{Dims, Learner, OacConfig};
+use capture_planner::PlannerKind;
+use capture_sim::CapturePlanner;
+use capture_sim::task::labelled::{LabelledEnd, LabelledRows, run_labelled_episode};
+use capture_sim::task::scripted::ScriptedController;
+use capture_sim::task::{ACT_DIM, CaptureEnv, OBS_DIM, ScenarioSpec, TaskConfig, scenario};
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::error::ActorError;
+use crate::policy::DeterministicPolicy;
+
+/// Everything a DAgger run is set up with.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct DaggerConfig {
+    /// The task the episodes run in (its action space is the policy's).
+    pub task: TaskConfig,
+    /// Scenario the training poses are drawn from.
+    pub scenario: String,
+    pub planner: PlannerKind,
+    pub planner_weights: Option<std::path::PathBuf>,
+    /// Network sizes and the seed of the initial weights (only the policy is trained).
+    pub oac: OacConfig,
+    /// Episodes per round.
+    pub episodes_per_round: usize,
+    /// β: the share of round r's episodes that the controller acts is β^r (round 0: all).
+    pub beta: f64,
+    /// Adam steps of behaviour cloning after each round, on all rows so far.
+    pub updates_per_round: usize,
+    /// Learning rate of behaviour cloning.
+    pub lr: f64,
+    /// Rows per Adam step.
+    pub batch_size: usize,
+    /// Whether the controller labels (and demonstrates) as the teacher
+    /// (`ScriptedController::teacher`: no pull back onto its planned segment, waypoints count
+    /// as passed) instead of as it runs on its own.
+    pub teacher: bool,
+    /// Threads that run episodes side by side.
+    pub threads: usize,
+    /// Seed of the training poses, of who acts in each episode and of the minibatches.
+    pub seed: u64,
+}
+
+impl DaggerConfig {
+    fn validate(&self) -> Result<(), ActorError> {
+        if self.episodes_per_round == 0 || self.threads == 0 || self.batch_size == 0 {
+            return Err(ActorError::Config(
+                "DAgger needs episodes_per_round, threads and batch_size above 0".into(),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.beta) {
+            return Err(ActorError::Config(format!(
+                "beta ({}) must be in [0, 1]",
+                self.beta
+            )));
+        }
+        if self.task.action.residual() {
+            return Err(ActorError::Config(
+                "DAgger labels the policy's own action space: the task must have residual_scale 0"
+                    .into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What one round did.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RoundReport {
+    pub round: usize,
+    /// Episodes the controller acted in, and how many captured.
+    pub expert_episodes: usize,
+    pub expert_captured: usize,
+    /// Episodes the policy acted in, and how many captured.
+    pub policy_episodes: usize,
+    pub policy_captured: usize,
+    /// Of the policy's episodes, those a finger's touch in the approach ended.
+    pub policy_finger_contacts: usize,
+    /// Median distance of the grasp centre from g at the end of the policy's episodes, m.
+    pub policy_median_end_d_p: Option<f64>,
+    /// The policy's per-entry error Σ w (tanh μ_T − â)² / Σ w on this round's rows before it
+    /// was fitted to them: on states it had not been trained on (DAgger's measure).
+    pub error_on_new_rows: f64,
+    /// The same on the rows of this round's episodes that the controller acted in (how well
+    /// the fit carries over to the controller's motion at poses not seen), and on those the
+    /// policy acted in (`None` without such episodes).
+    pub error_on_new_expert_rows: Option<f64>,
+    pub error_on_new_policy_rows: Option<f64>,
+    /// Mean per-entry error over this round's fitting steps.
+    pub fit_error: f64,
+    /// Rows (= env steps) held after this round, and of them the controller's actions.
+    pub rows: usize,
+    pub env_steps: u64,
+    pub expert_env_steps: u64,
+    /// Adam steps so far.
+    pub updates: u64,
+}
+
+/// A DAgger run in progress.
+pub struct Dagger {
+    config: DaggerConfig,
+    spec: ScenarioSpec,
+    planner: Arc<dyn CapturePlanner>,
+    learner: Learner,
+    cloning: Cloning,
+    rows: LabelledRows,
+    round: usize,
+    env_steps: u64,
+    expert_env_steps: u64,
+}
+
+impl std::fmt::Debug for Dagger {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Dagger")
+            .field("round", &self.round)
+            .field("rows", &self.rows.len())
+            .finish_non_exhaustive()
+    }
+}
+
+const DIMS: Dims = Dims {
+    obs_dim: OBS_DIM,
+    act_dim: ACT_DIM,
+};
+
+impl Dagger {
+    /// A fresh policy (drawn from `config.oac.seed`) and no rows.
+    pub fn new(config: DaggerConfig) -> Result<Self, ActorError> {
+        config.validate()?;
+        let spec = scenario::find(&config.scenario, &[])?;
+        let planner = capture_planner::build(config.planner, config.planner_weights.as_deref())?;
+        let learner = Learner::new(&config.oac, DIMS, &candle_core::Device::Cpu)?;
+        let cloning = Cloning::new(&learner, config.lr, config.batch_size, config.seed)?;
+        Ok(Self {
+            config,
+            spec,
+            planner,
+            learner,
+            cloning,
+            rows: LabelledRows::default(),
+            round: 0,
+            env_steps: 0,
+            expert_env_steps: 0,
+        })
+    }
+
+    /// The learner whose policy is being cloned (its blob is the checkpoint).
+    pub fn learner(&self) -> &Learner {
+        &self.learner
+    }
+
+    /// Rounds done.
+    pub fn round(&self) -> usize {
+        self.round
+    }
+
+    /// Runs the next round's episodes (calling `on_episode` after each, from the thread that
+    /// ran it) and fits the policy to every row so far.
+    pub fn run_round(
+        &mut self,
+        on_episode: &(dyn Fn(&LabelledEnd) + Sync),
+    ) -> Result<RoundReport, ActorError> {
+        let round = self.round;
+        let n = self.config.episodes_per_round;
+        let beta = self.config.beta.powi(round as i32);
+        // Who acts in each episode, drawn from the seed alone.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+            self.config.seed ^ (round as u64).wrapping_mul(0x9E37_79B9),
+        );
+        let by_expert: Vec<bool> = (0..n)
+            .map(|_| round == 0 || rng.random_bool(beta))
+            .collect();
+        let blob = self.learner.actor_bytes()?;
+        let next = AtomicUsize::new(0);
+        let threads = self.config.threads.min(n);
+        let results: Vec<Result<Vec<(usize, LabelledEnd, LabelledRows)>, ActorError>> =
+            std::thread::scope(|scope| {
+                let handles: Vec<_> = (0..threads)
+                    .map(|_| {
+                        let (next, by_expert, blob) = (&next, &by_expert, &blob);
+                        let (config, spec, planner) = (&self.config, &self.spec, &self.planner);
+                        scope.spawn(move || -> Result<_, ActorError> {
+                            let mut env =
+                                CaptureEnv::with_planner(config.task.clone(), planner.clone())?;
+                            let mut policy =
+                                DeterministicPolicy::from_bytes(blob.clone(), &config.oac, DIMS)?;
+                            let mut done = Vec::new();
+                            loop {
+                                let j = next.fetch_add(1, Ordering::Relaxed);
+                                if j >= by_expert.len() {
+                                    return Ok(done);
+                                }
+                                let seed = capture_sim::task::vec_env::episode_seed(
+                                    config.seed,
+                                    round,
+                                    j as u64,
+                                );
+                                let mut rows = LabelledRows::default();
+                                let actor: Option<
+                                    &mut dyn capture_sim::task::evaluate::Controller,
+                                > = if by_expert[j] {
+                                    None
+                                } else {
+                                    Some(&mut policy)
+                                };
+                                let expert = if config.teacher {
+                                    ScriptedController::teacher()
+                                } else {
+                                    ScriptedController::default()
+                                };
+                                let end = run_labelled_episode(
+                                    &mut env, &expert, actor, spec, seed, &mut rows,
+                                )?;
+                                on_episode(&end);
+                                done.push((j, end, rows));
+                            }
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| {
+                        h.join().unwrap_or_else(|_| {
+                            Err(ActorError::Thread("a DAgger worker panicked".into()))
+                        })
+                    })
+                    .collect()
+            });
+        let mut episodes = Vec::with_capacity(n);
+        for result in results {
+            episodes.extend(result?);
+        }
+        // In episode order, so that a seed gives the same rows whatever the threads did.
+        episodes.sort_by_key(|(j, _, _)| *j);
+        let mut new_rows = LabelledRows::default();
+        let (mut expert_rows, mut policy_rows) = (LabelledRows::default(), LabelledRows::default());
+        let mut report = RoundReport {
+            round,
+            expert_episodes: 0,
+            expert_captured: 0,
+            policy_episodes: 0,
+            policy_captured: 0,
+            policy_finger_contacts: 0,
+            policy_median_end_d_p: None,
+            error_on_new_rows: 0.0,
+            error_on_new_expert_rows: None,
+            error_on_new_policy_rows: None,
+            fit_error: 0.0,
+            rows: 0,
+            env_steps: 0,
+            expert_env_steps: 0,
+            updates: 0,
+        };
+        let mut end_distances = Vec::new();
+        for (_, end, mut rows) in episodes {
+            self.env_steps += end.steps as u64;
+            if end.by_expert {
+                self.expert_env_steps += end.steps as u64;
+                report.expert_episodes += 1;
+                report.expert_captured += usize::from(end.success);
+            } else {
+                report.policy_episodes += 1;
+                report.policy_captured += usize::from(end.success);
+                report.policy_finger_contacts +=
+                    usize::from(end.end == Some(capture_sim::task::EndReason::FingerContact));
+                end_distances.push(end.end_d_p);
+            }
+            if end.by_expert {
+                expert_rows.extend(&rows);
+            } else {
+                policy_rows.extend(&rows);
+            }
+            new_rows.append(&mut rows);
+        }
+        let error = |rows: &LabelledRows| -> Result<Option<f64>, ActorError> {
+            if rows.is_empty() {
+                Ok(None)
+            } else {
+                Ok(Some(Cloning::error(&self.learner, batch(rows))?))
+            }
+        };
+        report.error_on_new_expert_rows = error(&expert_rows)?;
+        report.error_on_new_policy_rows = error(&policy_rows)?;
+        end_distances.sort_by(f64::total_cmp);
+        report.policy_median_end_d_p = end_distances.get(end_distances.len() / 2).copied();
+        report.error_on_new_rows = Cloning::error(&self.learner, batch(&new_rows))?;
+        self.rows.append(&mut new_rows);
+        report.fit_error = self.cloning.fit(
+            &self.learner,
+            batch(&self.rows),
+            self.config.updates_per_round,
+        )?;
+        report.rows = self.rows.len();
+        report.env_steps = self.env_steps;
+        report.expert_env_steps = self.expert_env_steps;
+        report.updates = self.cloning.updates();
+        self.round += 1;
+        Ok(report)
+    }
+}
+
+fn batch(rows: &LabelledRows) -> LabelledBatch<'_> {
+    LabelledBatch {
+        obs: &rows.obs,
+        labels: &rows.labels,
+        weights: &rows.weights,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use capture_sim::task::action::ArmAction;
+
+    fn config(threads: usize) -> DaggerConfig {
+        let mut task = TaskConfig::default();
+        task.action.arm = ArmAction::JointVelocity;
+        DaggerConfig {
+            task,
+            scenario: "random".into(),
+            planner: PlannerKind::Analytic,
+            planner_weights: None,
+            oac: OacConfig {
+                hidden_sizes: [32, 32],
+                ..OacConfig::oac_reference()
+            },
+            episodes_per_round: 2,
+            beta: 0.0,
+            updates_per_round: 20,
+            lr: 1e-3,
+            batch_size: 32,
+            teacher: true,
+            threads,
+            seed: 5,
+        }
+    }
+
+    /// Round 0 is the controller's, round 1 (β = 0) the policy's; every env step is a row and
+    /// is counted, the controller's apart; the rows do not depend on how many threads ran the
+    /// episodes.
+    #[test]
+    fn rounds_count_every_step_and_do_not_depend_on_the_threads() {
+        let mut one = Dagger::new(config(1)).expect("dagger");
+        let mut two = Dagger::new(config(2)).expect("dagger");
+        let first = one.run_round(&|_| {}).expect("round 0");
+        assert_eq!((first.expert_episodes, first.policy_episodes), (2, 0));
+        assert_eq!(
+            first.expert_captured, 2,
+            "the controller captures: {first:?}"
+        );
+        assert_eq!(first.rows as u64, first.env_steps);
+        assert_eq!(first.expert_env_steps, first.env_steps);
+        assert!(first.error_on_new_policy_rows.is_none());
+        let second = one.run_round(&|_| {}).expect("round 1");
+        assert_eq!((second.expert_episodes, second.policy_episodes), (0, 2));
+        assert_eq!(second.expert_env_steps, first.env_steps);
+        assert!(second.env_steps > first.env_steps);
+        assert_eq!(second.rows as u64, second.env_steps);
+        assert!(second.error_on_new_policy_rows.is_some());
+        assert_eq!(second.updates, 40);
+        two.run_round(&|_| {}).expect("round 0");
+        let again = two.run_round(&|_| {}).expect("round 1");
+        assert_eq!(one.rows, two.rows);
+        assert_eq!(again.env_steps, second.env_steps);
+
+        let bad = DaggerConfig {
+            beta: 1.5,
+            ..config(1)
+        };
+        assert!(matches!(Dagger::new(bad), Err(ActorError::Config(_))));
+    }
+}

@@ -1,0 +1,245 @@
+//! `capture imitate`: behaviour cloning of the scripted controller in DAgger rounds
+//! (`capture_actor::dagger`), with a held-out check after each round. Its run directory
+//! holds what `capture evaluate --checkpoint <out>/learner.safetensors` needs.
+
+use anyhow::Context;
+use capture_actor::dagger::{Dagger, DaggerConfig, RoundReport};
+use capture_agent::Preset;
+use capture_sim::task::TaskConfig;
+use clap::Args;
+use serde::Serialize;
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use super::planner::PlannerArgs;
+
+#[derive(Debug, Args)]
+pub struct ImitateArgs {
+    /// Run directory: config.json, rounds.jsonl, learner.safetensors (the policy after the
+    /// last round) and each round's held-out check.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// DAgger rounds. Round 0 is the controller's own episodes.
+    #[arg(long, default_value_t = 8)]
+    pub rounds: usize,
+    /// Episodes per round.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// β: the share of round r's episodes that the controller acts is β^r; the policy acts
+    /// in the rest, and the controller labels every state either way.
+    #[arg(long, default_value_t = 0.5)]
+    pub beta: f64,
+    /// Adam steps of behaviour cloning after each round, on every row so far.
+    #[arg(long, default_value_t = 4000)]
+    pub updates: usize,
+    /// Learning rate of behaviour cloning.
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Rows per Adam step.
+    #[arg(long, default_value_t = 256)]
+    pub batch_size: usize,
+    /// Widths of the policy's two hidden layers (the critics get the same; they are not
+    /// trained here). Default: the preset's.
+    #[arg(long, value_delimiter = ',', num_args = 2)]
+    pub hidden_sizes: Option<Vec<usize>>,
+    /// Hyperparameter preset the policy's shape and the later RL start from.
+    #[arg(long, default_value = "oac-reference")]
+    pub preset: String,
+    /// What the arm part of the action commands (`capture_sim::task::action`).
+    #[arg(long, default_value = "joint-velocity")]
+    pub arm_action: capture_sim::task::action::ArmAction,
+    /// Scenario the training poses are drawn from.
+    #[arg(long, default_value = "random")]
+    pub scenario: String,
+    /// Held-out episodes per target type after each round (0: none). They are drawn with
+    /// `--check-seed`, not with the seed of the final held-out test.
+    #[arg(long, default_value_t = 10)]
+    pub check_episodes: usize,
+    /// Seed of the held-out check after each round (the final test is `capture evaluate
+    /// --seed 1`).
+    #[arg(long, default_value_t = 2)]
+    pub check_seed: u64,
+    /// Who labels every state: `teacher` (the scripted controller heading for its next
+    /// waypoint from wherever the arm is) or `controller` (the scripted controller as it runs
+    /// on its own, pulling back onto its planned segment at 4 /s).
+    #[arg(long, value_enum, default_value = "teacher")]
+    pub expert: Expert,
+    /// Threads that run episodes side by side.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Seed of the training poses, of the initial weights and of the minibatches.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub planner: PlannerArgs,
+    /// Configuration file (TOML: `[task]`); the defaults without it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// Who labels the states.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Expert {
+    Teacher,
+    Controller,
+}
+
+/// What `config.json` records: the sections `capture evaluate` reads (`oac`, `train_task`),
+/// the whole DAgger setup and the command line.
+#[derive(Serialize)]
+struct RunConfig<'a> {
+    command: String,
+    oac: &'a capture_agent::OacConfig,
+    train_task: &'a TaskConfig,
+    dagger: &'a DaggerConfig,
+    rounds: usize,
+}
+
+/// One line of `rounds.jsonl`.
+#[derive(Serialize)]
+struct RoundLine<'a> {
+    #[serde(flatten)]
+    report: &'a RoundReport,
+    wall_s: f64,
+    /// The held-out check after the round: captures per target, of `check_episodes` each.
+    check: Option<Vec<(String, usize, usize)>>,
+}
+
+pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
+    let preset: Preset = args.preset.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut oac = preset.config();
+    oac.seed = args.seed;
+    if let Some(hidden) = &args.hidden_sizes {
+        oac.hidden_sizes = [hidden[0], hidden[1]];
+    }
+    oac.validate()?;
+    anyhow::ensure!(
+        !args.out.join("rounds.jsonl").exists(),
+        "{} already holds a run; choose another --out",
+        args.out.display()
+    );
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
+    let mut task = capture_config.task.clone();
+    task.action.arm = args.arm_action;
+    task.action.residual_scale = 0.0;
+    let (planner_kind, planner_weights) = args.planner.resolve(
+        capture_config.planner,
+        capture_config.planner_weights.clone(),
+    );
+    let planner = args.planner.build(
+        capture_config.planner,
+        capture_config.planner_weights.clone(),
+    )?;
+    let config = DaggerConfig {
+        task: task.clone(),
+        scenario: args.scenario.clone(),
+        planner: planner_kind,
+        planner_weights,
+        oac: oac.clone(),
+        episodes_per_round: args.episodes,
+        beta: args.beta,
+        updates_per_round: args.updates,
+        lr: args.lr,
+        batch_size: args.batch_size,
+        teacher: args.expert == Expert::Teacher,
+        threads: args.threads,
+        seed: args.seed,
+    };
+    std::fs::write(
+        args.out.join("config.json"),
+        serde_json::to_vec_pretty(&RunConfig {
+            command: super::invocation(),
+            oac: &oac,
+            train_task: &task,
+            dagger: &config,
+            rounds: args.rounds,
+        })?,
+    )?;
+    let mut dagger = Dagger::new(config)?;
+    let bar = indicatif::ProgressBar::new((args.rounds * args.episodes) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} episodes  {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let _logs_above_the_bar = crate::terminal::logs_above(&bar);
+    let mut lines = std::fs::File::create(args.out.join("rounds.jsonl"))?;
+    let started = Instant::now();
+    let held_out = super::policy::HeldOut {
+        specs: capture_sim::task::evaluate::scenario_set("all", &[])?,
+        episodes: args.check_episodes,
+        seed: args.check_seed,
+    };
+    for round in 0..args.rounds {
+        let (policy_episodes, policy_captured) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        bar.set_message(format!("round {round}"));
+        let report = dagger.run_round(&|end| {
+            if !end.by_expert {
+                policy_episodes.fetch_add(1, Ordering::Relaxed);
+                policy_captured.fetch_add(usize::from(end.success), Ordering::Relaxed);
+            }
+            bar.inc(1);
+            bar.set_message(format!(
+                "round {round}: the policy captured {}/{}",
+                policy_captured.load(Ordering::Relaxed),
+                policy_episodes.load(Ordering::Relaxed)
+            ));
+        })?;
+        dagger
+            .learner()
+            .save(&args.out.join("learner.safetensors"))?;
+        let check = if args.check_episodes > 0 {
+            bar.set_message(format!("round {round}: held-out check"));
+            let evaluation = super::policy::score_weights_on(
+                dagger.learner().actor_bytes()?,
+                &oac,
+                &format!("imitate round {round}"),
+                &task,
+                planner.clone(),
+                &held_out,
+            )?;
+            std::fs::write(
+                args.out.join(format!("check-round{round}.json")),
+                serde_json::to_vec_pretty(&evaluation)?,
+            )?;
+            Some(
+                evaluation
+                    .targets
+                    .iter()
+                    .map(|t| (t.scenario.clone(), t.successes, t.episodes))
+                    .collect::<Vec<_>>(),
+            )
+        } else {
+            None
+        };
+        let line = RoundLine {
+            report: &report,
+            wall_s: started.elapsed().as_secs_f64(),
+            check: check.clone(),
+        };
+        writeln!(lines, "{}", serde_json::to_string(&line)?)?;
+        tracing::info!(
+            round,
+            policy = format!("{}/{}", report.policy_captured, report.policy_episodes),
+            expert = format!("{}/{}", report.expert_captured, report.expert_episodes),
+            error_on_new_expert_rows = ?report.error_on_new_expert_rows,
+            error_on_new_policy_rows = ?report.error_on_new_policy_rows,
+            fit_error = format!("{:.4}", report.fit_error),
+            rows = report.rows,
+            check = ?check,
+            "DAgger round"
+        );
+    }
+    bar.finish_and_clear();
+    println!(
+        "wrote {} (score it with: capture evaluate --checkpoint {} --scenarios all --episodes 100 --seed 1)",
+        args.out.display(),
+        args.out.join("learner.safetensors").display()
+    );
+    Ok(())
+}
