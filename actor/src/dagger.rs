@@ -12,7 +12,7 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use capture_agent::cloning::{Cloning, LabelledBatch};
+use capture_agent::cloning::{Cloning, ErrorSums, LabelledBatch};
 use capture_agent::{Dims, Learner, OacConfig};
 use capture_planner::PlannerKind;
 use capture_sim::CapturePlanner;
@@ -139,11 +139,11 @@ const DIMS: Dims = Dims {
 };
 
 impl Dagger {
-    /// A fresh policy (drawn from `config.oac.seed`) and no rows.
-    pub fn new(config: DaggerConfig) -> Result<Self, ActorError> {
+    /// A fresh policy (drawn from `config.oac.seed`) and no rows; `planner` is the one
+    /// `config.planner` and `config.planner_weights` name, built by the caller.
+    pub fn new(config: DaggerConfig, planner: Arc<dyn CapturePlanner>) -> Result<Self, ActorError> {
         config.validate()?;
         let spec = scenario::find(&config.scenario, &[])?;
-        let planner = capture_planner::build(config.planner, config.planner_weights.as_deref())?;
         let learner = Learner::new(&config.oac, DIMS, &candle_core::Device::Cpu)?;
         let cloning = Cloning::new(&learner, config.lr, config.batch_size, config.seed)?;
         Ok(Self {
@@ -162,11 +162,6 @@ impl Dagger {
     /// The learner whose policy is being cloned (its blob is the checkpoint).
     pub fn learner(&self) -> &Learner {
         &self.learner
-    }
-
-    /// Rounds done.
-    pub fn round(&self) -> usize {
-        self.round
     }
 
     /// Runs the next round's episodes (calling `on_episode` after each, from the thread that
@@ -199,6 +194,11 @@ impl Dagger {
                                 CaptureEnv::with_planner(config.task.clone(), planner.clone())?;
                             let mut policy =
                                 DeterministicPolicy::from_bytes(blob.clone(), &config.oac, DIMS)?;
+                            let expert = if config.teacher {
+                                ScriptedController::teacher()
+                            } else {
+                                ScriptedController::default()
+                            };
                             let mut done = Vec::new();
                             loop {
                                 let j = next.fetch_add(1, Ordering::Relaxed);
@@ -217,11 +217,6 @@ impl Dagger {
                                     None
                                 } else {
                                     Some(&mut policy)
-                                };
-                                let expert = if config.teacher {
-                                    ScriptedController::teacher()
-                                } else {
-                                    ScriptedController::default()
                                 };
                                 let end = run_labelled_episode(
                                     &mut env, &expert, actor, spec, seed, &mut rows,
@@ -247,7 +242,6 @@ impl Dagger {
         }
         // In episode order, so that a seed gives the same rows whatever the threads did.
         episodes.sort_by_key(|(j, _, _)| *j);
-        let mut new_rows = LabelledRows::default();
         let (mut expert_rows, mut policy_rows) = (LabelledRows::default(), LabelledRows::default());
         let mut report = RoundReport {
             round,
@@ -281,25 +275,21 @@ impl Dagger {
                 end_distances.push(end.end_d_p);
             }
             if end.by_expert {
-                expert_rows.extend(&rows);
+                expert_rows.append(&mut rows);
             } else {
-                policy_rows.extend(&rows);
+                policy_rows.append(&mut rows);
             }
-            new_rows.append(&mut rows);
         }
-        let error = |rows: &LabelledRows| -> Result<Option<f64>, ActorError> {
-            if rows.is_empty() {
-                Ok(None)
-            } else {
-                Ok(Some(Cloning::error(&self.learner, batch(rows))?))
-            }
-        };
-        report.error_on_new_expert_rows = error(&expert_rows)?;
-        report.error_on_new_policy_rows = error(&policy_rows)?;
+        // The errors before the fit: on the controller's rows, the policy's, and all new ones.
+        let expert_sums = ErrorSums::of(&self.learner, batch(&expert_rows))?;
+        let policy_sums = ErrorSums::of(&self.learner, batch(&policy_rows))?;
+        report.error_on_new_expert_rows = (!expert_rows.is_empty()).then(|| expert_sums.error());
+        report.error_on_new_policy_rows = (!policy_rows.is_empty()).then(|| policy_sums.error());
+        report.error_on_new_rows = expert_sums.plus(policy_sums).error();
+        self.rows.append(&mut expert_rows);
+        self.rows.append(&mut policy_rows);
         end_distances.sort_by(f64::total_cmp);
         report.policy_median_end_d_p = end_distances.get(end_distances.len() / 2).copied();
-        report.error_on_new_rows = Cloning::error(&self.learner, batch(&new_rows))?;
-        self.rows.append(&mut new_rows);
         report.fit_error = self.cloning.fit(
             &self.learner,
             batch(&self.rows),
@@ -355,8 +345,9 @@ mod tests {
     /// episodes.
     #[test]
     fn rounds_count_every_step_and_do_not_depend_on_the_threads() {
-        let mut one = Dagger::new(config(1)).expect("dagger");
-        let mut two = Dagger::new(config(2)).expect("dagger");
+        let planner = || capture_planner::build(PlannerKind::Analytic, None).expect("planner");
+        let mut one = Dagger::new(config(1), planner()).expect("dagger");
+        let mut two = Dagger::new(config(2), planner()).expect("dagger");
         let first = one.run_round(&|_| {}).expect("round 0");
         assert_eq!((first.expert_episodes, first.policy_episodes), (2, 0));
         assert_eq!(
@@ -382,6 +373,9 @@ mod tests {
             beta: 1.5,
             ..config(1)
         };
-        assert!(matches!(Dagger::new(bad), Err(ActorError::Config(_))));
+        assert!(matches!(
+            Dagger::new(bad, planner()),
+            Err(ActorError::Config(_))
+        ));
     }
 }

@@ -11,9 +11,9 @@ use capture_replay::batch::{Transition, Transitions};
 use capture_replay::client::{ClientConfig, ReplayClient};
 use capture_replay::error::ReplayError;
 use capture_replay::parameters::WeightsVersion;
-use capture_sim::physics::N_ARM;
+use capture_sim::task::labelled::label_weights;
 use capture_sim::task::scripted::{ScriptedController, ScriptedState};
-use capture_sim::task::{ACT_DIM, EndReason, OBS_DIM, Stage, VecEnv, scenario};
+use capture_sim::task::{ACT_DIM, EndReason, OBS_DIM, VecEnv, scenario};
 use rand::{Rng, SeedableRng};
 use std::collections::VecDeque;
 use std::future::Future;
@@ -232,10 +232,9 @@ pub async fn run(
             let mut handed_over_ends = EndCounts::default();
             let mut expert_env_steps = 0u64;
             let mut expert_states = vec![ScriptedState::default(); experts];
-            let mut labels = vec![0.0f32; if config.expert_labels { n * ACT_DIM } else { 0 }];
-            // Whether each environment's fingers answer to the action (not held open).
-            let mut fingers_free = vec![true; n];
-            let mut extras = vec![0.0f32; extras_dim];
+            // Each environment's extras row: the label â, then the weight of each entry (the
+            // finger entries count only where the fingers answer to the action).
+            let mut extras = vec![0.0f32; n * extras_dim];
             while !thread_stop.load(Ordering::Relaxed)
                 && config.max_env_steps.is_none_or(|max| env_steps < max)
             {
@@ -265,24 +264,14 @@ pub async fn run(
                         actions[i * ACT_DIM..(i + 1) * ACT_DIM].copy_from_slice(&action);
                     }
                     if config.expert_labels {
-                        labels[i * ACT_DIM..(i + 1) * ACT_DIM].copy_from_slice(&action);
-                        let env = &env.envs()[i];
-                        fingers_free[i] = !env.config().stage.hold_fingers_open_in_approach
-                            || env.stage() == Some(Stage::Enclose);
+                        let row = &mut extras[i * extras_dim..(i + 1) * extras_dim];
+                        row[..ACT_DIM].copy_from_slice(&action);
+                        row[ACT_DIM..].copy_from_slice(&label_weights(&env.envs()[i]));
                     }
                 }
                 let step = env.step(&actions)?;
                 for (i, result) in step.results.iter().enumerate() {
                     let obs = &observations[i * OBS_DIM..(i + 1) * OBS_DIM];
-                    if config.expert_labels {
-                        // â, then the weight of each entry: the finger entries count only
-                        // where the fingers answer to the action.
-                        extras[..ACT_DIM].copy_from_slice(&labels[i * ACT_DIM..(i + 1) * ACT_DIM]);
-                        let finger_weight = if fingers_free[i] { 1.0 } else { 0.0 };
-                        for (k, weight) in extras[ACT_DIM..].iter_mut().enumerate() {
-                            *weight = if k < N_ARM { 1.0 } else { finger_weight };
-                        }
-                    }
                     pending
                         .push(Transition {
                             obs,
@@ -291,7 +280,7 @@ pub async fn run(
                             next_obs: &result.observation,
                             terminated: result.terminated,
                             truncated: result.truncated,
-                            extras: &extras,
+                            extras: &extras[i * extras_dim..(i + 1) * extras_dim],
                         })
                         .map_err(ActorError::Replay)?;
                     if i < config.demonstrators {

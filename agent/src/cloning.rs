@@ -48,11 +48,6 @@ impl LabelledBatch<'_> {
     }
 }
 
-/// At least one row's worth of observation values.
-fn dims_rows_min(learner: &Learner) -> usize {
-    learner.dims().obs_dim
-}
-
 /// The optimiser and sampler of behaviour cloning.
 pub struct Cloning {
     optimizer: AdamW,
@@ -104,7 +99,7 @@ impl Cloning {
         if n == 0 {
             return Err(AgentError::Shape {
                 column: "obs",
-                expected: dims_rows_min(learner),
+                expected: learner.dims().obs_dim,
                 got: 0,
             });
         }
@@ -149,13 +144,27 @@ impl Cloning {
     /// The per-entry error Σ w (tanh μ_T − â)² / Σ w of `learner`'s policy over every row of
     /// `rows` (no step taken): the fit on rows it was not trained on.
     pub fn error(learner: &Learner, rows: LabelledBatch<'_>) -> Result<f64> {
+        Ok(ErrorSums::of(learner, rows)?.error())
+    }
+}
+
+/// Σ w (tanh μ_T − â)² and Σ w over some rows: the parts of [`Cloning::error`], which add up
+/// over disjoint sets of rows.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ErrorSums {
+    pub squared: f64,
+    pub weight: f64,
+}
+
+impl ErrorSums {
+    /// The sums of `learner`'s deterministic policy over every row of `rows`.
+    pub fn of(learner: &Learner, rows: LabelledBatch<'_>) -> Result<Self> {
         let n = rows.rows(learner)?;
-        let dims = learner.dims();
-        let (mut squared, mut weight_sum) = (0.0f64, 0.0f64);
+        let (o, a) = (learner.dims().obs_dim, learner.dims().act_dim);
+        let mut sums = Self::default();
         const CHUNK: usize = 4096;
         for start in (0..n).step_by(CHUNK) {
             let m = CHUNK.min(n - start);
-            let (o, a) = (dims.obs_dim, dims.act_dim);
             let obs = Tensor::from_slice(
                 &rows.obs[start * o..(start + m) * o],
                 (m, o),
@@ -169,15 +178,28 @@ impl Cloning {
             for (k, value) in action.iter().enumerate() {
                 let w = f64::from(rows.weights[start * a + k]);
                 let gap = f64::from(*value) - f64::from(rows.labels[start * a + k]);
-                squared += w * gap * gap;
-                weight_sum += w;
+                sums.squared += w * gap * gap;
+                sums.weight += w;
             }
         }
-        Ok(if weight_sum > 0.0 {
-            squared / weight_sum
+        Ok(sums)
+    }
+
+    /// The sums of two disjoint sets of rows together.
+    pub fn plus(self, other: Self) -> Self {
+        Self {
+            squared: self.squared + other.squared,
+            weight: self.weight + other.weight,
+        }
+    }
+
+    /// Σ w (tanh μ_T − â)² / Σ w (0 without weight).
+    pub fn error(self) -> f64 {
+        if self.weight > 0.0 {
+            self.squared / self.weight
         } else {
             0.0
-        })
+        }
     }
 }
 

@@ -159,7 +159,7 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
             rounds: args.rounds,
         })?,
     )?;
-    let mut dagger = Dagger::new(config)?;
+    let mut dagger = Dagger::new(config, planner.clone())?;
     let bar = indicatif::ProgressBar::new((args.rounds * args.episodes) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(

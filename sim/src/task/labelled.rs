@@ -42,20 +42,20 @@ impl LabelledRows {
         self.weights.append(&mut other.weights);
     }
 
-    /// Appends a copy of every row of `other`.
-    pub fn extend(&mut self, other: &LabelledRows) {
-        self.obs.extend_from_slice(&other.obs);
-        self.labels.extend_from_slice(&other.labels);
-        self.weights.extend_from_slice(&other.weights);
-    }
-
-    fn push(&mut self, obs: &[f32], label: &[f32; ACT_DIM], fingers_free: bool) {
+    fn push(&mut self, obs: &[f32], label: &[f32; ACT_DIM], weights: &[f32; ACT_DIM]) {
         self.obs.extend_from_slice(obs);
         self.labels.extend_from_slice(label);
-        let finger = if fingers_free { 1.0 } else { 0.0 };
-        self.weights
-            .extend((0..ACT_DIM).map(|k| if k < N_ARM { 1.0 } else { finger }));
+        self.weights.extend_from_slice(weights);
     }
+}
+
+/// The weight of each entry of a label in `env`'s present state: 1 for the arm, and for the
+/// fingers 1 where they answer to the action, 0 where the task holds the hand open.
+pub fn label_weights(env: &CaptureEnv) -> [f32; ACT_DIM] {
+    let fingers_free =
+        !env.config().stage.hold_fingers_open_in_approach || env.stage() == Some(Stage::Enclose);
+    let finger = if fingers_free { 1.0 } else { 0.0 };
+    std::array::from_fn(|k| if k < N_ARM { 1.0 } else { finger })
 }
 
 /// How a labelled episode ended.
@@ -76,7 +76,7 @@ pub struct LabelledEnd {
 pub fn run_labelled_episode(
     env: &mut CaptureEnv,
     expert: &ScriptedController,
-    policy: Option<&mut dyn Controller>,
+    mut policy: Option<&mut dyn Controller>,
     spec: &ScenarioSpec,
     seed: u64,
     rows: &mut LabelledRows,
@@ -84,16 +84,13 @@ pub fn run_labelled_episode(
     let mut state = ScriptedState::default();
     let mut observation = env.reset(seed, spec)?;
     let by_expert = policy.is_none();
-    let mut policy = policy;
     if let Some(policy) = policy.as_deref_mut() {
         policy.reset();
     }
     let mut steps = 0;
     loop {
         let label = expert.command(env, &mut state);
-        let fingers_free = !env.config().stage.hold_fingers_open_in_approach
-            || env.stage() == Some(Stage::Enclose);
-        rows.push(&observation, &label, fingers_free);
+        rows.push(&observation, &label, &label_weights(env));
         let action = match policy.as_deref_mut() {
             Some(policy) => policy.act(env, &observation)?,
             None => label.to_vec(),
