@@ -16,7 +16,7 @@ use capture_agent::cloning::{Cloning, ErrorSums, LabelledBatch};
 use capture_agent::{Dims, Learner, OacConfig};
 use capture_planner::PlannerKind;
 use capture_sim::CapturePlanner;
-use capture_sim::task::labelled::{LabelledEnd, LabelledRows, run_labelled_episode};
+use capture_sim::task::labelled::{ExpertNoise, LabelledEnd, LabelledRows, run_labelled_episode};
 use capture_sim::task::scripted::ScriptedController;
 use capture_sim::task::{ACT_DIM, CaptureEnv, OBS_DIM, ScenarioSpec, TaskConfig, scenario};
 use rand::{Rng, SeedableRng};
@@ -50,6 +50,9 @@ pub struct DaggerConfig {
     /// (`ScriptedController::teacher`: no pull back onto its planned segment, waypoints count
     /// as passed) instead of as it runs on its own.
     pub teacher: bool,
+    /// Noise on what the controller does in its own episodes (DART); its rows keep the clean
+    /// label.
+    pub expert_noise: ExpertNoise,
     /// Threads that run episodes side by side.
     pub threads: usize,
     /// Seed of the training poses, of who acts in each episode and of the minibatches.
@@ -69,6 +72,7 @@ impl DaggerConfig {
                 self.beta
             )));
         }
+        self.expert_noise.validate().map_err(ActorError::Config)?;
         if self.task.action.residual() {
             return Err(ActorError::Config(
                 "DAgger labels the policy's own action space: the task must have residual_scale 0"
@@ -219,7 +223,13 @@ impl Dagger {
                                     Some(&mut policy)
                                 };
                                 let end = run_labelled_episode(
-                                    &mut env, &expert, actor, spec, seed, &mut rows,
+                                    &mut env,
+                                    &expert,
+                                    actor,
+                                    config.expert_noise,
+                                    spec,
+                                    seed,
+                                    &mut rows,
                                 )?;
                                 on_episode(&end);
                                 done.push((j, end, rows));
@@ -335,6 +345,11 @@ mod tests {
             lr: 1e-3,
             batch_size: 32,
             teacher: true,
+            expert_noise: ExpertNoise {
+                sigma: 0.2,
+                rho: 0.9,
+                quiet_m: 0.4,
+            },
             threads,
             seed: 5,
         }

@@ -6,6 +6,7 @@ use anyhow::Context;
 use capture_actor::dagger::{Dagger, DaggerConfig, RoundReport};
 use capture_agent::Preset;
 use capture_sim::task::TaskConfig;
+use capture_sim::task::labelled::ExpertNoise;
 use clap::Args;
 use serde::Serialize;
 use std::io::Write;
@@ -66,6 +67,18 @@ pub struct ImitateArgs {
     /// on its own, pulling back onto its planned segment at 4 /s).
     #[arg(long, value_enum, default_value = "teacher")]
     pub expert: Expert,
+    /// σ of the noise added to what the expert does in its own episodes, in action units
+    /// (DART: its rows keep the clean label, so they teach how to steer back); 0 is none.
+    #[arg(long, default_value_t = 0.0)]
+    pub expert_noise: f64,
+    /// ρ of that noise, an AR(1) process per action entry: 0 is white noise, 0.95 keeps a
+    /// push for about 20 control periods.
+    #[arg(long, default_value_t = 0.9)]
+    pub expert_noise_rho: f64,
+    /// Distance of the grasp centre from P within which no noise is added, m; all of it
+    /// beyond twice this.
+    #[arg(long, default_value_t = 0.4)]
+    pub expert_noise_quiet: f64,
     /// Threads that run episodes side by side.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -146,6 +159,11 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         lr: args.lr,
         batch_size: args.batch_size,
         teacher: args.expert == Expert::Teacher,
+        expert_noise: ExpertNoise {
+            sigma: args.expert_noise,
+            rho: args.expert_noise_rho,
+            quiet_m: args.expert_noise_quiet,
+        },
         threads: args.threads,
         seed: args.seed,
     };
