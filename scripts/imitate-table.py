@@ -12,16 +12,19 @@ def fmt(value, digits=4):
 
 
 def main(path):
-    print("| round | episodes (expert / policy) | policy captured | policy ended by a finger touch "
+    print("| round | episodes (expert / policy) | expert captured | policy took over "
+          "| policy captured | policy ended by a finger touch "
           "| error on new poses, the expert's rows | error on the policy's new rows | fit error "
           "| rows (env steps), of them the expert's | check captured (of 40) | wall s |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     with open(path) as lines:
         for line in lines:
             r = json.loads(line)
             check = sum(c[1] for c in r["check"]) if r.get("check") else None
+            # Runs before the hand-over option: the policy acted from the start.
+            took_over = r.get("policy_handed_over", r["policy_episodes"])
             print(f"| {r['round']} | {r['expert_episodes']} / {r['policy_episodes']} "
-                  f"| {r['policy_captured']} | {r['policy_finger_contacts']} "
+                  f"| {r['expert_captured']} | {took_over} | {r['policy_captured']} | {r['policy_finger_contacts']} "
                   f"| {fmt(r['error_on_new_expert_rows'])} | {fmt(r['error_on_new_policy_rows'])} "
                   f"| {fmt(r['fit_error'])} | {r['env_steps']:,} ({r['expert_env_steps']:,}) "
                   f"| {'–' if check is None else check} | {r['wall_s']:.0f} |")

@@ -16,7 +16,9 @@ use capture_agent::cloning::{Cloning, ErrorSums, LabelledBatch};
 use capture_agent::{Dims, Learner, OacConfig};
 use capture_planner::PlannerKind;
 use capture_sim::CapturePlanner;
-use capture_sim::task::labelled::{ExpertNoise, LabelledEnd, LabelledRows, run_labelled_episode};
+use capture_sim::task::labelled::{
+    LabelledEnd, LabelledOptions, LabelledRows, run_labelled_episode,
+};
 use capture_sim::task::scripted::ScriptedController;
 use capture_sim::task::{ACT_DIM, CaptureEnv, OBS_DIM, ScenarioSpec, TaskConfig, scenario};
 use rand::{Rng, SeedableRng};
@@ -50,9 +52,9 @@ pub struct DaggerConfig {
     /// (`ScriptedController::teacher`: no pull back onto its planned segment, waypoints count
     /// as passed) instead of as it runs on its own.
     pub teacher: bool,
-    /// Noise on what the controller does in its own episodes (DART); its rows keep the clean
-    /// label.
-    pub expert_noise: ExpertNoise,
+    /// Noise on what the controller does in its own episodes (DART; its rows keep the clean
+    /// label), and where the policy takes over in its own.
+    pub episodes: LabelledOptions,
     /// Threads that run episodes side by side.
     pub threads: usize,
     /// Seed of the training poses, of who acts in each episode and of the minibatches.
@@ -72,7 +74,7 @@ impl DaggerConfig {
                 self.beta
             )));
         }
-        self.expert_noise.validate().map_err(ActorError::Config)?;
+        self.episodes.validate().map_err(ActorError::Config)?;
         if self.task.action.residual() {
             return Err(ActorError::Config(
                 "DAgger labels the policy's own action space: the task must have residual_scale 0"
@@ -95,6 +97,9 @@ pub struct RoundReport {
     pub policy_captured: usize,
     /// Of the policy's episodes, those a finger's touch in the approach ended.
     pub policy_finger_contacts: usize,
+    /// Of the policy's episodes, those in which it took over from the controller (all of
+    /// them with a hand-over distance of 0).
+    pub policy_handed_over: usize,
     /// Median distance of the grasp centre from g at the end of the policy's episodes, m.
     pub policy_median_end_d_p: Option<f64>,
     /// The policy's per-entry error Σ w (tanh μ_T − â)² / Σ w on this round's rows before it
@@ -226,7 +231,7 @@ impl Dagger {
                                     &mut env,
                                     &expert,
                                     actor,
-                                    config.expert_noise,
+                                    &config.episodes,
                                     spec,
                                     seed,
                                     &mut rows,
@@ -260,6 +265,7 @@ impl Dagger {
             policy_episodes: 0,
             policy_captured: 0,
             policy_finger_contacts: 0,
+            policy_handed_over: 0,
             policy_median_end_d_p: None,
             error_on_new_rows: 0.0,
             error_on_new_expert_rows: None,
@@ -278,6 +284,9 @@ impl Dagger {
                 report.expert_episodes += 1;
                 report.expert_captured += usize::from(end.success);
             } else {
+                // The controller's steps before the hand-over are its actions too.
+                self.expert_env_steps += end.handed_over_at.unwrap_or(end.steps) as u64;
+                report.policy_handed_over += usize::from(end.handed_over_at.is_some());
                 report.policy_episodes += 1;
                 report.policy_captured += usize::from(end.success);
                 report.policy_finger_contacts +=
@@ -345,10 +354,13 @@ mod tests {
             lr: 1e-3,
             batch_size: 32,
             teacher: true,
-            expert_noise: ExpertNoise {
-                sigma: 0.2,
-                rho: 0.9,
-                quiet_m: 0.4,
+            episodes: LabelledOptions {
+                expert_noise: capture_sim::task::labelled::ExpertNoise {
+                    sigma: 0.2,
+                    rho: 0.9,
+                    quiet_m: 0.4,
+                },
+                hand_over_m: 0.0,
             },
             threads,
             seed: 5,

@@ -6,7 +6,7 @@ use anyhow::Context;
 use capture_actor::dagger::{Dagger, DaggerConfig, RoundReport};
 use capture_agent::Preset;
 use capture_sim::task::TaskConfig;
-use capture_sim::task::labelled::ExpertNoise;
+use capture_sim::task::labelled::{ExpertNoise, LabelledOptions};
 use clap::Args;
 use serde::Serialize;
 use std::io::Write;
@@ -79,6 +79,11 @@ pub struct ImitateArgs {
     /// beyond twice this.
     #[arg(long, default_value_t = 0.4)]
     pub expert_noise_quiet: f64,
+    /// In the policy's episodes the expert acts until the grasp centre is first within this
+    /// distance of P, m, and the policy from then on (0: from the start). About the
+    /// pre-grasp stand-off (0.3) asks the policy for the final approach and enclosing alone.
+    #[arg(long, default_value_t = 0.0)]
+    pub hand_over: f64,
     /// Threads that run episodes side by side.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -159,10 +164,13 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         lr: args.lr,
         batch_size: args.batch_size,
         teacher: args.expert == Expert::Teacher,
-        expert_noise: ExpertNoise {
-            sigma: args.expert_noise,
-            rho: args.expert_noise_rho,
-            quiet_m: args.expert_noise_quiet,
+        episodes: LabelledOptions {
+            expert_noise: ExpertNoise {
+                sigma: args.expert_noise,
+                rho: args.expert_noise_rho,
+                quiet_m: args.expert_noise_quiet,
+            },
+            hand_over_m: args.hand_over,
         },
         threads: args.threads,
         seed: args.seed,

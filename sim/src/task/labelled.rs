@@ -61,6 +61,32 @@ impl ExpertNoise {
     }
 }
 
+/// How a labelled episode is run, beyond who acts.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct LabelledOptions {
+    /// Noise on the controller's executed action in its own episodes.
+    pub expert_noise: ExpertNoise,
+    /// In the policy's episodes the controller acts (without noise) until the grasp centre is
+    /// first within this distance of P, and the policy from then on; 0 hands over at the
+    /// start. A distance of about the pre-grasp stand-off asks the policy for the final
+    /// approach and the enclosing alone.
+    pub hand_over_m: f64,
+}
+
+impl LabelledOptions {
+    /// Checks the noise and a finite `hand_over_m` ≥ 0.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        self.expert_noise.validate()?;
+        if !(self.hand_over_m.is_finite() && self.hand_over_m >= 0.0) {
+            return Err(format!(
+                "the hand-over distance ({}) must be finite and >= 0",
+                self.hand_over_m
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// One episode's draw of [`ExpertNoise`].
 struct NoiseProcess {
     noise: ExpertNoise,
@@ -158,6 +184,9 @@ pub fn label_weights(env: &CaptureEnv) -> [f32; ACT_DIM] {
 pub struct LabelledEnd {
     /// Whether the scripted controller acted (a demonstration) or the policy did.
     pub by_expert: bool,
+    /// In the policy's episodes, the decision at which the policy took over (`None`: the
+    /// hand never came within `hand_over_m` of P, so the controller acted throughout).
+    pub handed_over_at: Option<usize>,
     pub success: bool,
     pub end: Option<EndReason>,
     /// Decisions taken.
@@ -167,19 +196,20 @@ pub struct LabelledEnd {
 }
 
 /// Runs one episode of `spec` drawn with `seed`, appending a row labelled by `expert` for
-/// every decision. `policy` acts when given; otherwise `expert` acts on its own labels,
-/// perturbed by `noise` (drawn from `seed`).
+/// every decision. `policy` acts when given (from the hand-over of `options` on); otherwise
+/// `expert` acts on its own labels, perturbed by the noise of `options` (drawn from `seed`).
 pub fn run_labelled_episode(
     env: &mut CaptureEnv,
     expert: &ScriptedController,
     mut policy: Option<&mut dyn Controller>,
-    noise: ExpertNoise,
+    options: &LabelledOptions,
     spec: &ScenarioSpec,
     seed: u64,
     rows: &mut LabelledRows,
 ) -> Result<LabelledEnd> {
     let mut state = ScriptedState::default();
-    let mut noise = NoiseProcess::new(noise, seed);
+    let mut noise = NoiseProcess::new(options.expert_noise, seed);
+    let mut handed_over_at = None;
     let mut observation = env.reset(seed, spec)?;
     let by_expert = policy.is_none();
     if let Some(policy) = policy.as_deref_mut() {
@@ -189,16 +219,19 @@ pub fn run_labelled_episode(
     loop {
         let label = expert.command(env, &mut state);
         rows.push(&observation, &label, &label_weights(env));
+        let d_p = observation[POSITION_ERROR]
+            .iter()
+            .map(|&x| (x as f64).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let near = options.hand_over_m == 0.0 || d_p < options.hand_over_m;
+        if policy.is_some() && handed_over_at.is_none() && near {
+            handed_over_at = Some(steps);
+        }
         let action = match policy.as_deref_mut() {
-            Some(policy) => policy.act(env, &observation)?,
-            None => {
-                let d_p = observation[POSITION_ERROR]
-                    .iter()
-                    .map(|&x| (x as f64).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                noise.perturb(&label, d_p)
-            }
+            Some(policy) if handed_over_at.is_some() => policy.act(env, &observation)?,
+            Some(_) => label.to_vec(),
+            None => noise.perturb(&label, d_p),
         };
         let result = env.step(&action)?;
         steps += 1;
@@ -206,6 +239,7 @@ pub fn run_labelled_episode(
             let info = &result.info;
             return Ok(LabelledEnd {
                 by_expert,
+                handed_over_at,
                 success: info.end == Some(EndReason::Success) || info.captured_at.is_some(),
                 end: info.end,
                 steps,
@@ -235,7 +269,7 @@ mod tests {
             &mut env,
             &ScriptedController::default(),
             None,
-            ExpertNoise::default(),
+            &LabelledOptions::default(),
             &spec,
             0,
             &mut rows,
@@ -309,7 +343,11 @@ mod tests {
         let teacher = ScriptedController::teacher();
         let run = |env: &mut CaptureEnv, noise| {
             let mut rows = LabelledRows::default();
-            let end = run_labelled_episode(env, &teacher, None, noise, &spec, 0, &mut rows)
+            let options = LabelledOptions {
+                expert_noise: noise,
+                ..LabelledOptions::default()
+            };
+            let end = run_labelled_episode(env, &teacher, None, &options, &spec, 0, &mut rows)
                 .expect("episode");
             (end, rows)
         };
@@ -334,6 +372,66 @@ mod tests {
         assert!(
             a.iter().zip(b).any(|(x, y)| (x - y).abs() > 1e-4),
             "the route did not change"
+        );
+    }
+
+    /// A policy that holds the arm still.
+    struct Still;
+
+    impl Controller for Still {
+        fn reset(&mut self) {}
+        fn act(&mut self, _env: &CaptureEnv, _observation: &[f32]) -> Result<Vec<f32>> {
+            Ok(vec![0.0; ACT_DIM])
+        }
+    }
+
+    /// With a hand-over distance the controller brings the hand to within it of P and the
+    /// policy acts from then on: a policy that holds still then leaves the hand there, inside
+    /// the hand-over distance and outside the switch to enclosing, until the time limit. With
+    /// no hand-over distance the same policy acts from the start and the hand stays put.
+    #[test]
+    fn the_policy_takes_over_once_the_hand_is_near() {
+        let mut config = TaskConfig::default();
+        config.action.arm = ArmAction::JointVelocity;
+        let mut env = CaptureEnv::new(config).expect("env");
+        let spec = scenario::find("fig11", &[]).expect("fig11");
+        let teacher = ScriptedController::teacher();
+        let run = |env: &mut CaptureEnv, hand_over_m| {
+            let options = LabelledOptions {
+                hand_over_m,
+                ..LabelledOptions::default()
+            };
+            let mut rows = LabelledRows::default();
+            let mut still = Still;
+            let end = run_labelled_episode(
+                env,
+                &teacher,
+                Some(&mut still),
+                &options,
+                &spec,
+                0,
+                &mut rows,
+            )
+            .expect("episode");
+            assert_eq!(rows.len(), end.steps);
+            end
+        };
+        let near = run(&mut env, 0.3);
+        let at = near.handed_over_at.expect("the hand came within 0.3 m");
+        assert!(at > 10, "handed over at {at}");
+        assert!(!near.by_expert && !near.success, "{near:?}");
+        assert_eq!(near.end, Some(EndReason::TimeLimit), "{near:?}");
+        assert!(near.end_d_p < 0.3 && near.end_d_p > 0.08, "{near:?}");
+        let start = run(&mut env, 0.0);
+        assert_eq!(start.handed_over_at, Some(0));
+        assert!(start.end_d_p > 0.3, "{start:?}");
+        assert!(
+            LabelledOptions {
+                hand_over_m: -1.0,
+                ..LabelledOptions::default()
+            }
+            .validate()
+            .is_err()
         );
     }
 }

@@ -1,0 +1,68 @@
+#!/usr/bin/env python3
+"""Splits held-out evaluations by the scripted controller's pre-grasp route at each pose.
+
+For every episode of the first evaluation.json it asks the scripted controller (its debug log,
+through `capture env rollout`, stopped after the plan) which route it plans to the pre-grasp
+angles at that pose: `direct` (a straight joint-space segment to an IK solution), `raised`,
+`rrt` (a shortcut RRT-Connect path) or `blocked` (none found). It then prints, per target and
+route, how many episodes each evaluation captured. Every evaluation must hold the same
+episodes (the same `--scenarios`, `--episodes` and `--seed`).
+
+    scripts/plan-kinds.py policies/bc-teacher/evaluation.json [more evaluation.json ...]
+"""
+import collections
+import json
+import os
+import re
+import subprocess
+import sys
+
+CAPTURE = os.environ.get("CAPTURE", "./target/release/capture")
+CONFIG = "docs/results/evaluations/scripted-joint-velocity/config.toml"
+KIND = re.compile(r'pre-grasp path\S*\s+\S*path\S*="(\w+)"')
+
+
+def route(scenario, seed):
+    """The route the scripted controller plans for the episode `seed` of `scenario`."""
+    env = dict(os.environ, RUST_LOG="capture_sim::task::scripted=debug", NO_COLOR="1")
+    proc = subprocess.Popen(
+        [CAPTURE, "env", "rollout", "--policy", "scripted", "--scenario", scenario,
+         "--seed", str(seed), "--config", CONFIG, "--json"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+    kind = None
+    # The plan is made before the first step; stop the rollout once it is logged.
+    for line in proc.stderr:
+        match = KIND.search(re.sub(r"\x1b\[[0-9;]*m", "", line))
+        if match:
+            kind = match.group(1)
+            break
+    proc.kill()
+    proc.wait()
+    return kind or "none"
+
+
+def main(paths):
+    runs = [json.load(open(p))["episodes"] for p in paths]
+    keys = [(e["scenario"], e["seed"]) for e in runs[0]]
+    for path, episodes in zip(paths, runs):
+        if [(e["scenario"], e["seed"]) for e in episodes] != keys:
+            sys.exit(f"{path} holds other episodes than {paths[0]}")
+    kinds = [route(scenario, seed) for scenario, seed in keys]
+    print("| target | route | episodes | " + " | ".join(paths) + " |")
+    print("|---|---|---|" + "---|" * len(paths))
+    table = collections.defaultdict(lambda: [0] * (1 + len(paths)))
+    for i, kind in enumerate(kinds):
+        target = runs[0][i]["target"]
+        for key in [(target, kind), ("all", kind)]:
+            row = table[key]
+            row[0] += 1
+            for j, episodes in enumerate(runs):
+                row[1 + j] += int(episodes[i]["success"])
+    for (target, kind), row in sorted(table.items()):
+        print(f"| {target} | {kind} | {row[0]} | " + " | ".join(str(c) for c in row[1:]) + " |")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2:
+        sys.exit(__doc__)
+    main(sys.argv[1:])
