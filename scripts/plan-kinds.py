@@ -9,6 +9,9 @@ route, how many episodes each evaluation captured. Every evaluation must hold th
 episodes (the same `--scenarios`, `--episodes` and `--seed`).
 
     scripts/plan-kinds.py policies/bc-teacher/evaluation.json [more evaluation.json ...]
+
+With ROUTES=FILE the routes are read from FILE when it exists and written to it otherwise
+(a JSON list, one per episode), so that later calls on the same episodes skip the planning.
 """
 import collections
 import json
@@ -47,7 +50,15 @@ def main(paths):
     for path, episodes in zip(paths, runs):
         if [(e["scenario"], e["seed"]) for e in episodes] != keys:
             sys.exit(f"{path} holds other episodes than {paths[0]}")
-    kinds = [route(scenario, seed) for scenario, seed in keys]
+    cache = os.environ.get("ROUTES")
+    if cache and os.path.exists(cache):
+        kinds = json.load(open(cache))
+        if len(kinds) != len(keys):
+            sys.exit(f"{cache} holds {len(kinds)} routes for {len(keys)} episodes")
+    else:
+        kinds = [route(scenario, seed) for scenario, seed in keys]
+        if cache:
+            json.dump(kinds, open(cache, "w"))
     print("| target | route | episodes | " + " | ".join(paths) + " |")
     print("|---|---|---|" + "---|" * len(paths))
     table = collections.defaultdict(lambda: [0] * (1 + len(paths)))
