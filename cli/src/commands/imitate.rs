@@ -133,6 +133,15 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         oac.hidden_sizes = [hidden[0], hidden[1]];
     }
     oac.validate()?;
+    let episodes = LabelledOptions {
+        expert_noise: ExpertNoise {
+            sigma: args.expert_noise,
+            rho: args.expert_noise_rho,
+            quiet_m: args.expert_noise_quiet,
+        },
+        hand_over_m: args.hand_over,
+    };
+    episodes.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     anyhow::ensure!(
         !args.out.join("rounds.jsonl").exists(),
         "{} already holds a run; choose another --out",
@@ -164,14 +173,7 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         lr: args.lr,
         batch_size: args.batch_size,
         teacher: args.expert == Expert::Teacher,
-        episodes: LabelledOptions {
-            expert_noise: ExpertNoise {
-                sigma: args.expert_noise,
-                rho: args.expert_noise_rho,
-                quiet_m: args.expert_noise_quiet,
-            },
-            hand_over_m: args.hand_over,
-        },
+        episodes,
         threads: args.threads,
         seed: args.seed,
     };

@@ -1,0 +1,101 @@
+//! `capture imitate` as a user runs it: a real process, the real MuJoCo task, real files.
+
+use std::process::{Command, Output};
+
+fn capture(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_capture"))
+        .args(args)
+        .output()
+        .expect("run capture")
+}
+
+/// Bad noise and hand-over settings are refused with a message naming them, before any
+/// episode runs, and leave no run behind.
+#[test]
+fn bad_noise_and_hand_over_settings_are_clear_errors() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    let out = out.to_str().expect("utf-8 path");
+    for (setting, message) in [
+        ("--expert-noise=-0.1", "sigma"),
+        ("--expert-noise-rho=1.0", "rho"),
+        ("--expert-noise-quiet=NaN", "quiet"),
+        ("--hand-over=-1", "hand-over"),
+    ] {
+        let output = capture(&[
+            "imitate",
+            "--out",
+            out,
+            "--rounds",
+            "1",
+            "--episodes",
+            "1",
+            setting,
+        ]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{setting} was accepted");
+        assert!(stderr.contains(message), "{setting}: {stderr}");
+        assert!(
+            !std::path::Path::new(out).exists(),
+            "{setting} left a run directory"
+        );
+    }
+}
+
+/// Two short rounds with noise on the teacher and a hand-over: round 0 is the teacher's, round
+/// 1 the policy's (β = 0), every policy episode counts whether it took over, and the run's
+/// checkpoint and config are written.
+#[test]
+fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    let output = capture(&[
+        "imitate",
+        "--out",
+        out.to_str().expect("utf-8 path"),
+        "--rounds",
+        "2",
+        "--episodes",
+        "2",
+        "--beta",
+        "0",
+        "--updates",
+        "5",
+        "--hidden-sizes",
+        "16",
+        "16",
+        "--check-episodes",
+        "0",
+        "--expert-noise",
+        "0.1",
+        "--hand-over",
+        "0.4",
+        "--seed",
+        "3",
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let rounds: Vec<serde_json::Value> = std::fs::read_to_string(out.join("rounds.jsonl"))
+        .expect("rounds.jsonl")
+        .lines()
+        .map(|line| serde_json::from_str(line).expect("a JSON line"))
+        .collect();
+    assert_eq!(rounds.len(), 2);
+    assert_eq!(rounds[0]["expert_episodes"], 2);
+    assert_eq!(rounds[1]["policy_episodes"], 2);
+    let took_over = rounds[1]["policy_handed_over"].as_u64().expect("a count");
+    assert!(took_over <= 2);
+    // The teacher's steps before a hand-over count as its own.
+    let expert = rounds[1]["expert_env_steps"].as_u64().expect("steps");
+    let all = rounds[1]["env_steps"].as_u64().expect("steps");
+    assert!(expert > rounds[0]["expert_env_steps"].as_u64().expect("steps") && expert <= all);
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("config.json")).expect("config.json"))
+            .expect("JSON");
+    assert_eq!(config["dagger"]["episodes"]["hand_over_m"], 0.4);
+    assert_eq!(config["dagger"]["episodes"]["expert_noise"]["sigma"], 0.1);
+    assert!(out.join("learner.safetensors").is_file());
+}
