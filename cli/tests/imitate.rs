@@ -9,7 +9,7 @@ fn capture(args: &[&str]) -> Output {
         .expect("run capture")
 }
 
-/// Bad noise and hand-over settings are refused with a message naming them, before any
+/// Bad noise, hand-over and network settings are refused with a message naming them, before any
 /// episode runs, and leave no run behind.
 #[test]
 fn bad_noise_and_hand_over_settings_are_clear_errors() {
@@ -21,6 +21,7 @@ fn bad_noise_and_hand_over_settings_are_clear_errors() {
         ("--expert-noise-rho=1.0", "rho"),
         ("--expert-noise-quiet=NaN", "quiet"),
         ("--hand-over=-1", "hand-over"),
+        ("--hidden-sizes=16", "two widths"),
     ] {
         let output = capture(&[
             "imitate",
@@ -62,8 +63,7 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
         "--updates",
         "5",
         "--hidden-sizes",
-        "16",
-        "16",
+        "16,16",
         "--check-episodes",
         "0",
         "--expert-noise",

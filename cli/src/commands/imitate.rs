@@ -42,8 +42,8 @@ pub struct ImitateArgs {
     #[arg(long, default_value_t = 256)]
     pub batch_size: usize,
     /// Widths of the policy's two hidden layers (the critics get the same; they are not
-    /// trained here). Default: the preset's.
-    #[arg(long, value_delimiter = ',', num_args = 2)]
+    /// trained here), as `256,256` or `256 256`. Default: the preset's.
+    #[arg(long, value_delimiter = ',', num_args = 1..=2)]
     pub hidden_sizes: Option<Vec<usize>>,
     /// Hyperparameter preset the policy's shape and the later RL start from.
     #[arg(long, default_value = "oac-reference")]
@@ -130,7 +130,10 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
     let mut oac = preset.config();
     oac.seed = args.seed;
     if let Some(hidden) = &args.hidden_sizes {
-        oac.hidden_sizes = [hidden[0], hidden[1]];
+        let [first, second] = hidden[..] else {
+            anyhow::bail!("--hidden-sizes takes two widths, such as 256,256");
+        };
+        oac.hidden_sizes = [first, second];
     }
     oac.validate()?;
     let episodes = LabelledOptions {
