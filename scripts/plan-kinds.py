@@ -5,8 +5,10 @@ For every episode of the first evaluation.json it asks the scripted controller (
 through `capture env rollout`, stopped after the plan) which route it plans to the pre-grasp
 angles at that pose: `direct` (a straight joint-space segment to an IK solution), `raised`,
 `rrt` (a shortcut RRT-Connect path) or `blocked` (none found). It then prints, per target and
-route, how many episodes each evaluation captured. Every evaluation must hold the same
-episodes (the same `--scenarios`, `--episodes` and `--seed`).
+route, how many episodes each evaluation captured, and then for each evaluation how its
+episodes ended: finger contacts by the hand's distance from g at the end, time limits far from
+g, the median decision of the far contacts and the median attitude error when enclosing began.
+Every evaluation must hold the same episodes (the same `--scenarios`, `--episodes` and `--seed`).
 
     scripts/plan-kinds.py policies/bc-teacher/evaluation.json [more evaluation.json ...]
 
@@ -71,6 +73,37 @@ def main(paths):
                 row[1 + j] += int(episodes[i]["success"])
     for (target, kind), row in sorted(table.items()):
         print(f"| {target} | {kind} | {row[0]} | " + " | ".join(str(c) for c in row[1:]) + " |")
+    print()
+    print("| evaluation | finger contacts | >= 1 m from g | 0.4-1 m | < 0.4 m | time limits >= 1 m "
+          "| median decision of the contacts >= 1 m | median attitude error at enclosing, deg "
+          "| captured |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for path, episodes in zip(paths, runs):
+        print(f"| {path} | " + " | ".join(str(v) for v in ends(episodes)) + " |")
+
+
+def median(values):
+    values = sorted(values)
+    return values[len(values) // 2] if values else "-"
+
+
+def ends(episodes):
+    """How the episodes ended, by the hand's distance from g (m) at the end."""
+    far = 1000.0
+    contacts = [e for e in episodes if e["end"] == "finger_contact"]
+    far_contacts = [e for e in contacts if e["end_d_p_mm"] >= far]
+    attitude = [e["orientation_error_deg"] for e in episodes
+                if e["orientation_error_deg"] is not None]
+    return [
+        len(contacts),
+        len(far_contacts),
+        sum(1 for e in contacts if 400 <= e["end_d_p_mm"] < far),
+        sum(1 for e in contacts if e["end_d_p_mm"] < 400),
+        sum(1 for e in episodes if e["end"] == "time_limit" and e["end_d_p_mm"] >= far),
+        median([e["steps"] for e in far_contacts]),
+        "-" if not attitude else f"{median(attitude):.1f}",
+        sum(int(e["success"]) for e in episodes),
+    ]
 
 
 if __name__ == "__main__":
