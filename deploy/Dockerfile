@@ -19,8 +19,9 @@ RUN if ! command -v python3 >/dev/null || ! command -v curl >/dev/null; then \
     fi
 WORKDIR /src
 COPY . .
-# The release profile keeps line tables (108 MB); the image keeps symbols, not debug info.
-RUN cargo build --release --locked -p capture \
+# The image keeps symbols, not debug info: the release profile's line tables are not even
+# generated here (CARGO_PROFILE_RELEASE_DEBUG=false), and the strip removes what is left.
+RUN CARGO_PROFILE_RELEASE_DEBUG=false cargo build --release --locked -p capture \
  && mkdir -p /out \
  && objcopy --strip-debug target/release/capture /out/capture \
  && cp third_party/mujoco/lib/libmujoco.so.3.17.0 /out/

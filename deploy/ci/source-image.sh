@@ -13,9 +13,16 @@
 # directory under target/ci, so a developer's target/ never enters it. The build log and timings go to
 # target/ci/source-image.log.
 #
-#   deploy/ci/source-image.sh [TAG]    # default capture:source
+#   deploy/ci/source-image.sh [TAG]      # default capture:source
+#   deploy/ci/source-image.sh --inputs   # only make the inputs (base images, wheel, vendor/)
+# The inputs are mostly downloads: .ci/run makes them with --inputs beside the cargo tests.
 set -euo pipefail
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
+inputs_only=false
+if [[ "${1:-}" == "--inputs" ]]; then
+  inputs_only=true
+  shift
+fi
 tag=${1:-capture:source}
 ci=$repo/target/ci
 mkdir -p "$ci"
@@ -23,9 +30,15 @@ log=$ci/source-image.log
 
 "$repo/deploy/ci/base-image.sh"
 "$repo/deploy/ci/rust-image.sh"
-"$repo/scripts/fetch-mujoco.sh"
-# A copy fetched before the script kept its wheel: fetch again, which keeps it.
-compgen -G "$repo/third_party/wheels/mujoco-3.17.0-*.whl" >/dev/null || "$repo/scripts/fetch-mujoco.sh" --force
+# Under the lock scripts/rustc-wrapper takes, since a cargo build may be fetching beside this.
+mkdir -p "$repo/third_party"
+(
+  flock 9
+  "$repo/scripts/fetch-mujoco.sh"
+  # A copy fetched before the script kept its wheel: fetch again, which keeps it.
+  compgen -G "$repo/third_party/wheels/mujoco-3.17.0-*.whl" >/dev/null ||
+    "$repo/scripts/fetch-mujoco.sh" --force
+) 9>"$repo/third_party/.fetch.lock"
 wheel=$(ls "$repo"/third_party/wheels/mujoco-3.17.0-*.whl)
 
 if [[ ! -f "$ci/vendor.lock" ]] || ! cmp -s "$ci/vendor.lock" "$repo/Cargo.lock"; then
@@ -37,6 +50,11 @@ if [[ ! -f "$ci/vendor.lock" ]] || ! cmp -s "$ci/vendor.lock" "$repo/Cargo.lock"
     exit 1
   }
   cp "$repo/Cargo.lock" "$ci/vendor.lock"
+fi
+
+if $inputs_only; then
+  echo "source image: inputs ready (base images, $(basename "$wheel"), vendor/)"
+  exit 0
 fi
 
 # Under target/ci, on the vendor's file system, so vendor/ enters it as hard links.

@@ -10,8 +10,12 @@ use std::sync::OnceLock;
 /// The `capture` binary of this test's profile, built once per test run.
 ///
 /// A package's integration tests only get its own binaries built, so this runs
-/// `cargo build -p capture` (cargo's own `$CARGO`, the same profile and target directory) before
-/// the first process starts. That also keeps a stale binary from being tested.
+/// `cargo build --workspace --tests --bins` (cargo's own `$CARGO`, the same profile and target
+/// directory) before the first process starts. That also keeps a stale binary from being
+/// tested. It is the set of units `cargo test --workspace` builds, with the same features, so
+/// after that command it does nothing; `cargo build -p capture` would resolve the features of
+/// `capture` alone and compile a second copy of candle, tonic and the workspace (about 10
+/// minutes on 2 cores).
 pub fn capture_binary() -> PathBuf {
     static BINARY: OnceLock<PathBuf> = OnceLock::new();
     BINARY
@@ -28,17 +32,17 @@ pub fn capture_binary() -> PathBuf {
             let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
             let mut build = Command::new(cargo);
             build
-                .args(["build", "--quiet", "-p", "capture", "--bin", "capture"])
+                .args(["build", "--quiet", "--workspace", "--tests", "--bins"])
                 .arg("--target-dir")
                 .arg(target_dir)
                 .current_dir(env!("CARGO_MANIFEST_DIR"));
             if release {
                 build.arg("--release");
             }
-            let status = build.status().expect("run cargo build -p capture");
+            let status = build.status().expect("run cargo build --workspace");
             assert!(
                 status.success(),
-                "`cargo build -p capture` failed: {status}"
+                "`cargo build --workspace --tests --bins` failed: {status}"
             );
             let binary = profile_dir.join("capture");
             assert!(
