@@ -4,7 +4,8 @@
 For every episode of the first evaluation.json it asks the scripted controller (its debug log,
 through `capture env rollout`, stopped after the plan) which route it plans to the pre-grasp
 angles at that pose: `direct` (a straight joint-space segment to an IK solution), `raised`,
-`rrt` (a shortcut RRT-Connect path) or `blocked` (none found). It then prints, per target and
+`via` (through a point out on the approach axis, `route = "consistent"` only), `rrt` (a
+shortcut RRT-Connect path) or `blocked` (none found). It then prints, per target and
 route, how many episodes each evaluation captured, and then for each evaluation how its
 episodes ended: finger contacts by the hand's distance from g at the end, time limits far from
 g, the median decision of the far contacts and the median attitude error when enclosing began.
@@ -14,6 +15,8 @@ Every evaluation must hold the same episodes (the same `--scenarios`, `--episode
 
 With ROUTES=FILE the routes are read from FILE when it exists and written to it otherwise
 (a JSON list, one per episode), so that later calls on the same episodes skip the planning.
+With PLAN_CONFIG=FILE the controller plans under that config (its `[task.scripted] route`)
+instead of docs/results/evaluations/scripted-joint-velocity/config.toml.
 """
 import collections
 import json
@@ -23,7 +26,8 @@ import subprocess
 import sys
 
 CAPTURE = os.environ.get("CAPTURE", "./target/release/capture")
-CONFIG = "docs/results/evaluations/scripted-joint-velocity/config.toml"
+CONFIG = os.environ.get(
+    "PLAN_CONFIG", "docs/results/evaluations/scripted-joint-velocity/config.toml")
 KIND = re.compile(r'pre-grasp path\S*\s+\S*path\S*="(\w+)"')
 
 

@@ -12,7 +12,7 @@ use capture_sim::task::joint_path::{
     ArmAngles, PathChecker, RrtOptions, duration, rrt_connect, shortcut, smooth,
 };
 use capture_sim::task::scenario;
-use capture_sim::task::scripted::{PATH_CLEARANCE, ScriptedController, ScriptedState};
+use capture_sim::task::scripted::{PATH_CLEARANCE, Route, ScriptedController, ScriptedState};
 use capture_sim::task::{CaptureEnv, TaskConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -146,9 +146,16 @@ fn blocked_ends_and_free_straight_segments_are_answered_without_searching() {
 
 /// Held-out poses (`capture evaluate --seed 1`) on which the controller of session 5, whose
 /// only detour was the raised arm, touched the target with a finger on its way (three) or ran
-/// out of time (the plate): the direct way in is blocked there, and the planned one is free.
+/// out of time (the plate): the direct way in is blocked there, and the planned one is free,
+/// with either way of picking the route.
 #[test]
 fn the_scripted_controller_captures_poses_whose_direct_way_is_blocked() {
+    for route in [Route::Quickest, Route::Consistent] {
+        captures_blocked_poses(route);
+    }
+}
+
+fn captures_blocked_poses(route: Route) {
     let cases = [
         ("random-satellite", 5_608_802_727_735_121_296u64),
         ("random-plate", 11_278_944_974_805_221_786),
@@ -157,6 +164,7 @@ fn the_scripted_controller_captures_poses_whose_direct_way_is_blocked() {
     ];
     let mut config = TaskConfig::default();
     config.action.arm = ArmAction::JointVelocity;
+    config.scripted.route = route;
     let controller = ScriptedController::default();
     for (name, seed) in cases {
         let spec = scenario::find(name, &[]).expect("scenario");
@@ -173,7 +181,7 @@ fn the_scripted_controller_captures_poses_whose_direct_way_is_blocked() {
         assert_eq!(
             end.0,
             EndReason::Success,
-            "{name} seed {seed} ended {end:?}"
+            "{route:?}: {name} seed {seed} ended {end:?}"
         );
     }
 }

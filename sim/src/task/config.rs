@@ -211,6 +211,9 @@ pub struct TaskConfig {
     /// Spin, drift, unknown masses, a wrong model, noisy and late sensing
     /// (`task::perturbation`); all off by default.
     pub perturbations: super::perturbation::Perturbations,
+    /// How the scripted controller (the baseline, the residual base and the imitation
+    /// teacher) picks its route to the pre-grasp pose.
+    pub scripted: super::scripted::ScriptedConfig,
 }
 
 impl Default for TaskConfig {
@@ -226,6 +229,7 @@ impl Default for TaskConfig {
             approach_only: false,
             end_on_success: true,
             perturbations: Default::default(),
+            scripted: Default::default(),
         }
     }
 }

@@ -15,6 +15,33 @@ use crate::pose::Pose;
 use crate::robot;
 use crate::targets::{GraspRegion, PRE_GRASP_DISTANCE};
 use nalgebra::{DVector, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// The scripted controller's settings in the task config (`[task.scripted]`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScriptedConfig {
+    /// How the route to the pre-grasp pose is picked.
+    pub route: Route,
+}
+
+/// How the scripted controller picks its route to the pre-grasp angles.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Route {
+    /// The quickest free route over every inverse-kinematics branch found (fourteen IK
+    /// starting points) and three kinds of route: straight, through the raised arm, and a
+    /// shortcut RRT-Connect path. Which branch wins can change between neighbouring poses.
+    #[default]
+    Quickest,
+    /// One IK branch, solved from the ready configuration with its base turned towards P,
+    /// reached by the first free route of: straight; through the raised arm; through a via
+    /// point out on the approach axis. RRT-Connect to that branch only where all three are
+    /// blocked, and the quickest search only where that fails too. The route is then a
+    /// function of the start and the target's pose, which a policy cloned from this
+    /// controller can follow.
+    Consistent,
+}
 
 /// Gains and limits of the controller.
 #[derive(Debug, Clone, Copy)]
@@ -131,6 +158,18 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
             Err(_) => return Plan::default(),
         }
     }
+    let Ok(mut solver) = crate::physics::Physics::new(physics.options()) else {
+        return Plan::default();
+    };
+    solver.set_target_pose(&crate::pose::Pose::new(
+        Vector3::new(50.0, 50.0, 50.0),
+        target.rotation,
+    ));
+    if env.config().scripted.route == Route::Consistent
+        && let Some(plan) = plan_consistent(&mut checker, &mut solver, &start, goal)
+    {
+        return plan;
+    }
     let mut seeds = vec![start_full, crate::physics::ready_configuration()];
     for k in 0..IK_BASE_TURNS {
         for elbow in [1.0, -1.0] {
@@ -141,13 +180,6 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
             seeds.push(q);
         }
     }
-    let Ok(mut solver) = crate::physics::Physics::new(physics.options()) else {
-        return Plan::default();
-    };
-    solver.set_target_pose(&crate::pose::Pose::new(
-        Vector3::new(50.0, 50.0, 50.0),
-        target.rotation,
-    ));
     // The stand-off shrinks where the full one is out of reach (the capture pose is in reach:
     // the scenario sampler checks that).
     let mut standoff = PRE_GRASP_DISTANCE;
@@ -252,6 +284,93 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
         standoff,
         waypoints: solutions.first().map(|pre| vec![*pre]).unwrap_or_default(),
     }
+}
+
+/// Stand-offs of the via point of [`Route::Consistent`] out on the approach axis, m.
+const VIA_STANDOFFS: [f64; 2] = [0.8, 0.55];
+
+/// The ready configuration with its base turned so that the grasp centre points at `p`'s
+/// azimuth about the base axis (world z through the origin).
+fn ready_turned_towards(solver: &mut crate::physics::Physics, p: &Vector3<f64>) -> [f64; NJ] {
+    let mut q = crate::physics::ready_configuration();
+    solver.reset_robot(&q);
+    let hand = solver.grasp_center_pose().position;
+    let turn = p.y.atan2(p.x) - hand.y.atan2(hand.x);
+    q[0] = (q[0] + turn + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+        - std::f64::consts::PI;
+    q
+}
+
+/// Arm angles at `pose`, solved from `seed`, if the solver converges.
+fn solve_from(
+    solver: &mut crate::physics::Physics,
+    seed: &[f64; NJ],
+    pose: &Pose,
+) -> Option<[f64; N_ARM]> {
+    solver.reset_robot(seed);
+    match crate::ik::solve(solver, pose, false, &crate::ik::IkOptions::default()) {
+        Ok(solution) if solution.converged => Some(solution.arm),
+        _ => None,
+    }
+}
+
+/// [`Route::Consistent`]'s plan: `None` where the one branch is out of reach or no route to
+/// it is free.
+fn plan_consistent(
+    checker: &mut PathChecker,
+    solver: &mut crate::physics::Physics,
+    start: &[f64; N_ARM],
+    goal: &Pose,
+) -> Option<Plan> {
+    let seed = ready_turned_towards(solver, &goal.position);
+    let (standoff, pre) = PRE_GRASP_FALLBACKS.iter().find_map(|&distance| {
+        let pre = solve_from(solver, &seed, &GraspRegion::backed_off(goal, distance))?;
+        approach_line_reachable(solver, &pre, goal, distance).then_some((distance, pre))
+    })?;
+    let speed = ScriptedController::default().max_joint_speed;
+    let chosen = |kind: &'static str, path: Vec<[f64; N_ARM]>, checks: usize| {
+        tracing::debug!(
+            path = kind,
+            route = "consistent",
+            waypoints = path.len() - 1,
+            duration_s = duration(&path, speed),
+            checks,
+            "pre-grasp path"
+        );
+        Plan {
+            standoff,
+            waypoints: path[1..].to_vec(),
+        }
+    };
+    if checker.segment_free(start, &pre) {
+        return Some(chosen("direct", vec![*start, pre], checker.checks));
+    }
+    let up_here: [f64; N_ARM] = [start[0], 0.0, 0.0, 0.0, 0.0, 0.0];
+    let up_there: [f64; N_ARM] = [pre[0], 0.0, 0.0, 0.0, 0.0, 0.0];
+    if checker.segment_free(start, &up_here)
+        && checker.segment_free(&up_here, &up_there)
+        && checker.segment_free(&up_there, &pre)
+    {
+        let path = vec![*start, up_here, up_there, pre];
+        return Some(chosen("raised", path, checker.checks));
+    }
+    for distance in VIA_STANDOFFS {
+        let Some(via) = solve_from(solver, &seed, &GraspRegion::backed_off(goal, distance)) else {
+            continue;
+        };
+        if checker.segment_free(start, &via) && checker.segment_free(&via, &pre) {
+            return Some(chosen("via", vec![*start, via, pre], checker.checks));
+        }
+    }
+    let options = RrtOptions {
+        seed: start
+            .iter()
+            .fold(0xCAFE_u64, |h, q| h.rotate_left(17) ^ q.to_bits()),
+        ..RrtOptions::default()
+    };
+    let path = rrt_connect(checker, start, &pre, &options)?;
+    let path = smooth(checker, &path, SMOOTHING_ATTEMPTS, options.seed);
+    Some(chosen("rrt", path, checker.checks))
 }
 
 /// What [`plan_pre_grasp`] found.
