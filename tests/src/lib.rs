@@ -15,7 +15,10 @@ use std::sync::OnceLock;
 /// tested. It is the set of units `cargo test --workspace` builds, with the same features, so
 /// after that command it does nothing; `cargo build -p capture` would resolve the features of
 /// `capture` alone and compile a second copy of candle, tonic and the workspace (about 10
-/// minutes on 2 cores).
+/// minutes on 2 cores). The build runs without the variables cargo sets for a test process
+/// (`CARGO_MANIFEST_DIR`, `CARGO_PKG_NAME`, …): ring's build script declares
+/// `rerun-if-env-changed` on them, so inheriting them reran it and rebuilt ring, rustls, tonic
+/// and the workspace.
 pub fn capture_binary() -> PathBuf {
     static BINARY: OnceLock<PathBuf> = OnceLock::new();
     BINARY
@@ -36,6 +39,11 @@ pub fn capture_binary() -> PathBuf {
                 .arg("--target-dir")
                 .arg(target_dir)
                 .current_dir(env!("CARGO_MANIFEST_DIR"));
+            for (name, _) in std::env::vars_os() {
+                if name.to_str().is_some_and(set_for_the_test_process) {
+                    build.env_remove(&name);
+                }
+            }
             if release {
                 build.arg("--release");
             }
@@ -53,6 +61,23 @@ pub fn capture_binary() -> PathBuf {
             binary
         })
         .clone()
+}
+
+/// Whether cargo sets the variable `name` for the process it runs a test in (and not for
+/// itself).
+fn set_for_the_test_process(name: &str) -> bool {
+    name.starts_with("CARGO_PKG_")
+        || matches!(
+            name,
+            "CARGO_MANIFEST_DIR"
+                | "CARGO_MANIFEST_PATH"
+                | "CARGO_MANIFEST_LINKS"
+                | "CARGO_CRATE_NAME"
+                | "CARGO_BIN_NAME"
+                | "CARGO_PRIMARY_PACKAGE"
+                | "CARGO_TARGET_TMPDIR"
+                | "OUT_DIR"
+        )
 }
 
 /// A child process killed when dropped.
