@@ -5,7 +5,8 @@ For every episode of the first evaluation.json it asks the scripted controller (
 through `capture env rollout`, stopped after the plan) which route it plans to the pre-grasp
 angles at that pose: `direct` (a straight joint-space segment to an IK solution), `raised`,
 `via` (through a point out on the approach axis, `route = "consistent"` only), `rrt` (a
-shortcut RRT-Connect path) or `blocked` (none found). It then prints, per target and
+shortcut RRT-Connect path) or `blocked` (none found); under `route = "consistent"`, a kind
+ending in `-fallback` is a plan of the quickest search, where the one branch had no route. It then prints, per target and
 route, how many episodes each evaluation captured, and then for each evaluation how its
 episodes ended: finger contacts by the hand's distance from g at the end, time limits far from
 g, the median decision of the far contacts and the median attitude error when enclosing began.
@@ -28,6 +29,7 @@ import sys
 CAPTURE = os.environ.get("CAPTURE", "./target/release/capture")
 CONFIG = os.environ.get(
     "PLAN_CONFIG", "docs/results/evaluations/scripted-joint-velocity/config.toml")
+CONSISTENT = re.search(r'^route\s*=\s*"consistent"', open(CONFIG).read(), re.M) is not None
 KIND = re.compile(r'pre-grasp path\S*\s+\S*path\S*="(\w+)"')
 
 
@@ -41,9 +43,13 @@ def route(scenario, seed):
     kind = None
     # The plan is made before the first step; stop the rollout once it is logged.
     for line in proc.stderr:
-        match = KIND.search(re.sub(r"\x1b\[[0-9;]*m", "", line))
+        line = re.sub(r"\x1b\[[0-9;]*m", "", line)
+        match = KIND.search(line)
         if match:
             kind = match.group(1)
+            # Under `route = "consistent"`, a plan of the quickest search is its fallback.
+            if CONSISTENT and 'route="consistent"' not in line:
+                kind += "-fallback"
             break
     proc.kill()
     proc.wait()

@@ -322,11 +322,24 @@ fn plan_consistent(
     start: &[f64; N_ARM],
     goal: &Pose,
 ) -> Option<Plan> {
-    let seed = ready_turned_towards(solver, &goal.position);
-    let (standoff, pre) = PRE_GRASP_FALLBACKS.iter().find_map(|&distance| {
-        let pre = solve_from(solver, &seed, &GraspRegion::backed_off(goal, distance))?;
-        approach_line_reachable(solver, &pre, goal, distance).then_some((distance, pre))
-    })?;
+    // The branch: the first of these seeds, in this order, from which the pre-grasp pose (at
+    // the first stand-off in reach) is solved and the approach line followed.
+    let turned = ready_turned_towards(solver, &goal.position);
+    let mut elbow_down = turned;
+    elbow_down[1] *= -1.0;
+    elbow_down[2] *= -1.0;
+    let seeds = [turned, elbow_down];
+    let Some((seed, standoff, pre)) = PRE_GRASP_FALLBACKS.iter().find_map(|&distance| {
+        seeds.iter().find_map(|seed| {
+            let pre = solve_from(solver, seed, &GraspRegion::backed_off(goal, distance))?;
+            approach_line_reachable(solver, &pre, goal, distance).then_some((*seed, distance, pre))
+        })
+    }) else {
+        tracing::debug!(
+            "consistent route: no pre-grasp solution from the turned ready configuration"
+        );
+        return None;
+    };
     let speed = ScriptedController::default().max_joint_speed;
     let chosen = |kind: &'static str, path: Vec<[f64; N_ARM]>, checks: usize| {
         tracing::debug!(
@@ -368,7 +381,10 @@ fn plan_consistent(
             .fold(0xCAFE_u64, |h, q| h.rotate_left(17) ^ q.to_bits()),
         ..RrtOptions::default()
     };
-    let path = rrt_connect(checker, start, &pre, &options)?;
+    let Some(path) = rrt_connect(checker, start, &pre, &options) else {
+        tracing::debug!("consistent route: no free route to its branch");
+        return None;
+    };
     let path = smooth(checker, &path, SMOOTHING_ATTEMPTS, options.seed);
     Some(chosen("rrt", path, checker.checks))
 }
