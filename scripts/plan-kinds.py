@@ -6,8 +6,8 @@ through `capture env rollout`, stopped after the plan) which route it plans to t
 angles at that pose: `direct` (a straight joint-space segment to an IK solution), `raised`,
 `via` (through a point out on the approach axis, `route = "consistent"` only), `rrt` (a
 shortcut RRT-Connect path) or `blocked` (none found); under `route = "consistent"`, a kind
-ending in `-fallback` is a plan of the quickest search, where the one branch had no route. It then prints, per target and
-route, how many episodes each evaluation captured, and then for each evaluation how its
+ending in `-fallback` is a plan of the quickest search, where the one branch had no route.
+It then prints, per target and route, how many episodes each evaluation captured, and then for each evaluation how its
 episodes ended: finger contacts by the hand's distance from g at the end, time limits far from
 g, the median decision of the far contacts and the median attitude error when enclosing began.
 Every evaluation must hold the same episodes (the same `--scenarios`, `--episodes` and `--seed`).

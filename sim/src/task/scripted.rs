@@ -37,9 +37,9 @@ pub enum Route {
     /// One IK branch, solved from the ready configuration with its base turned towards P,
     /// reached by the first free route of: straight; through the raised arm; through a via
     /// point out on the approach axis. RRT-Connect to that branch only where all three are
-    /// blocked, and the quickest search only where that fails too. The route is then a
-    /// function of the start and the target's pose, which a policy cloned from this
-    /// controller can follow.
+    /// blocked, and the quickest search only where that fails too. Meant as a teacher whose
+    /// route changes less between neighbouring poses; on held-out poses RRT-Connect still
+    /// plans as many routes as under `Quickest` (docs/training/README.md, "Session 20").
     Consistent,
 }
 
@@ -188,20 +188,10 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
         standoff = distance;
         let pre_grasp = GraspRegion::backed_off(goal, distance);
         for seed in &seeds {
-            solver.reset_robot(seed);
-            match crate::ik::solve(
-                &mut solver,
-                &pre_grasp,
-                false,
-                &crate::ik::IkOptions::default(),
-            ) {
-                Ok(solution)
-                    if solution.converged
-                        && approach_line_reachable(&mut solver, &solution.arm, goal, distance) =>
-                {
-                    solutions.push(solution.arm);
-                }
-                _ => {}
+            if let Some(arm) = solve_from(&mut solver, seed, &pre_grasp)
+                && approach_line_reachable(&mut solver, &arm, goal, distance)
+            {
+                solutions.push(arm);
             }
         }
         if !solutions.is_empty() {
@@ -242,19 +232,11 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
         }
     };
     for pre in &solutions {
-        let up_here: [f64; N_ARM] = [start[0], 0.0, 0.0, 0.0, 0.0, 0.0];
-        let up_there: [f64; N_ARM] = [pre[0], 0.0, 0.0, 0.0, 0.0, 0.0];
-        if checker.segment_free(&start, &up_here)
-            && checker.segment_free(&up_here, &up_there)
-            && checker.segment_free(&up_there, pre)
-        {
-            let path = vec![start, up_here, up_there, *pre];
+        if let Some(path) = raised_route(&mut checker, &start, pre) {
             keep(duration(&path, speed), "raised", path);
         }
     }
-    let seed = start
-        .iter()
-        .fold(0xCAFE_u64, |h, q| h.rotate_left(17) ^ q.to_bits());
+    let seed = rrt_seed(&start);
     for (k, pre) in solutions.iter().enumerate() {
         let options = RrtOptions {
             seed: seed ^ k as u64,
@@ -284,6 +266,29 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
         standoff,
         waypoints: solutions.first().map(|pre| vec![*pre]).unwrap_or_default(),
     }
+}
+
+/// The route through the arm raised straight up, turning the base there, if every segment
+/// of it is free.
+fn raised_route(
+    checker: &mut PathChecker,
+    start: &[f64; N_ARM],
+    pre: &[f64; N_ARM],
+) -> Option<Vec<[f64; N_ARM]>> {
+    let up_here: [f64; N_ARM] = [start[0], 0.0, 0.0, 0.0, 0.0, 0.0];
+    let up_there: [f64; N_ARM] = [pre[0], 0.0, 0.0, 0.0, 0.0, 0.0];
+    (checker.segment_free(start, &up_here)
+        && checker.segment_free(&up_here, &up_there)
+        && checker.segment_free(&up_there, pre))
+    .then(|| vec![*start, up_here, up_there, *pre])
+}
+
+/// The RRT-Connect sampler's seed for a plan from `start`, so that a replayed episode plans
+/// the same path.
+fn rrt_seed(start: &[f64; N_ARM]) -> u64 {
+    start
+        .iter()
+        .fold(0xCAFE_u64, |h, q| h.rotate_left(17) ^ q.to_bits())
 }
 
 /// Stand-offs of the via point of [`Route::Consistent`] out on the approach axis, m.
@@ -358,13 +363,7 @@ fn plan_consistent(
     if checker.segment_free(start, &pre) {
         return Some(chosen("direct", vec![*start, pre], checker.checks));
     }
-    let up_here: [f64; N_ARM] = [start[0], 0.0, 0.0, 0.0, 0.0, 0.0];
-    let up_there: [f64; N_ARM] = [pre[0], 0.0, 0.0, 0.0, 0.0, 0.0];
-    if checker.segment_free(start, &up_here)
-        && checker.segment_free(&up_here, &up_there)
-        && checker.segment_free(&up_there, &pre)
-    {
-        let path = vec![*start, up_here, up_there, pre];
+    if let Some(path) = raised_route(checker, start, &pre) {
         return Some(chosen("raised", path, checker.checks));
     }
     for distance in VIA_STANDOFFS {
@@ -376,9 +375,7 @@ fn plan_consistent(
         }
     }
     let options = RrtOptions {
-        seed: start
-            .iter()
-            .fold(0xCAFE_u64, |h, q| h.rotate_left(17) ^ q.to_bits()),
+        seed: rrt_seed(start),
         ..RrtOptions::default()
     };
     let Some(path) = rrt_connect(checker, start, &pre, &options) else {
