@@ -1,6 +1,6 @@
 //! The actor's configuration.
 
-use capture_agent::OacConfig;
+use capture_agent::{Backend, OacConfig};
 use capture_planner::PlannerKind;
 use capture_replay::client::ClientConfig;
 use capture_replay::tls::ClientTls;
@@ -44,6 +44,10 @@ pub struct ActorConfig {
     pub planner_weights: Option<std::path::PathBuf>,
     /// OAC settings used for exploration (β_UB, δ) and the warm-up count.
     pub oac: OacConfig,
+    /// What computes the exploratory actions: `fused` (the hand-written CPU kernels) or
+    /// `candle` (on `capture_agent::default_device()`). Both draw the same noise and act
+    /// alike to float rounding.
+    pub backend: Backend,
     /// Transitions per insert batch.
     pub insert_batch: usize,
     /// Insert batches in flight before the actor waits (backpressure).
@@ -101,6 +105,7 @@ impl Default for ActorConfig {
             planner: PlannerKind::default(),
             planner_weights: None,
             oac: OacConfig::oac_reference(),
+            backend: Backend::Fused,
             insert_batch: 256,
             max_in_flight: 4,
             local_buffer: 4096,

@@ -1,8 +1,56 @@
-//! The agent's deterministic policy tanh(μ_T) as a controller for evaluation.
+//! The agent's policies as the actor service and the evaluator run them: the exploring
+//! policy of an actor on its configured backend, and the deterministic policy tanh(μ_T) as a
+//! controller for evaluation.
 
-use capture_agent::{Actor, Dims, OacConfig};
+use capture_agent::{Actor, Backend, Dims, FusedActor, OacConfig};
 use capture_sim::task::CaptureEnv;
 use capture_sim::task::evaluate::Controller;
+
+/// An actor's exploring policy (OAC's optimistic actions, or SAC's where β_UB = δ = 0) on the
+/// backend of `ActorConfig::backend`. Both backends draw the same noise stream from `seed`.
+#[derive(Debug)]
+pub enum ExploringPolicy {
+    Fused(FusedActor),
+    Candle(Actor),
+}
+
+impl ExploringPolicy {
+    /// Loads an actor blob on `backend`; errors as `capture_agent::Actor::from_bytes`.
+    pub fn from_bytes(
+        backend: Backend,
+        bytes: &[u8],
+        oac: &OacConfig,
+        dims: Dims,
+        seed: u64,
+    ) -> Result<Self, capture_agent::error::AgentError> {
+        Ok(match backend {
+            Backend::Fused => Self::Fused(FusedActor::from_bytes(bytes, oac, dims, seed)?),
+            Backend::Candle => Self::Candle(Actor::from_bytes(
+                bytes.to_vec(),
+                oac,
+                dims,
+                &capture_agent::default_device()?,
+                seed,
+            )?),
+        })
+    }
+
+    /// Exploratory actions for B observations (B × obs_dim in, B × act_dim out).
+    pub fn explore(&mut self, obs: &[f32]) -> Result<Vec<f32>, capture_agent::error::AgentError> {
+        match self {
+            Self::Fused(actor) => actor.explore(obs),
+            Self::Candle(actor) => actor.explore(obs),
+        }
+    }
+
+    /// The backend it runs on.
+    pub fn backend(&self) -> Backend {
+        match self {
+            Self::Fused(_) => Backend::Fused,
+            Self::Candle(_) => Backend::Candle,
+        }
+    }
+}
 
 /// Deterministic evaluation policy from a weights blob (policy + both critics).
 #[derive(Debug)]

@@ -4,9 +4,9 @@
 //! server is unreachable.
 
 use crate::hand_over::{GuidedEnd, HandOver};
+use crate::policy::ExploringPolicy;
 use crate::{ActorConfig, ActorError};
 use capture_agent::Dims;
-use capture_agent::fused::FusedActor;
 use capture_replay::batch::{Transition, Transitions};
 use capture_replay::client::{ClientConfig, ReplayClient};
 use capture_replay::error::ReplayError;
@@ -196,7 +196,7 @@ pub async fn run(
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed ^ 0xA5A5);
             let mut observations = env.reset()?;
             let n = env.len();
-            let mut policy: Option<(u64, FusedActor)> = None;
+            let mut policy: Option<(u64, ExploringPolicy)> = None;
             let mut returns = vec![0.0f64; n];
             let mut pending =
                 Transitions::with_extras(OBS_DIM, ACT_DIM, extras_dim, config.insert_batch);
@@ -242,7 +242,8 @@ pub async fn run(
                 if let Some(latest) = weights_rx.borrow().as_ref()
                     && policy.as_ref().is_none_or(|(v, _)| *v < latest.version)
                 {
-                    let actor = FusedActor::from_bytes(
+                    let actor = ExploringPolicy::from_bytes(
+                        config.backend,
                         &latest.blob,
                         &config.oac,
                         dims,

@@ -29,7 +29,7 @@ pub enum Implementation {
     /// [`crate::FusedLearner`] / [`crate::FusedActor`]: hand-written CPU code over flat buffers.
     Fused,
     /// [`Learner`] / [`crate::Actor`]: straightforward candle with autograd (and
-    /// `candle_nn::AdamW`).
+    /// its own Adam, the arithmetic of `candle_nn::AdamW`).
     CandleAutograd,
 }
 

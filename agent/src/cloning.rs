@@ -9,7 +9,6 @@
 //! goes on from. log σ_T is not trained.
 
 use candle_core::Tensor;
-use candle_nn::{AdamW, Optimizer};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -50,7 +49,7 @@ impl LabelledBatch<'_> {
 
 /// The optimiser and sampler of behaviour cloning.
 pub struct Cloning {
-    optimizer: AdamW,
+    optimizer: crate::adam::Adam,
     rng: ChaCha8Rng,
     batch_size: usize,
     updates: u64,
@@ -75,7 +74,13 @@ impl Cloning {
             )));
         }
         Ok(Self {
-            optimizer: crate::learner::adam(learner.policy_vars.clone(), lr)?,
+            optimizer: crate::adam::Adam::new(
+                crate::learner::named(
+                    &crate::learner::parameter_names(&[crate::weights::POLICY]),
+                    &learner.policy_vars,
+                ),
+                lr,
+            )?,
             rng: ChaCha8Rng::seed_from_u64(seed),
             batch_size,
             updates: 0,

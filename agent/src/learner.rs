@@ -4,11 +4,12 @@
 use std::path::Path;
 
 use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{AdamW, Init, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use candle_nn::{Init, VarBuilder, VarMap};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::actor::Actor;
+use crate::adam::Adam;
 use crate::config::{Dims, OacConfig};
 use crate::critic::Critic;
 use crate::error::{AgentError, Result};
@@ -19,7 +20,8 @@ use crate::weights::{self, LOG_ALPHA, POLICY, Q1, Q1_TARGET, Q2, Q2_TARGET};
 ///
 /// Update order (as Stable-Baselines3 and the torch reference benchmark): sample a ~ π(·|s),
 /// temperature step, bootstrap target, critic step, policy step against the updated critics,
-/// Polyak. Adam moments are not part of the weight files.
+/// Polyak. Adam moments are not part of the weight files; a checkpoint
+/// ([`Learner::checkpoint_bytes`]) carries them.
 pub struct Learner {
     pub(crate) cfg: OacConfig,
     pub(crate) dims: Dims,
@@ -34,9 +36,9 @@ pub struct Learner {
     pub(crate) policy_vars: Vec<Var>,
     pub(crate) critic_vars: Vec<Var>,
     pub(crate) target_pairs: Vec<(Var, Var)>,
-    pub(crate) policy_opt: AdamW,
-    pub(crate) critic_opt: AdamW,
-    pub(crate) alpha_opt: AdamW,
+    pub(crate) policy_opt: Adam,
+    pub(crate) critic_opt: Adam,
+    pub(crate) alpha_opt: Adam,
     pub(crate) rng: ChaCha8Rng,
     pub(crate) target_entropy: f64,
     pub(crate) updates: u64,
@@ -56,15 +58,17 @@ impl std::fmt::Debug for Learner {
     }
 }
 
-pub(crate) fn adam(vars: Vec<Var>, lr: f64) -> Result<AdamW> {
-    let params = ParamsAdamW {
-        lr,
-        beta1: 0.9,
-        beta2: 0.999,
-        eps: 1e-8,
-        weight_decay: 0.0,
-    };
-    Ok(AdamW::new(vars, params)?)
+/// `names` with their variables, as an optimiser takes them.
+pub(crate) fn named(names: &[String], vars: &[Var]) -> Vec<(String, Var)> {
+    names.iter().cloned().zip(vars.iter().cloned()).collect()
+}
+
+/// The names of the networks' parameters, in [`weights`]' order.
+pub(crate) fn parameter_names(networks: &[&str]) -> Vec<String> {
+    networks
+        .iter()
+        .flat_map(|n| weights::network_parameter_names(n))
+        .collect()
 }
 
 impl Learner {
@@ -99,15 +103,10 @@ impl Learner {
         if let Some(log_std) = cfg.initial_log_std {
             weights::init_constant_policy_head(&varmap, act, log_std)?;
         }
-        let names = |networks: &[&str]| -> Vec<String> {
-            networks
-                .iter()
-                .flat_map(|n| weights::network_parameter_names(n))
-                .collect()
-        };
-        let policy_vars = weights::vars(&varmap, &names(&[POLICY]))?;
-        let critic_vars = weights::vars(&varmap, &names(&[Q1, Q2]))?;
-        let target_vars = weights::vars(&varmap, &names(&[Q1_TARGET, Q2_TARGET]))?;
+        let (policy_names, critic_names) = (parameter_names(&[POLICY]), parameter_names(&[Q1, Q2]));
+        let policy_vars = weights::vars(&varmap, &policy_names)?;
+        let critic_vars = weights::vars(&varmap, &critic_names)?;
+        let target_vars = weights::vars(&varmap, &parameter_names(&[Q1_TARGET, Q2_TARGET]))?;
         let target_pairs: Vec<(Var, Var)> = critic_vars.iter().cloned().zip(target_vars).collect();
         for (online, target) in &target_pairs {
             target.set(online.as_tensor())?;
@@ -116,9 +115,12 @@ impl Learner {
             .pop()
             .ok_or_else(|| AgentError::Weights(format!("no variable {LOG_ALPHA}")))?;
         Ok(Self {
-            policy_opt: adam(policy_vars.clone(), cfg.policy_lr)?,
-            critic_opt: adam(critic_vars.clone(), cfg.critic_lr)?,
-            alpha_opt: adam(vec![log_alpha.clone()], cfg.alpha_lr)?,
+            policy_opt: Adam::new(named(&policy_names, &policy_vars), cfg.policy_lr)?,
+            critic_opt: Adam::new(named(&critic_names, &critic_vars), cfg.critic_lr)?,
+            alpha_opt: Adam::new(
+                vec![(LOG_ALPHA.to_owned(), log_alpha.clone())],
+                cfg.alpha_lr,
+            )?,
             target_entropy: cfg.target_entropy_for(act),
             cfg: cfg.clone(),
             dims,
@@ -224,17 +226,66 @@ impl Learner {
         weights::assign(&self.varmap, &tensors, &weights::learner_tensor_names())
     }
 
-    /// A checkpoint blob: the learner blob with `metadata` in its header. candle's `AdamW`
-    /// keeps its moments to itself, so a resume from this blob starts them afresh (the fused
-    /// learner's checkpoint carries them).
+    /// A checkpoint blob in the fused learner's format (`crate::fused`): the learner blob's
+    /// 31 tensors, the Adam moments (`adam.<parameter>.m|v`), and in the header `metadata`
+    /// plus the record of the Adam step counts, the update count and the noise RNG under
+    /// [`crate::fused::AGENT_STATE_KEY`] (which `metadata` must not hold). Either learner
+    /// restores it exactly.
     pub fn checkpoint_bytes(
         &self,
-        metadata: std::collections::HashMap<String, String>,
+        mut metadata: std::collections::HashMap<String, String>,
     ) -> Result<Vec<u8>> {
-        weights::to_safetensors_with_metadata(
-            &weights::collect(&self.varmap, &weights::learner_tensor_names())?,
-            Some(metadata),
-        )
+        let critic_steps = self.critic_opt.steps();
+        let state = crate::fused::state::TrainingState {
+            updates: self.updates,
+            adam_steps: [
+                self.policy_opt.steps(),
+                critic_steps,
+                critic_steps,
+                self.alpha_opt.steps(),
+            ],
+            rng: self.rng.clone(),
+        };
+        crate::fused::state::insert_state(&mut metadata, &state)?;
+        let mut tensors = weights::collect(&self.varmap, &weights::learner_tensor_names())?;
+        for opt in [&self.policy_opt, &self.critic_opt, &self.alpha_opt] {
+            tensors.extend(opt.moments());
+        }
+        weights::to_safetensors_with_metadata(&tensors, Some(metadata))
+    }
+
+    /// Restores everything [`Learner::checkpoint_bytes`] or
+    /// `FusedLearner::checkpoint_bytes` wrote: weights, Adam moments and step counts, the
+    /// update count and the noise RNG; returns the header's metadata. A blob without the
+    /// optimiser record, a missing tensor, a wrong shape, a non-finite moment, or Q1 and Q2
+    /// at different Adam steps (this learner steps both critics with one optimiser) is
+    /// [`AgentError::Weights`] and leaves the learner as it was.
+    pub fn restore_checkpoint(
+        &mut self,
+        bytes: &[u8],
+    ) -> Result<std::collections::HashMap<String, String>> {
+        let metadata = crate::fused::checkpoint_metadata(bytes)?;
+        let state = crate::fused::state::read_state(&metadata)?;
+        let [policy_step, q1_step, q2_step, alpha_step] = state.adam_steps;
+        if q1_step != q2_step {
+            return Err(AgentError::Weights(format!(
+                "checkpoint state: Q1 and Q2 at Adam steps {q1_step} and {q2_step}"
+            )));
+        }
+        let tensors: Vec<(String, Tensor)> = weights::from_safetensors(bytes, &Device::Cpu)?
+            .into_iter()
+            .collect();
+        let policy = self.policy_opt.read(&tensors)?;
+        let critics = self.critic_opt.read(&tensors)?;
+        let alpha = self.alpha_opt.read(&tensors)?;
+        // Everything is read and checked: only now does the learner change.
+        self.load_bytes(bytes)?;
+        self.policy_opt.set(policy_step, policy)?;
+        self.critic_opt.set(q1_step, critics)?;
+        self.alpha_opt.set(alpha_step, alpha)?;
+        self.rng = state.rng;
+        self.updates = state.updates;
+        Ok(metadata)
     }
 
     /// Sets the count of updates done, for a learner resumed from a checkpoint (it decides

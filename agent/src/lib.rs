@@ -14,6 +14,7 @@
 //! - [`cloning`]: [`Cloning`](cloning::Cloning), behaviour cloning of the policy alone on
 //!   expert-labelled rows (pre-training, DAgger).
 //! - [`actor`]: [`Actor`], what an environment worker holds (policy + both critics).
+//! - [`backend`]: [`Backend`], fused or candle, wherever a caller can choose.
 //! - [`weights`]: names, seeded init, safetensors blobs (actor and learner).
 //! - [`noise`], [`device`], [`error`]; [`bench`](mod@bench): learner and actor throughput.
 //!
@@ -21,6 +22,8 @@
 //! (−1, 1) after tanh. All parameters are f32.
 
 pub mod actor;
+mod adam;
+pub mod backend;
 pub mod batch;
 pub mod bench;
 pub mod cloning;
@@ -39,6 +42,7 @@ pub mod update;
 pub mod weights;
 
 pub use actor::Actor;
+pub use backend::Backend;
 pub use batch::{Batch, BatchTensors, expert_extras_dim};
 pub use config::{CAPTURE_DIMS, Dims, OacConfig, Preset};
 pub use device::default_device;

@@ -1,7 +1,6 @@
 //! [`Learner::update`]: one OAC/SAC gradient step on a batch, returning [`UpdateMetrics`].
 
 use candle_core::{DType, Tensor};
-use candle_nn::Optimizer;
 use serde::Serialize;
 
 use crate::batch::{Batch, BatchTensors};

@@ -8,9 +8,10 @@
 //! the counters for people and tools; it is written after the weights and never read back,
 //! except from a checkpoint written before the optimiser state was saved.
 //!
-//! With the `candle` backend ([`save_engine`], [`restore_engine`]) the file holds the same 31
-//! tensors and the counters, but no Adam moments (candle's optimiser keeps them private), so a
-//! resume restarts Adam. Either backend resumes the other's checkpoint, weights and counters.
+//! The `candle` backend ([`save_engine`], [`restore_engine`]) writes and reads the same file,
+//! moments and state included, so either backend resumes the other's checkpoint exactly (a
+//! checkpoint written before the optimiser state was saved resumes its weights and counters,
+//! and Adam and the noise stream start afresh).
 
 use crate::LearnerError;
 use crate::engine::Engine;
@@ -102,8 +103,8 @@ fn save_with(
 /// Restores whichever learner `engine` runs from the checkpoint in `dir` (see [`restore`]).
 pub fn restore_engine(dir: &Path, engine: &mut Engine) -> Result<Option<Counters>, LearnerError> {
     match engine {
-        Engine::Fused(learner) => restore(dir, learner),
-        Engine::Candle(learner) => restore_candle(dir, learner),
+        Engine::Fused(learner) => restore_resumable(dir, learner.as_mut()),
+        Engine::Candle(learner) => restore_resumable(dir, learner.as_mut()),
     }
 }
 
@@ -154,44 +155,61 @@ fn read_saved(dir: &Path) -> Result<Option<Saved>, LearnerError> {
     }))
 }
 
-/// The candle learner's resume: weights and counters; Adam starts afresh.
-fn restore_candle(dir: &Path, learner: &mut Learner) -> Result<Option<Counters>, LearnerError> {
-    let Some(saved) = read_saved(dir)? else {
-        return Ok(None);
-    };
-    learner
-        .load_bytes(&saved.bytes)
-        .map_err(|e| error(&saved.weights, e))?;
-    learner.set_updates(saved.counters.updates);
-    if saved.has_optimizer_state() {
-        warn!(
-            path = %saved.weights.display(),
-            "the fused learner's Adam moments and noise stream are not carried over to the candle backend"
-        );
+/// What a resume asks of either learner.
+trait Resumable {
+    /// Everything a checkpoint with the optimiser state holds.
+    fn restore_exact(&mut self, bytes: &[u8]) -> capture_agent::Result<()>;
+    /// The weights (and counters) of one without it.
+    fn restore_weights(&mut self, bytes: &[u8], counters: &Counters) -> capture_agent::Result<()>;
+}
+
+impl Resumable for Learner {
+    fn restore_exact(&mut self, bytes: &[u8]) -> capture_agent::Result<()> {
+        self.restore_checkpoint(bytes).map(|_| ())
     }
-    Ok(Some(saved.counters))
+    fn restore_weights(&mut self, bytes: &[u8], counters: &Counters) -> capture_agent::Result<()> {
+        self.load_bytes(bytes)?;
+        self.set_updates(counters.updates);
+        Ok(())
+    }
+}
+
+impl Resumable for FusedLearner {
+    fn restore_exact(&mut self, bytes: &[u8]) -> capture_agent::Result<()> {
+        self.restore_checkpoint(bytes).map(|_| ())
+    }
+    fn restore_weights(&mut self, bytes: &[u8], _counters: &Counters) -> capture_agent::Result<()> {
+        self.load_bytes(bytes)
+    }
 }
 
 /// Restores `learner` from the checkpoint in `dir` and returns its counters; `None` (and the
 /// learner untouched) when `dir` holds none. A checkpoint that does not fit `learner` (other
 /// network sizes, a missing or malformed tensor, a corrupt file) is an error naming the file.
-/// One without the optimiser state (the candle backend's, or one written by an older version)
-/// resumes its weights and counters, and the Adam moments and noise stream start afresh.
+/// One without the optimiser state (written by an older version) resumes its weights and
+/// counters, and the Adam moments and noise stream start afresh.
 pub fn restore(dir: &Path, learner: &mut FusedLearner) -> Result<Option<Counters>, LearnerError> {
+    restore_resumable(dir, learner)
+}
+
+fn restore_resumable(
+    dir: &Path,
+    learner: &mut impl Resumable,
+) -> Result<Option<Counters>, LearnerError> {
     let Some(saved) = read_saved(dir)? else {
         return Ok(None);
     };
     if saved.has_optimizer_state() {
         learner
-            .restore_checkpoint(&saved.bytes)
+            .restore_exact(&saved.bytes)
             .map_err(|e| error(&saved.weights, e))?;
     } else {
         learner
-            .load_bytes(&saved.bytes)
+            .restore_weights(&saved.bytes, &saved.counters)
             .map_err(|e| error(&saved.weights, e))?;
         warn!(
             path = %saved.weights.display(),
-            "checkpoint without optimiser state (the candle backend's, or an older version's): \
+            "checkpoint without optimiser state (an older version's): \
              Adam moments and the noise stream start afresh"
         );
     }

@@ -11,39 +11,8 @@ pub const PARAMETERS_WRITE_TOKEN_ENV: &str = "CAPTURE_PARAMETERS_WRITE_TOKEN";
 /// Environment variable that overrides [`AuthConfig::read_token`] of `parameters_auth`.
 pub const PARAMETERS_READ_TOKEN_ENV: &str = "CAPTURE_PARAMETERS_READ_TOKEN";
 
-/// What runs the updates.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Backend {
-    /// `capture_agent::FusedLearner`: the hand-fused CPU kernels, the fastest on a CPU
-    /// (`agent/PERF.md`); its checkpoints carry the Adam moments for an exact resume.
-    #[default]
-    Fused,
-    /// `capture_agent::Learner`: candle's autograd on `capture_agent::default_device()`, that is
-    /// CUDA device 0 in a build with the `cuda` feature on a machine with a GPU, the CPU
-    /// otherwise. Its checkpoints hold the weights and counters; Adam restarts on a resume.
-    Candle,
-}
-
-impl Backend {
-    /// The name in config files and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Backend::Fused => "fused",
-            Backend::Candle => "candle",
-        }
-    }
-}
-
-impl std::str::FromStr for Backend {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        [Backend::Fused, Backend::Candle]
-            .into_iter()
-            .find(|b| b.name() == s)
-            .ok_or_else(|| format!("unknown learner backend `{s}`: use fused or candle"))
-    }
-}
+/// What runs the updates (`capture_agent::Backend`).
+pub use capture_agent::Backend;
 
 /// Everything the learner needs; every field has a typed default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

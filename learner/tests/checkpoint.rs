@@ -33,6 +33,21 @@ fn everything(learner: &FusedLearner) -> TestResult<Named> {
         .collect()
 }
 
+/// The largest absolute difference between two actor blobs' parameters.
+fn largest_gap(a: &[u8], b: &[u8]) -> TestResult<f32> {
+    let device = candle_core::Device::Cpu;
+    let (a, b) = (
+        capture_agent::weights::from_safetensors(a, &device)?,
+        capture_agent::weights::from_safetensors(b, &device)?,
+    );
+    let mut gap = 0.0f32;
+    for (name, t) in &a {
+        let other = b.get(name).ok_or_else(|| format!("missing {name}"))?;
+        gap = gap.max((t - other)?.abs()?.max_all()?.to_scalar::<f32>()?);
+    }
+    Ok(gap)
+}
+
 fn counters(updates: u64) -> Counters {
     Counters {
         updates,
@@ -148,8 +163,10 @@ fn checkpoint_without_optimizer_state_still_resumes_its_weights() -> TestResult 
     Ok(())
 }
 
-/// The candle backend's checkpoint: weights and counters come back, in the candle learner and
-/// in the fused one; one of other network sizes is refused by both and changes nothing.
+/// The candle backend's checkpoint: weights, counters, Adam moments and the noise stream come
+/// back, in the candle learner and in the fused one, which then update as the learner that
+/// wrote it (the candle one bit for bit); one of other network sizes is refused by both and
+/// changes nothing.
 #[test]
 fn candle_checkpoints_resume_in_either_backend_and_refuse_other_sizes() -> TestResult {
     use capture_learner::Backend;
@@ -161,6 +178,7 @@ fn candle_checkpoints_resume_in_either_backend_and_refuse_other_sizes() -> TestR
     }
     checkpoint::save_engine(dir.path(), &candle, &counters(3))?;
     let trained = candle.actor_bytes()?;
+    let mut restored = Vec::new();
     for backend in [Backend::Candle, Backend::Fused] {
         let mut fresh = Engine::new(backend, &config(), CAPTURE_DIMS)?;
         assert_ne!(fresh.actor_bytes()?, trained);
@@ -169,7 +187,21 @@ fn candle_checkpoints_resume_in_either_backend_and_refuse_other_sizes() -> TestR
             Some(counters(3))
         );
         assert_eq!(fresh.actor_bytes()?, trained, "{backend:?}");
+        restored.push(fresh);
     }
+    let next = random_batch(CAPTURE_DIMS, 16, 999)?;
+    candle.update(&next)?;
+    let want = candle.actor_bytes()?;
+    let (mut candle_again, mut fused) = (restored.remove(0), restored.remove(0));
+    candle_again.update(&next)?;
+    assert_eq!(
+        candle_again.actor_bytes()?,
+        want,
+        "the candle resume is exact"
+    );
+    fused.update(&next)?;
+    let gap = largest_gap(&fused.actor_bytes()?, &want)?;
+    assert!(gap < 1e-5, "the fused resume is {gap} off");
     let other_sizes = OacConfig {
         hidden_sizes: [32, 30],
         ..config()

@@ -1,7 +1,8 @@
 //! Replay server, learner (with its parameters server) and an actor, in one process over real
 //! gRPC on 127.0.0.1:0: the learner trains for a few hundred updates on transitions the actor
 //! streams, and an evaluator fetches a weights version newer than the first. Once with each
-//! learner backend; the candle one's final checkpoint resumes in the fused learner.
+//! backend, the learner's and the actor's alike; the candle learner's final checkpoint resumes
+//! in the fused learner.
 
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::OacConfig;
@@ -27,7 +28,8 @@ async fn expert_labels_travel_with_the_transitions_to_the_learner() {
 }
 
 /// The candle backend (on the CPU in this build; on CUDA with the `cuda` feature and a GPU)
-/// through the same services; candle's autograd is slower, so fewer updates.
+/// through the same services, in the learner and in the actor; candle's autograd is slower, so
+/// fewer updates.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_candle_backend_trains_publishes_and_checkpoints() {
     let checkpoints = trains_and_publishes(Backend::Candle, 120, false).await;
@@ -58,8 +60,9 @@ async fn the_candle_backend_trains_publishes_and_checkpoints() {
     assert_eq!(restored, candle.actor_bytes().expect("actor blob"));
 }
 
-/// Runs the services with the learner on `backend` for `updates` updates, with the scripted
-/// controller's labels on every row where `expert_labels`; returns its checkpoint folder.
+/// Runs the services with the learner and the actor on `backend` for `updates` updates, with
+/// the scripted controller's labels on every row where `expert_labels`; checks that the actor
+/// acted with published weights; returns the learner's checkpoint folder.
 async fn trains_and_publishes(
     backend: Backend,
     updates: u64,
@@ -157,9 +160,10 @@ async fn trains_and_publishes(
         oac,
         insert_batch: 128,
         expert_labels,
+        backend,
         ..ActorConfig::default()
     };
-    let (actor_tx, _actor_status) = watch::channel(ActorStatus::default());
+    let (actor_tx, actor_status) = watch::channel(ActorStatus::default());
     let actor_task = tokio::spawn(capture_actor::run(actor_config, actor_tx, stopped()));
 
     // The learner stops by itself after `updates` updates; wait for that, not for time.
@@ -206,6 +210,20 @@ async fn trains_and_publishes(
     .expect("the published blob holds the policy and both critics");
     assert!(actor.deterministic(&vec![0.0; OBS_DIM]).expect("act").len() == ACT_DIM);
 
+    // The actor picks up published weights as it steps; give it a little while past the
+    // learner's end to do so, then check that its policy, on `backend`, acted.
+    let mut actor_status = actor_status;
+    let acted = tokio::time::timeout(
+        std::time::Duration::from_secs(60),
+        actor_status.wait_for(|s| s.weights_version >= 1),
+    )
+    .await
+    .map(|waited| waited.is_ok());
+    let last = actor_status.borrow().clone();
+    assert!(
+        matches!(acted, Ok(true)),
+        "the actor never acted with published weights: {last:?}"
+    );
     stop_tx.send(true).expect("stop");
     actor_task.await.expect("actor task").expect("actor ran");
     replay_task.await.expect("replay task").expect("replay ran");

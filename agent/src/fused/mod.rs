@@ -9,7 +9,7 @@
 mod actor;
 mod dense;
 mod flops;
-mod state;
+pub(crate) mod state;
 mod step;
 
 pub use actor::FusedActor;
@@ -190,9 +190,9 @@ pub struct FusedLearner {
 }
 
 impl FusedLearner {
-    /// Copies parameters, α, configuration, the update count and the noise RNG state of
-    /// `learner`. Adam moments start at zero: candle's `AdamW` does not expose its moments
-    /// (a fused checkpoint, `restore_checkpoint`, carries them).
+    /// Copies parameters, α, configuration, the update count, the Adam moments and step
+    /// counts and the noise RNG state of `learner` (through its checkpoint blob), so that
+    /// both go on alike from here.
     pub fn from_learner(learner: &Learner) -> Result<Self> {
         let cfg = learner.cfg.clone();
         let dims = learner.dims;
@@ -222,7 +222,7 @@ impl FusedLearner {
         target.load(Q2_TARGET, &tensors)?;
         let q2_target = target.params;
         let threads = candle_core::utils::get_num_threads();
-        Ok(Self {
+        let mut fused = Self {
             log_alpha: learner.alpha()?.ln() as f32,
             alpha_adam: Adam::new(1, cfg.alpha_lr),
             target_entropy: learner.target_entropy,
@@ -238,7 +238,9 @@ impl FusedLearner {
             threads,
             updates: learner.updates,
             last_alpha_grad: 0.0,
-        })
+        };
+        fused.restore_checkpoint(&learner.checkpoint_bytes(Default::default())?)?;
+        Ok(fused)
     }
 
     /// The gradients the last update computed for the policy, both critics and log α, by

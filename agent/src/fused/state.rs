@@ -90,6 +90,81 @@ fn check_moments(prefix: &str, [m, v]: &[Vec<f32>; 2]) -> Result<()> {
     Ok(())
 }
 
+/// What a checkpoint's header records under [`AGENT_STATE_KEY`], for either learner.
+pub(crate) struct TrainingState {
+    pub updates: u64,
+    /// Adam step counts of the policy, Q1, Q2 and log α.
+    pub adam_steps: [i32; 4],
+    pub rng: ChaCha8Rng,
+}
+
+/// Adds `state`'s record to `metadata` under [`AGENT_STATE_KEY`], which `metadata` must not
+/// hold yet.
+pub(crate) fn insert_state(
+    metadata: &mut HashMap<String, String>,
+    state: &TrainingState,
+) -> Result<()> {
+    let [policy, q1, q2, log_alpha] = state.adam_steps;
+    let record = AgentState {
+        format: STATE_FORMAT,
+        updates: state.updates,
+        adam_steps: AdamSteps {
+            policy,
+            q1,
+            q2,
+            log_alpha,
+        },
+        rng: RngState {
+            seed: state.rng.get_seed(),
+            stream: state.rng.get_stream(),
+            word_pos: state.rng.get_word_pos().to_string(),
+        },
+    };
+    let json = serde_json::to_string(&record).map_err(state_error)?;
+    if metadata.insert(AGENT_STATE_KEY.to_owned(), json).is_some() {
+        return Err(state_error(format!(
+            "the caller's metadata may not use the key {AGENT_STATE_KEY}"
+        )));
+    }
+    Ok(())
+}
+
+/// The record under [`AGENT_STATE_KEY`] of a checkpoint's `metadata`, checked.
+pub(crate) fn read_state(metadata: &HashMap<String, String>) -> Result<TrainingState> {
+    let record = metadata.get(AGENT_STATE_KEY).ok_or_else(|| {
+        state_error(format!(
+            "the blob has no {AGENT_STATE_KEY} record (a weights-only learner blob?)"
+        ))
+    })?;
+    let state: AgentState = serde_json::from_str(record).map_err(state_error)?;
+    if state.format != STATE_FORMAT {
+        return Err(state_error(format!(
+            "format {} (this build reads format {STATE_FORMAT})",
+            state.format
+        )));
+    }
+    let steps = &state.adam_steps;
+    let adam_steps = [steps.policy, steps.q1, steps.q2, steps.log_alpha];
+    if adam_steps.iter().any(|s| *s < 0) {
+        return Err(state_error(format!(
+            "negative Adam step count in {steps:?}"
+        )));
+    }
+    let word_pos: u128 = state
+        .rng
+        .word_pos
+        .parse()
+        .map_err(|e| state_error(format!("rng word_pos {:?}: {e}", state.rng.word_pos)))?;
+    let mut rng = ChaCha8Rng::from_seed(state.rng.seed);
+    rng.set_stream(state.rng.stream);
+    rng.set_word_pos(word_pos);
+    Ok(TrainingState {
+        updates: state.updates,
+        adam_steps,
+        rng,
+    })
+}
+
 impl FusedLearner {
     /// The Adam moments as named CPU tensors (see the module docs for the names).
     pub fn optimizer_tensors(&self) -> Result<Vec<(String, Tensor)>> {
@@ -115,27 +190,17 @@ impl FusedLearner {
     /// `metadata` plus the optimiser and RNG record under [`AGENT_STATE_KEY`] (which
     /// `metadata` must not hold).
     pub fn checkpoint_bytes(&self, mut metadata: HashMap<String, String>) -> Result<Vec<u8>> {
-        let state = AgentState {
-            format: STATE_FORMAT,
+        let state = TrainingState {
             updates: self.updates,
-            adam_steps: AdamSteps {
-                policy: self.policy.adam.step,
-                q1: self.q1.adam.step,
-                q2: self.q2.adam.step,
-                log_alpha: self.alpha_adam.step,
-            },
-            rng: RngState {
-                seed: self.rng.get_seed(),
-                stream: self.rng.get_stream(),
-                word_pos: self.rng.get_word_pos().to_string(),
-            },
+            adam_steps: [
+                self.policy.adam.step,
+                self.q1.adam.step,
+                self.q2.adam.step,
+                self.alpha_adam.step,
+            ],
+            rng: self.rng.clone(),
         };
-        let json = serde_json::to_string(&state).map_err(state_error)?;
-        if metadata.insert(AGENT_STATE_KEY.to_owned(), json).is_some() {
-            return Err(state_error(format!(
-                "the caller's metadata may not use the key {AGENT_STATE_KEY}"
-            )));
-        }
+        insert_state(&mut metadata, &state)?;
         let mut tensors = self.tensors()?;
         tensors.extend(self.optimizer_tensors()?);
         weights::to_safetensors_with_metadata(&tensors, Some(metadata))
@@ -147,32 +212,7 @@ impl FusedLearner {
     /// [`AgentError::Weights`] and leaves the learner as it was.
     pub fn restore_checkpoint(&mut self, bytes: &[u8]) -> Result<HashMap<String, String>> {
         let metadata = checkpoint_metadata(bytes)?;
-        let record = metadata.get(AGENT_STATE_KEY).ok_or_else(|| {
-            state_error(format!(
-                "the blob has no {AGENT_STATE_KEY} record (a weights-only learner blob?)"
-            ))
-        })?;
-        let state: AgentState = serde_json::from_str(record).map_err(state_error)?;
-        if state.format != STATE_FORMAT {
-            return Err(state_error(format!(
-                "format {} (this build reads format {STATE_FORMAT})",
-                state.format
-            )));
-        }
-        let steps = &state.adam_steps;
-        if [steps.policy, steps.q1, steps.q2, steps.log_alpha]
-            .iter()
-            .any(|s| *s < 0)
-        {
-            return Err(state_error(format!(
-                "negative Adam step count in {steps:?}"
-            )));
-        }
-        let word_pos: u128 = state
-            .rng
-            .word_pos
-            .parse()
-            .map_err(|e| state_error(format!("rng word_pos {:?}: {e}", state.rng.word_pos)))?;
+        let state = read_state(&metadata)?;
         let tensors: Vec<(String, Tensor)> = weights::from_safetensors(bytes, &Device::Cpu)?
             .into_iter()
             .map(|(n, t)| Ok((n, t.to_dtype(candle_core::DType::F32)?)))
@@ -199,20 +239,18 @@ impl FusedLearner {
         check_moments(&format!("{ADAM}.{LOG_ALPHA}"), &alpha)?;
         // Everything is read and checked: only now does the learner change.
         self.load_bytes(bytes)?;
+        let [policy_step, q1_step, q2_step, alpha_step] = state.adam_steps;
         for (net, [m, v], step) in [
-            (&mut self.policy, policy, steps.policy),
-            (&mut self.q1, q1, steps.q1),
-            (&mut self.q2, q2, steps.q2),
+            (&mut self.policy, policy, policy_step),
+            (&mut self.q1, q1, q1_step),
+            (&mut self.q2, q2, q2_step),
         ] {
             (net.adam.m, net.adam.v, net.adam.step) = (m, v, step);
         }
         let [m, v] = alpha;
         (self.alpha_adam.m, self.alpha_adam.v) = (m, v);
-        self.alpha_adam.step = steps.log_alpha;
-        let mut rng = ChaCha8Rng::from_seed(state.rng.seed);
-        rng.set_stream(state.rng.stream);
-        rng.set_word_pos(word_pos);
-        self.rng = rng;
+        self.alpha_adam.step = alpha_step;
+        self.rng = state.rng;
         self.updates = state.updates;
         Ok(metadata)
     }

@@ -138,6 +138,10 @@ pub struct TrainArgs {
     /// with a GPU; `capture_learner::Backend`).
     #[arg(long, default_value = "fused")]
     pub learner_backend: Backend,
+    /// What computes the embedded actor's exploratory actions: `fused` (the CPU kernels) or
+    /// `candle` (on CUDA in a build with the `cuda` feature on a machine with a GPU).
+    #[arg(long, default_value = "fused")]
+    pub actor_backend: Backend,
     /// Scenario the actor draws training episodes from. Default `random`, the held-out
     /// evaluations' distribution; `random-curriculum` starts half the episodes on the planned
     /// approach axis (a reverse curriculum, which the policies acting alone needed to capture
@@ -238,6 +242,7 @@ struct RunConfig<'a> {
     seed: u64,
     oac: &'a OacConfig,
     learner_backend: Backend,
+    actor_backend: Backend,
     /// The task the evaluations score.
     task: &'a TaskConfig,
     /// The task the actor trains on.
@@ -406,6 +411,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         oac: &oac,
         learner_backend: args.learner_backend,
+        actor_backend: args.actor_backend,
         task: &task,
         train_task: &train_task,
         planner: planner_kind,
@@ -451,6 +457,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         planner: planner_kind,
         planner_weights: planner_weights.clone(),
         oac: oac.clone(),
+        backend: args.actor_backend,
         max_env_steps: Some(args.env_steps.saturating_sub(previous_steps)),
         demonstrators: recipe.demonstrators,
         expert_labels: recipe.expert_labels,
