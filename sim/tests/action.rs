@@ -22,17 +22,16 @@ fn task(arm: ArmAction) -> TaskConfig {
     }
 }
 
-/// A constant twist command moves the grasp centre along the commanded direction at about the
-/// commanded speed, and barely turns it.
-#[test]
-fn a_twist_command_moves_the_grasp_centre_that_way() {
-    let config = task(ArmAction::GraspTwist);
-    let speed = config.action.max_linear_speed * 0.5;
+/// Holds a[2] = 0.5 (+z) for 20 control periods from the fig11 start; returns how far the
+/// grasp centre moved, how far it should have at `share` of the largest linear speed, and the
+/// angle it turned.
+fn hold_half_z(config: TaskConfig, share: f64) -> (nalgebra::Vector3<f64>, f64, f64) {
+    let speed = config.action.max_linear_speed * share;
     let mut env = CaptureEnv::new(config).expect("env");
     env.reset(0, &spec("fig11")).expect("reset");
     let start = env.physics().expect("physics").grasp_center_pose();
     let mut action = [0.0f32; ACT_DIM];
-    action[2] = 0.5; // +z at half the largest speed
+    action[2] = 0.5;
     let steps = 20;
     for _ in 0..steps {
         let result = env.step(&action).expect("step");
@@ -40,7 +39,18 @@ fn a_twist_command_moves_the_grasp_centre_that_way() {
     }
     let end = env.physics().expect("physics").grasp_center_pose();
     let moved = end.position - start.position;
-    let expected = speed * steps as f64 * 0.05;
+    (
+        moved,
+        speed * steps as f64 * 0.05,
+        end.rotation.angle_to(&start.rotation),
+    )
+}
+
+/// A constant twist command moves the grasp centre along the commanded direction at about the
+/// commanded speed, and barely turns it.
+#[test]
+fn a_twist_command_moves_the_grasp_centre_that_way() {
+    let (moved, expected, turned) = hold_half_z(task(ArmAction::GraspTwist), 0.5);
     assert!(
         (moved.z - expected).abs() < 0.25 * expected,
         "moved {moved:?}, expected {expected} m along z"
@@ -49,8 +59,46 @@ fn a_twist_command_moves_the_grasp_centre_that_way() {
         moved.xy().norm() < 0.15 * expected,
         "sideways drift {moved:?}"
     );
-    let turned = end.rotation.angle_to(&start.rotation);
     assert!(turned < 0.05, "turned {turned} rad");
+}
+
+/// With `rest_slope` 0.1 a twist entry of 0.5 asks for 0.1·0.5 + 0.9·0.125 = 0.1625 of the
+/// largest speed: the grasp centre moves at that speed. `unshape` inverts the map for every
+/// slope, and near rest the map is 1/c times finer.
+#[test]
+fn a_rest_slope_refines_twist_commands_near_rest() {
+    let mut config = task(ArmAction::GraspTwist);
+    config.action.rest_slope = 0.1;
+    config.action.max_linear_speed = 0.6;
+    let (moved, expected, _) = hold_half_z(config.clone(), 0.1625);
+    assert!(
+        (moved.z - expected).abs() < 0.25 * expected,
+        "moved {moved:?}, expected {expected} m along z"
+    );
+    for c in [0.0, 0.1, 0.5, 1.0] {
+        let mut map = config.action.clone();
+        map.rest_slope = c;
+        for s in [-1.0, -0.3, -0.001, 0.0, 0.02, 0.5, 1.0] {
+            let back = map.shape(map.unshape(s));
+            assert!(
+                (back - s).abs() < 1e-12,
+                "c {c}: shape(unshape({s})) = {back}"
+            );
+        }
+    }
+    // 0.001 of the largest speed: an entry of 0.01 at c = 0.1, 0.001 when linear.
+    assert!((config.action.unshape(0.001) - 0.01).abs() < 1e-4);
+}
+
+/// A rest slope outside [0, 1] is refused with its name.
+#[test]
+fn a_rest_slope_out_of_range_is_refused() {
+    for c in [-0.1, 1.5, f64::NAN] {
+        let mut config = task(ArmAction::GraspTwist);
+        config.action.rest_slope = c;
+        let error = CaptureEnv::new(config).err().expect("refused");
+        assert!(error.to_string().contains("rest_slope"), "{error}");
+    }
 }
 
 /// Zero action holds the arm still in the velocity modes: it brakes a moving arm within a

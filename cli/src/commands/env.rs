@@ -57,6 +57,11 @@ pub struct RolloutArgs {
     /// Seed of the scenario draw and of the random policy.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The scripted controller acts until the grasp centre is first within this distance of
+    /// P, m, and `--policy` from then on, as `capture imitate --hand-over` runs the policy's
+    /// episodes (0: `--policy` from the start).
+    #[arg(long, default_value_t = 0.0)]
+    pub hand_over: f64,
     /// Config file (TOML).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -128,6 +133,8 @@ struct Summary<'a> {
     policy: &'a str,
     seed: u64,
     steps: usize,
+    /// The step from which `--policy` acted (0 without `--hand-over`).
+    handed_over_at: Option<usize>,
     episode_return: f64,
     end: Option<EndReason>,
     success: bool,
@@ -155,6 +162,12 @@ enum Policy {
 }
 
 fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
+    if !(args.hand_over.is_finite() && args.hand_over >= 0.0) {
+        anyhow::bail!(
+            "--hand-over must be a distance >= 0, got {}",
+            args.hand_over
+        );
+    }
     let config = CaptureConfig::load(args.config.as_deref())?;
     let spec = scenario::find(&args.scenario, &config.scenarios)?;
     let planner = args
@@ -179,6 +192,9 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     if let Policy::Controller(controller) = &mut policy {
         controller.reset();
     }
+    // Until the hand-over, the scripted controller acts in the policy's action space.
+    let mut lead = (args.hand_over > 0.0).then(|| super::policy::scripted().controller);
+    let mut handed_over_at = (args.hand_over == 0.0).then_some(0);
     let mut out = std::io::stdout().lock();
     let target = env.scenario().map(|s| s.target.name()).unwrap_or("unknown");
     let mut episode_return = 0.0;
@@ -186,11 +202,23 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     let mut max_force: f64 = 0.0;
     let mut steps = 0;
     let last = loop {
-        let action: Vec<f32> = match &mut policy {
-            Policy::Random(rng) => (0..ACT_DIM)
+        let d_p = f64::from(
+            observation[capture_sim::task::observation::POSITION_ERROR]
+                .iter()
+                .map(|x| x * x)
+                .sum::<f32>()
+                .sqrt(),
+        );
+        if handed_over_at.is_none() && d_p <= args.hand_over {
+            handed_over_at = Some(steps);
+            lead = None;
+        }
+        let action: Vec<f32> = match (&mut lead, &mut policy) {
+            (Some(scripted), _) => scripted.act(&env, &observation)?,
+            (None, Policy::Random(rng)) => (0..ACT_DIM)
                 .map(|_| rng.random_range(-1.0f32..1.0))
                 .collect(),
-            Policy::Controller(controller) => controller.act(&env, &observation)?,
+            (None, Policy::Controller(controller)) => controller.act(&env, &observation)?,
         };
         let result = env.step(&action)?;
         steps += 1;
@@ -232,6 +260,7 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
         policy: &args.policy,
         seed: args.seed,
         steps,
+        handed_over_at,
         episode_return,
         end: last.end,
         success: last.end == Some(EndReason::Success),

@@ -14,6 +14,13 @@
 //!   so that no joint exceeds `max_joint_speed`, then tracked as above. This is the scripted
 //!   controller's resolved-rate law with the policy choosing the twist.
 //!
+//! In both velocity modes `rest_slope` c shapes the map: an entry a asks for
+//! s(a) = c·a + (1 − c)·a³ of its largest speed. c = 1 (the default) is linear; a smaller c
+//! keeps the full range (s(±1) = ±1) and makes commands near rest 1/c times finer, which the
+//! final approach needs: there the teacher's commands are a few percent of the largest speed
+//! in the wide twist limits, the size of a cloned network's error. c = 0 is the pure cube,
+//! whose inverse has an infinite slope at rest.
+//!
 //! a[6..14] are always normalised finger torques (replaced by the open-hand hold during the
 //! approach when `StageConfig::hold_fingers_open_in_approach`). With zero action the arm
 //! holds still in the two velocity modes and drifts at its present speed in torque mode.
@@ -105,6 +112,9 @@ pub struct ActionConfig {
     pub k_velocity: f64,
     /// Damping λ of the Jacobian pseudo-inverse in `grasp_twist`.
     pub damping: f64,
+    /// Slope c at rest of the velocity modes' map, in [0, 1]: an entry a asks for
+    /// c·a + (1 − c)·a³ of its largest speed (module docs). 1 is linear.
+    pub rest_slope: f64,
     /// Weight k of the policy's action as a residual on the scripted controller's,
     /// clamp(a_scripted + k·a, −1, 1); 0 (the default) is no base: the policy acts alone.
     pub residual_scale: f64,
@@ -121,6 +131,7 @@ impl Default for ActionConfig {
             max_angular_speed: 0.4,
             k_velocity: 8.0,
             damping: 0.05,
+            rest_slope: 1.0,
             residual_scale: 0.0,
             residual_bound: ResidualBound::Absolute,
         }
@@ -151,12 +162,39 @@ impl ActionConfig {
         })
     }
 
+    /// The share of its largest speed that a velocity-mode entry `a` in [−1, 1] asks for,
+    /// s(a) = c·a + (1 − c)·a³.
+    pub fn shape(&self, a: f64) -> f64 {
+        let c = self.rest_slope;
+        c * a + (1.0 - c) * a * a * a
+    }
+
+    /// The entry that asks for the share `s` in [−1, 1] of its largest speed: the inverse of
+    /// [`Self::shape`], the one real root of (1 − c)·a³ + c·a − s = 0 (Cardano's formula; s(a)
+    /// rises monotonically for c in [0, 1]).
+    pub fn unshape(&self, s: f64) -> f64 {
+        let c = self.rest_slope;
+        if c >= 1.0 {
+            return s;
+        }
+        // a³ + p·a + q = 0 with p = c/(1 − c) ≥ 0, q = −s/(1 − c).
+        let (p, q) = (c / (1.0 - c), -s / (1.0 - c));
+        let root = (q * q / 4.0 + p * p * p / 27.0).sqrt();
+        (-q / 2.0 + root).cbrt() + (-q / 2.0 - root).cbrt()
+    }
+
     /// Checks the gains: every one positive and finite, the residual scale finite and ≥ 0.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.residual_scale.is_finite() && self.residual_scale >= 0.0) {
             return Err(format!(
                 "action.residual_scale must be finite and at least 0, got {}",
                 self.residual_scale
+            ));
+        }
+        if !(self.rest_slope.is_finite() && (0.0..=1.0).contains(&self.rest_slope)) {
+            return Err(format!(
+                "action.rest_slope must be in [0, 1], got {}",
+                self.rest_slope
             ));
         }
         let values = [
@@ -258,7 +296,7 @@ pub fn desired_joint_speeds(
     physics: &Physics,
     action: &[f32],
 ) -> Option<DVector<f64>> {
-    let a = |k: usize| f64::from(action[k].clamp(-1.0, 1.0));
+    let a = |k: usize| config.shape(f64::from(action[k].clamp(-1.0, 1.0)));
     match config.arm {
         ArmAction::Torque => None,
         ArmAction::JointVelocity => Some(DVector::from_fn(N_ARM, |k, _| {
@@ -285,7 +323,7 @@ pub fn action_for_joint_speeds(
     match config.arm {
         ArmAction::Torque => None,
         ArmAction::JointVelocity => Some(std::array::from_fn(|k| {
-            (qdot_des[k] / config.max_joint_speed).clamp(-1.0, 1.0) as f32
+            config.unshape((qdot_des[k] / config.max_joint_speed).clamp(-1.0, 1.0)) as f32
         })),
         ArmAction::GraspTwist => {
             let twist = jacobian * qdot_des;
@@ -295,7 +333,7 @@ pub fn action_for_joint_speeds(
                 } else {
                     config.max_angular_speed
                 };
-                (twist[k] / scale).clamp(-1.0, 1.0) as f32
+                config.unshape((twist[k] / scale).clamp(-1.0, 1.0)) as f32
             }))
         }
     }

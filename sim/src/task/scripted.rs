@@ -23,6 +23,41 @@ use serde::{Deserialize, Serialize};
 pub struct ScriptedConfig {
     /// How the route to the pre-grasp pose is picked.
     pub route: Route,
+    /// How the hand goes from the end of that route to g.
+    pub final_approach: FinalApproach,
+}
+
+/// How the scripted controller moves the hand onto g at the end of its route.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FinalApproach {
+    /// To the pre-grasp point on the approach axis, then, once it has come within
+    /// 5 cm of it (a latch the state does not show), along the axis to P.
+    #[default]
+    Latch,
+    /// Within [`FUNNEL_RADIUS`] of P, a memoryless funnel: the hand heads for the point
+    /// G = P − u·min(c·l, stand-off) on the approach axis u, l being its distance from the
+    /// axis and c = [`FUNNEL_SLOPE`] (the reward's approach corridor), so that it comes onto
+    /// the axis before it moves in. The command is a continuous function of the state
+    /// there, which a cloned policy can follow from states the controller never visits; under
+    /// `Latch` two commands (back to the pre-grasp point, on to P) meet at the same states.
+    Funnel,
+}
+
+/// Distance from P within which [`FinalApproach::Funnel`] replaces the route, m.
+pub const FUNNEL_RADIUS: f64 = 0.45;
+/// Slope c of the funnel, G = P − u·min(c·l, stand-off).
+pub const FUNNEL_SLOPE: f64 = 3.0;
+
+/// The funnel's goal for the grasp centre at `x`: the point on the approach axis of `goal`
+/// (R's z axis, into the target) at min(c·l, `standoff`) before P, l the distance of `x` from
+/// the axis.
+pub fn funnel_goal(goal: &Pose, x: &Vector3<f64>, standoff: f64) -> Vector3<f64> {
+    let u = goal.rotation * Vector3::z();
+    let to_p = goal.position - x;
+    let lateral = to_p - u * to_p.dot(&u);
+    let back = (FUNNEL_SLOPE * lateral.norm()).min(standoff);
+    goal.position - u * back
 }
 
 /// How the scripted controller picks its route to the pre-grasp angles.
@@ -541,7 +576,11 @@ impl ScriptedController {
         if !state.reached_pre_grasp && (ee.position - pre_grasp).norm() < self.pre_grasp_tolerance {
             state.reached_pre_grasp = true;
         }
-        let waypoint = if state.reached_pre_grasp {
+        let funnel = env.config().scripted.final_approach == FinalApproach::Funnel
+            && (ee.position - goal.position).norm() <= FUNNEL_RADIUS;
+        let waypoint = if funnel {
+            funnel_goal(&goal, &ee.position, state.standoff)
+        } else if state.reached_pre_grasp {
             goal.position
         } else {
             pre_grasp
@@ -562,7 +601,7 @@ impl ScriptedController {
         let mut qdot_des = action::resolve_twist(&j, &v, &w, self.damping);
         // Phase 1: piecewise straight joint-space motion to the planned pre-grasp angles (then
         // the resolved-rate law above along the approach axis).
-        if !state.reached_pre_grasp && !state.waypoints.is_empty() {
+        if !funnel && !state.reached_pre_grasp && !state.waypoints.is_empty() {
             qdot_des = follow(
                 &mut state.waypoints,
                 &mut state.segment_start,
@@ -612,6 +651,33 @@ mod tests {
 
     /// Off its segment, the controller pulls back onto it while the teacher heads straight for
     /// the waypoint from where the arm is; both agree on the segment.
+    #[test]
+    fn the_funnel_goal_slides_from_the_pre_grasp_point_to_p_as_the_hand_nears_the_axis() {
+        use nalgebra::UnitQuaternion;
+        let goal = Pose::new(
+            Vector3::new(-2.0, 0.5, 1.0),
+            UnitQuaternion::from_euler_angles(0.3, -0.7, 1.1),
+        );
+        let u = goal.rotation * Vector3::z();
+        let side = u.cross(&Vector3::x()).normalize();
+        let standoff = 0.3;
+        // On the axis, 0.2 m before P: the goal is P.
+        let on_axis = goal.position - u * 0.2;
+        assert!((funnel_goal(&goal, &on_axis, standoff) - goal.position).norm() < 1e-12);
+        // 5 cm off the axis: 0.15 m before P; 20 cm off: the stand-off.
+        for (l, back) in [(0.05, 0.15), (0.2, standoff)] {
+            let x = on_axis + side * l;
+            let g = funnel_goal(&goal, &x, standoff);
+            assert!(
+                (g - (goal.position - u * back)).norm() < 1e-12,
+                "l {l}: {g:?}"
+            );
+        }
+        // Continuous: a millimetre off the axis moves the goal by 3 mm.
+        let near = funnel_goal(&goal, &(on_axis + side * 0.001), standoff);
+        assert!(((near - goal.position).norm() - 0.003).abs() < 1e-12);
+    }
+
     #[test]
     fn the_teacher_heads_for_the_waypoint_from_where_the_arm_is() {
         let start = [0.0; N_ARM];
