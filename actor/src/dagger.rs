@@ -27,6 +27,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::ActorError;
 use crate::policy::DeterministicPolicy;
 
+/// One episode of a round: its index, how it ended and its labelled rows.
+type Episode = (usize, LabelledEnd, LabelledRows);
+
 /// Everything a DAgger run is set up with.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct DaggerConfig {
@@ -192,65 +195,63 @@ impl Dagger {
         let blob = self.learner.actor_bytes()?;
         let next = AtomicUsize::new(0);
         let threads = self.config.threads.min(n);
-        let results: Vec<Result<Vec<(usize, LabelledEnd, LabelledRows)>, ActorError>> =
-            std::thread::scope(|scope| {
-                let handles: Vec<_> = (0..threads)
-                    .map(|_| {
-                        let (next, by_expert, blob) = (&next, &by_expert, &blob);
-                        let (config, spec, planner) = (&self.config, &self.spec, &self.planner);
-                        scope.spawn(move || -> Result<_, ActorError> {
-                            let mut env =
-                                CaptureEnv::with_planner(config.task.clone(), planner.clone())?;
-                            let mut policy =
-                                DeterministicPolicy::from_bytes(blob.clone(), &config.oac, DIMS)?;
-                            let expert = if config.teacher {
-                                ScriptedController::teacher()
-                            } else {
-                                ScriptedController::default()
-                            };
-                            let mut done = Vec::new();
-                            loop {
-                                let j = next.fetch_add(1, Ordering::Relaxed);
-                                if j >= by_expert.len() {
-                                    return Ok(done);
-                                }
-                                let seed = capture_sim::task::vec_env::episode_seed(
-                                    config.seed,
-                                    round,
-                                    j as u64,
-                                );
-                                let mut rows = LabelledRows::default();
-                                let actor: Option<
-                                    &mut dyn capture_sim::task::evaluate::Controller,
-                                > = if by_expert[j] {
+        let results: Vec<Result<Vec<Episode>, ActorError>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|_| {
+                    let (next, by_expert, blob) = (&next, &by_expert, &blob);
+                    let (config, spec, planner) = (&self.config, &self.spec, &self.planner);
+                    scope.spawn(move || -> Result<_, ActorError> {
+                        let mut env =
+                            CaptureEnv::with_planner(config.task.clone(), planner.clone())?;
+                        let mut policy =
+                            DeterministicPolicy::from_bytes(blob.clone(), &config.oac, DIMS)?;
+                        let expert = if config.teacher {
+                            ScriptedController::teacher()
+                        } else {
+                            ScriptedController::default()
+                        };
+                        let mut done = Vec::new();
+                        loop {
+                            let j = next.fetch_add(1, Ordering::Relaxed);
+                            if j >= by_expert.len() {
+                                return Ok(done);
+                            }
+                            let seed = capture_sim::task::vec_env::episode_seed(
+                                config.seed,
+                                round,
+                                j as u64,
+                            );
+                            let mut rows = LabelledRows::default();
+                            let actor: Option<&mut dyn capture_sim::task::evaluate::Controller> =
+                                if by_expert[j] {
                                     None
                                 } else {
                                     Some(&mut policy)
                                 };
-                                let end = run_labelled_episode(
-                                    &mut env,
-                                    &expert,
-                                    actor,
-                                    &config.episodes,
-                                    spec,
-                                    seed,
-                                    &mut rows,
-                                )?;
-                                on_episode(&end);
-                                done.push((j, end, rows));
-                            }
-                        })
+                            let end = run_labelled_episode(
+                                &mut env,
+                                &expert,
+                                actor,
+                                &config.episodes,
+                                spec,
+                                seed,
+                                &mut rows,
+                            )?;
+                            on_episode(&end);
+                            done.push((j, end, rows));
+                        }
                     })
-                    .collect();
-                handles
-                    .into_iter()
-                    .map(|h| {
-                        h.join().unwrap_or_else(|_| {
-                            Err(ActorError::Thread("a DAgger worker panicked".into()))
-                        })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join().unwrap_or_else(|_| {
+                        Err(ActorError::Thread("a DAgger worker panicked".into()))
                     })
-                    .collect()
-            });
+                })
+                .collect()
+        });
         let mut episodes = Vec::with_capacity(n);
         for result in results {
             episodes.extend(result?);

@@ -10,8 +10,8 @@ use capture_sim::task::evaluate::Controller;
 /// backend of `ActorConfig::backend`. Both backends draw the same noise stream from `seed`.
 #[derive(Debug)]
 pub enum ExploringPolicy {
-    Fused(FusedActor),
-    Candle(Actor),
+    Fused(Box<FusedActor>),
+    Candle(Box<Actor>),
 }
 
 impl ExploringPolicy {
@@ -24,14 +24,16 @@ impl ExploringPolicy {
         seed: u64,
     ) -> Result<Self, capture_agent::error::AgentError> {
         Ok(match backend {
-            Backend::Fused => Self::Fused(FusedActor::from_bytes(bytes, oac, dims, seed)?),
-            Backend::Candle => Self::Candle(Actor::from_bytes(
+            Backend::Fused => {
+                Self::Fused(Box::new(FusedActor::from_bytes(bytes, oac, dims, seed)?))
+            }
+            Backend::Candle => Self::Candle(Box::new(Actor::from_bytes(
                 bytes.to_vec(),
                 oac,
                 dims,
                 &capture_agent::default_device()?,
                 seed,
-            )?),
+            )?)),
         })
     }
 

@@ -10,7 +10,9 @@ use capture_agent::bench::random_batch;
 use capture_agent::weights::{self, learner_tensor_names};
 use capture_agent::{CAPTURE_DIMS, FusedLearner, Learner, OacConfig};
 
-type TestResult = Result<(), Box<dyn std::error::Error>>;
+type TestResult<T = ()> = Result<T, Box<dyn std::error::Error>>;
+/// Named flat values.
+type Named = Vec<(String, Vec<f32>)>;
 
 fn config() -> OacConfig {
     OacConfig {
@@ -20,7 +22,7 @@ fn config() -> OacConfig {
 }
 
 /// A candle learner after `n` updates on distinct random batches.
-fn trained(n: u64) -> Result<Learner, Box<dyn std::error::Error>> {
+fn trained(n: u64) -> TestResult<Learner> {
     let mut learner = Learner::new(&config(), CAPTURE_DIMS, &Device::Cpu)?;
     for k in 0..n {
         learner.update(&random_batch(CAPTURE_DIMS, 32, 100 + k)?)?;
@@ -29,8 +31,8 @@ fn trained(n: u64) -> Result<Learner, Box<dyn std::error::Error>> {
 }
 
 /// The tensors named `adam.*` in a checkpoint blob, sorted by name.
-fn moments(blob: &[u8]) -> Result<Vec<(String, Vec<f32>)>, Box<dyn std::error::Error>> {
-    let mut out: Vec<(String, Vec<f32>)> = weights::from_safetensors(blob, &Device::Cpu)?
+fn moments(blob: &[u8]) -> TestResult<Named> {
+    let mut out: Named = weights::from_safetensors(blob, &Device::Cpu)?
         .into_iter()
         .filter(|(n, _)| n.starts_with("adam."))
         .map(|(n, t)| Ok((n, t.flatten_all()?.to_vec1::<f32>()?)))

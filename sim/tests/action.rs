@@ -96,7 +96,9 @@ fn a_rest_slope_out_of_range_is_refused() {
     for c in [-0.1, 1.5, f64::NAN] {
         let mut config = task(ArmAction::GraspTwist);
         config.action.rest_slope = c;
-        let error = CaptureEnv::new(config).err().expect("refused");
+        let Err(error) = CaptureEnv::new(config) else {
+            panic!("rest slope {c} accepted");
+        };
         assert!(error.to_string().contains("rest_slope"), "{error}");
     }
 }
