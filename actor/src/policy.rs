@@ -44,14 +44,6 @@ impl ExploringPolicy {
             Self::Candle(actor) => actor.explore(obs),
         }
     }
-
-    /// The backend it runs on.
-    pub fn backend(&self) -> Backend {
-        match self {
-            Self::Fused(_) => Backend::Fused,
-            Self::Candle(_) => Backend::Candle,
-        }
-    }
 }
 
 /// Deterministic evaluation policy from a weights blob (policy + both critics).

@@ -126,19 +126,16 @@ impl Adam {
                             theta.dims()
                         )));
                     }
-                    let values = tensor.to_dtype(candle_core::DType::F32)?;
-                    let flat = values.flatten_all()?.to_vec1::<f32>()?;
-                    let bad = if suffix == SECOND {
-                        flat.iter().find(|x| !x.is_finite() || **x < 0.0)
-                    } else {
-                        flat.iter().find(|x| !x.is_finite())
-                    };
-                    if let Some(bad) = bad {
-                        return Err(AgentError::Weights(format!("tensor {name} holds {bad}")));
-                    }
-                    Ok(values.to_dtype(theta.dtype())?.to_device(theta.device())?)
+                    Ok(tensor.to_dtype(candle_core::DType::F32)?)
                 };
-                Ok([get(FIRST)?, get(SECOND)?])
+                let (m, v) = (get(FIRST)?, get(SECOND)?);
+                let flat = |t: &Tensor| t.flatten_all()?.to_vec1::<f32>();
+                crate::fused::state::check_moments(
+                    &format!("{PREFIX}.{}", slot.name),
+                    &[flat(&m)?, flat(&v)?],
+                )?;
+                let place = |t: Tensor| t.to_dtype(theta.dtype())?.to_device(theta.device());
+                Ok([place(m)?, place(v)?])
             })
             .collect()
     }

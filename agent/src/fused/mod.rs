@@ -199,44 +199,22 @@ impl FusedLearner {
         let hidden = cfg.hidden_sizes;
         let policy_layout = Layout::new(dims.obs_dim, hidden, 2 * dims.act_dim);
         let critic_layout = Layout::new(dims.obs_dim + dims.act_dim, hidden, 1);
-        let tensors = weights::collect(&learner.varmap, &weights::learner_tensor_names())?;
-        let tensors: Vec<(String, Tensor)> = tensors
-            .into_iter()
-            .map(|(n, t)| {
-                Ok((
-                    n,
-                    t.to_device(&Device::Cpu)?
-                        .to_dtype(candle_core::DType::F32)?,
-                ))
-            })
-            .collect::<Result<_>>()?;
-        let mut policy = Net::new(policy_layout, cfg.policy_lr);
-        policy.load(POLICY, &tensors)?;
-        let mut q1 = Net::new(critic_layout, cfg.critic_lr);
-        q1.load(Q1, &tensors)?;
-        let mut q2 = Net::new(critic_layout, cfg.critic_lr);
-        q2.load(Q2, &tensors)?;
-        let mut target = Net::new(critic_layout, cfg.critic_lr);
-        target.load(Q1_TARGET, &tensors)?;
-        let q1_target = target.params.clone();
-        target.load(Q2_TARGET, &tensors)?;
-        let q2_target = target.params;
-        let threads = candle_core::utils::get_num_threads();
+        // Empty buffers of the right sizes; the checkpoint fills every one of them.
         let mut fused = Self {
-            log_alpha: learner.alpha()?.ln() as f32,
+            log_alpha: 0.0,
             alpha_adam: Adam::new(1, cfg.alpha_lr),
             target_entropy: learner.target_entropy,
             rng: learner.rng.clone(),
+            policy: Net::new(policy_layout, cfg.policy_lr),
+            q1: Net::new(critic_layout, cfg.critic_lr),
+            q2: Net::new(critic_layout, cfg.critic_lr),
+            q1_target: vec![0.0; critic_layout.len],
+            q2_target: vec![0.0; critic_layout.len],
             cfg,
             dims,
-            policy,
-            q1,
-            q2,
-            q1_target,
-            q2_target,
             buffers: Buffers::default(),
-            threads,
-            updates: learner.updates,
+            threads: candle_core::utils::get_num_threads(),
+            updates: 0,
             last_alpha_grad: 0.0,
         };
         fused.restore_checkpoint(&learner.checkpoint_bytes(Default::default())?)?;

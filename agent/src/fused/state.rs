@@ -80,7 +80,8 @@ fn load_moments(net: &Net, prefix: &str, tensors: &[(String, Tensor)]) -> Result
     Ok(moments)
 }
 
-fn check_moments(prefix: &str, [m, v]: &[Vec<f32>; 2]) -> Result<()> {
+/// Checks Adam moments read from a checkpoint: m finite, v finite and ≥ 0.
+pub(crate) fn check_moments(prefix: &str, [m, v]: &[Vec<f32>; 2]) -> Result<()> {
     if let Some(bad) = m.iter().find(|x| !x.is_finite()) {
         return Err(state_error(format!("{prefix} first moment holds {bad}")));
     }

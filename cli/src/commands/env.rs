@@ -194,7 +194,7 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     }
     // Until the hand-over, the scripted controller acts in the policy's action space.
     let mut lead = (args.hand_over > 0.0).then(|| super::policy::scripted().controller);
-    let mut handed_over_at = (args.hand_over == 0.0).then_some(0);
+    let mut handed_over_at = None;
     let mut out = std::io::stdout().lock();
     let target = env.scenario().map(|s| s.target.name()).unwrap_or("unknown");
     let mut episode_return = 0.0;
@@ -202,14 +202,12 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     let mut max_force: f64 = 0.0;
     let mut steps = 0;
     let last = loop {
-        let d_p = f64::from(
-            observation[capture_sim::task::observation::POSITION_ERROR]
-                .iter()
-                .map(|x| x * x)
-                .sum::<f32>()
-                .sqrt(),
-        );
-        if handed_over_at.is_none() && d_p <= args.hand_over {
+        if handed_over_at.is_none()
+            && capture_sim::task::labelled::hands_over(
+                capture_sim::task::observation::distance_to_p(&observation),
+                args.hand_over,
+            )
+        {
             handed_over_at = Some(steps);
             lead = None;
         }

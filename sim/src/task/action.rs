@@ -16,10 +16,11 @@
 //!
 //! In both velocity modes `rest_slope` c shapes the map: an entry a asks for
 //! s(a) = c·a + (1 − c)·a³ of its largest speed. c = 1 (the default) is linear; a smaller c
-//! keeps the full range (s(±1) = ±1) and makes commands near rest 1/c times finer, which the
-//! final approach needs: there the teacher's commands are a few percent of the largest speed
-//! in the wide twist limits, the size of a cloned network's error. c = 0 is the pure cube,
-//! whose inverse has an infinite slope at rest.
+//! keeps the full range (s(±1) = ±1) and makes commands near rest 1/c times finer: in the
+//! final approach the teacher's commands are a few percent of the largest speed in the wide
+//! twist limits. c = 0 is the pure cube, whose inverse has an infinite slope at rest. Cloning
+//! the teacher under c = 0 or 0.1 did not capture more than under the linear map: the network
+//! fits the stretched labels worse (docs/training/README.md, "Session 21").
 //!
 //! a[6..14] are always normalised finger torques (replaced by the open-hand hold during the
 //! approach when `StageConfig::hold_fingers_open_in_approach`). With zero action the arm

@@ -13,7 +13,7 @@
 
 use super::env::{CaptureEnv, EndReason, Stage};
 use super::evaluate::Controller;
-use super::observation::{ACT_DIM, OBS_DIM, POSITION_ERROR};
+use super::observation::{ACT_DIM, OBS_DIM, distance_to_p};
 use super::scenario::ScenarioSpec;
 use super::scripted::{ScriptedController, ScriptedState};
 use crate::Result;
@@ -59,6 +59,12 @@ impl ExpertNoise {
         }
         Ok(())
     }
+}
+
+/// Whether the policy takes over with the grasp centre `d_p` from P, for a hand-over at
+/// `hand_over_m` (0: from the start).
+pub fn hands_over(d_p: f64, hand_over_m: f64) -> bool {
+    hand_over_m == 0.0 || d_p < hand_over_m
 }
 
 /// How a labelled episode is run, beyond who acts.
@@ -219,12 +225,8 @@ pub fn run_labelled_episode(
     loop {
         let label = expert.command(env, &mut state);
         rows.push(&observation, &label, &label_weights(env));
-        let d_p = observation[POSITION_ERROR]
-            .iter()
-            .map(|&x| (x as f64).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        let near = options.hand_over_m == 0.0 || d_p < options.hand_over_m;
+        let d_p = distance_to_p(&observation);
+        let near = hands_over(d_p, options.hand_over_m);
         if policy.is_some() && handed_over_at.is_none() && near {
             handed_over_at = Some(steps);
         }

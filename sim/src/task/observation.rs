@@ -88,6 +88,15 @@ pub fn bounds() -> Vec<[f64; 2]> {
     b
 }
 
+/// d_p, the grasp centre's distance from P, read off an observation's P − x_b entries.
+pub fn distance_to_p(observation: &[f32]) -> f64 {
+    observation[POSITION_ERROR]
+        .iter()
+        .map(|&x| f64::from(x).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
 /// The two first columns of R, as 6 numbers.
 pub fn rotation_6d(rotation: &UnitQuaternion<f64>) -> [f64; 6] {
     let m = rotation.to_rotation_matrix().into_inner();

@@ -86,6 +86,23 @@ pub fn compute(config: &RewardConfig, inputs: &RewardInputs) -> RewardTerms {
     }
 }
 
+/// The corridor goal G = P − u·min(c·l, `max_back`) for the grasp centre `x_b` and how far it
+/// lies before P, where u is the approach axis (unit, into the target) and l the distance of
+/// `x_b` from the line through P along u: the reward's corridor and the scripted controller's
+/// funnel (`task::scripted::FinalApproach::Funnel`).
+pub fn corridor_goal(
+    x_b: &nalgebra::Vector3<f64>,
+    p: &nalgebra::Vector3<f64>,
+    u: &nalgebra::Vector3<f64>,
+    slope: f64,
+    max_back: f64,
+) -> (nalgebra::Vector3<f64>, f64) {
+    let e = x_b - p;
+    let lateral = (e - u * e.dot(u)).norm();
+    let back = (slope * lateral).min(max_back);
+    (p - u * back, back)
+}
+
 /// The approach-corridor distance d_c of `RewardConfig::corridor_slope` and
 /// `RewardConfig::corridor_measure`, from the grasp centre `x_b` with corridor goal
 /// G = P − u·min(c·l, `PRE_GRASP_DISTANCE`), where u is the approach axis (unit, into the
@@ -96,10 +113,13 @@ pub fn corridor_distance(
     u: &nalgebra::Vector3<f64>,
     config: &RewardConfig,
 ) -> f64 {
-    let e = x_b - p;
-    let lateral = (e - u * e.dot(u)).norm();
-    let back = (config.corridor_slope * lateral).min(crate::targets::PRE_GRASP_DISTANCE);
-    let goal = p - u * back;
+    let (goal, back) = corridor_goal(
+        x_b,
+        p,
+        u,
+        config.corridor_slope,
+        crate::targets::PRE_GRASP_DISTANCE,
+    );
     let to_goal = (x_b - goal).norm();
     match config.corridor_measure {
         CorridorMeasure::Goal => to_goal,

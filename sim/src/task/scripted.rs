@@ -39,8 +39,9 @@ pub enum FinalApproach {
     /// G = P − u·min(c·l, stand-off) on the approach axis u, l being its distance from the
     /// axis and c = [`FUNNEL_SLOPE`] (the reward's approach corridor), so that it comes onto
     /// the axis before it moves in. The command is a continuous function of the state
-    /// there, which a cloned policy can follow from states the controller never visits; under
-    /// `Latch` two commands (back to the pre-grasp point, on to P) meet at the same states.
+    /// there, where under `Latch` two commands (back to the pre-grasp point, on to P) meet at
+    /// nearby states. Cloned in the twist space it scored as `Latch` did (28 of 400 held out;
+    /// docs/training/README.md, "Session 21").
     Funnel,
 }
 
@@ -54,10 +55,7 @@ pub const FUNNEL_SLOPE: f64 = 3.0;
 /// the axis.
 pub fn funnel_goal(goal: &Pose, x: &Vector3<f64>, standoff: f64) -> Vector3<f64> {
     let u = goal.rotation * Vector3::z();
-    let to_p = goal.position - x;
-    let lateral = to_p - u * to_p.dot(&u);
-    let back = (FUNNEL_SLOPE * lateral.norm()).min(standoff);
-    goal.position - u * back
+    super::reward::corridor_goal(x, &goal.position, &u, FUNNEL_SLOPE, standoff).0
 }
 
 /// How the scripted controller picks its route to the pre-grasp angles.
