@@ -129,6 +129,68 @@ pub fn init_constant_policy_head(varmap: &VarMap, act_dim: usize, log_std: f64) 
     Ok(())
 }
 
+/// A learner blob made ready for RL from a behaviour-cloned start (`capture train
+/// --init-from`): every tensor as it is, except that the log σ_T outputs of `policy.fc3` get
+/// zero weights and bias `log_std` when it is given (a clone's log σ head was never fitted),
+/// and `log_alpha` is ln `alpha` when it is given. The μ_T outputs, the clone's behaviour,
+/// stay. A blob without `policy.fc3` or `log_alpha`, or whose `policy.fc3` does not have
+/// 2 × `act_dim` outputs, is [`AgentError::Weights`].
+pub fn warm_start_blob(
+    bytes: &[u8],
+    act_dim: usize,
+    log_std: Option<f64>,
+    alpha: Option<f64>,
+) -> Result<Vec<u8>> {
+    if log_std.is_some_and(|v| !v.is_finite()) || alpha.is_some_and(|a| !(a.is_finite() && a > 0.0))
+    {
+        return Err(AgentError::Weights(format!(
+            "a warm start needs a finite log σ and a positive, finite α (got {log_std:?}, {alpha:?})"
+        )));
+    }
+    let mut tensors = from_safetensors(bytes, &Device::Cpu)?;
+    let take = |tensors: &mut HashMap<String, Tensor>, name: &str| {
+        tensors
+            .remove(name)
+            .ok_or_else(|| AgentError::Weights(format!("the blob has no tensor {name}")))
+    };
+    if let Some(log_std) = log_std {
+        let weight = take(&mut tensors, "policy.fc3.weight")?.to_dtype(DType::F32)?;
+        let bias = take(&mut tensors, "policy.fc3.bias")?.to_dtype(DType::F32)?;
+        let (out, inputs) = weight.dims2()?;
+        if out != 2 * act_dim || bias.dims1()? != out {
+            return Err(AgentError::Weights(format!(
+                "policy.fc3 has {out} outputs, expected 2 × {act_dim}"
+            )));
+        }
+        let weight = Tensor::cat(
+            &[
+                weight.narrow(0, 0, act_dim)?,
+                Tensor::zeros((act_dim, inputs), DType::F32, &Device::Cpu)?,
+            ],
+            0,
+        )?;
+        let bias = Tensor::cat(
+            &[
+                bias.narrow(0, 0, act_dim)?,
+                Tensor::full(log_std as f32, act_dim, &Device::Cpu)?,
+            ],
+            0,
+        )?;
+        tensors.insert("policy.fc3.weight".into(), weight);
+        tensors.insert("policy.fc3.bias".into(), bias);
+    }
+    if let Some(alpha) = alpha {
+        take(&mut tensors, LOG_ALPHA)?;
+        tensors.insert(
+            LOG_ALPHA.into(),
+            Tensor::new(&[alpha.ln() as f32], &Device::Cpu)?,
+        );
+    }
+    let mut named: Vec<(String, Tensor)> = tensors.into_iter().collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    to_safetensors(&named)
+}
+
 /// A tensor's bytes as float32 little-endian, for `safetensors::serialize`.
 #[derive(Debug)]
 struct F32View {

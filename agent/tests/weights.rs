@@ -178,3 +178,73 @@ fn a_blob_that_fits_only_in_part_changes_nothing() -> TestResult {
     assert_eq!(learner.to_bytes()?, before);
     Ok(())
 }
+
+#[test]
+fn a_warm_start_resets_only_log_sigma_and_alpha() -> TestResult {
+    let source = Learner::new(&config(3), CAPTURE_DIMS, &Device::Cpu)?;
+    let bytes = source.to_bytes()?;
+    let act = CAPTURE_DIMS.act_dim;
+    let warm = weights::warm_start_blob(&bytes, act, Some(-3.0), Some(0.01))?;
+    let (before, after) = (
+        weights::from_safetensors(&bytes, &Device::Cpu)?,
+        weights::from_safetensors(&warm, &Device::Cpu)?,
+    );
+    assert_eq!(names_in(&warm)?, names_in(&bytes)?);
+    for name in learner_tensor_names() {
+        if name == "policy.fc3.weight" || name == "policy.fc3.bias" || name == "log_alpha" {
+            continue;
+        }
+        assert_eq!(
+            values(&after[&name])?,
+            values(&before[&name])?,
+            "{name} changed"
+        );
+    }
+    let (w0, w1) = (&before["policy.fc3.weight"], &after["policy.fc3.weight"]);
+    assert_eq!(
+        values(&w1.narrow(0, 0, act)?)?,
+        values(&w0.narrow(0, 0, act)?)?
+    );
+    assert!(values(&w1.narrow(0, act, act)?)?.iter().all(|&v| v == 0.0));
+    assert!(values(&w0.narrow(0, act, act)?)?.iter().any(|&v| v != 0.0));
+    let (b0, b1) = (&before["policy.fc3.bias"], &after["policy.fc3.bias"]);
+    assert_eq!(
+        values(&b1.narrow(0, 0, act)?)?,
+        values(&b0.narrow(0, 0, act)?)?
+    );
+    assert_eq!(values(&b1.narrow(0, act, act)?)?, vec![-3.0; act]);
+
+    // The edited blob loads, and the learner's α is the one asked for.
+    let mut copy = Learner::new(&config(4), CAPTURE_DIMS, &Device::Cpu)?;
+    copy.load_bytes(&warm)?;
+    assert!((copy.alpha()? - 0.01).abs() < 1e-6, "α = {}", copy.alpha()?);
+    // Nothing asked for: the blob's tensors come back unchanged.
+    let same = weights::warm_start_blob(&bytes, act, None, None)?;
+    let same = weights::from_safetensors(&same, &Device::Cpu)?;
+    for name in learner_tensor_names() {
+        assert_eq!(
+            values(&same[&name])?,
+            values(&before[&name])?,
+            "{name} changed"
+        );
+    }
+    Ok(())
+}
+
+#[test]
+fn a_warm_start_rejects_a_bad_alpha_or_a_wrong_action_size() -> TestResult {
+    let bytes = Learner::new(&config(5), CAPTURE_DIMS, &Device::Cpu)?.to_bytes()?;
+    let act = CAPTURE_DIMS.act_dim;
+    for alpha in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let err = weights::warm_start_blob(&bytes, act, None, Some(alpha))
+            .expect_err("α must be positive and finite");
+        assert!(matches!(err, AgentError::Weights(_)), "{err}");
+    }
+    let err = weights::warm_start_blob(&bytes, act + 1, Some(-2.0), None)
+        .expect_err("the head has 2 × act outputs");
+    assert!(err.to_string().contains("expected 2 ×"), "{err}");
+    let err = weights::warm_start_blob(b"garbage", act, Some(-2.0), None)
+        .expect_err("garbage is no blob");
+    assert!(matches!(err, AgentError::Weights(_)), "{err}");
+    Ok(())
+}

@@ -64,6 +64,13 @@ pub struct LearnerConfig {
     /// weights the learner starts from instead of drawing them, when `checkpoint_dir` holds no
     /// checkpoint to resume. Default none: fresh weights from `oac.seed`.
     pub initial_weights: Option<PathBuf>,
+    /// With `initial_weights`: the log σ_T outputs of the loaded policy start at this value,
+    /// with zero weights, while its μ_T outputs stay (`capture_agent::weights::warm_start_blob`).
+    /// None keeps them as loaded.
+    pub warm_start_log_std: Option<f64>,
+    /// With `initial_weights`: the temperature α starts at this value instead of the loaded
+    /// one. None keeps the loaded α.
+    pub warm_start_alpha: Option<f64>,
 }
 
 impl Default for LearnerConfig {
@@ -87,6 +94,8 @@ impl Default for LearnerConfig {
             sample_timeout_ms: 2_000,
             expert_labels: false,
             initial_weights: None,
+            warm_start_log_std: None,
+            warm_start_alpha: None,
         }
     }
 }

@@ -66,13 +66,28 @@ pub async fn run(
             path: path.display().to_string(),
             message: e.to_string(),
         })?;
+        let bytes = capture_agent::weights::warm_start_blob(
+            &bytes,
+            dims.act_dim,
+            config.warm_start_log_std,
+            config.warm_start_alpha,
+        )
+        .map_err(|e| LearnerError::Checkpoint {
+            path: path.display().to_string(),
+            message: format!("cannot warm-start from it: {e}"),
+        })?;
         learner
             .load_bytes(&bytes)
             .map_err(|e| LearnerError::Checkpoint {
                 path: path.display().to_string(),
                 message: format!("not a learner blob of this shape: {e}"),
             })?;
-        info!(path = %path.display(), "learner starts from the given weights");
+        info!(
+            path = %path.display(),
+            log_std = ?config.warm_start_log_std,
+            alpha = ?config.warm_start_alpha,
+            "learner starts from the given weights"
+        );
     }
     let mut versions = Versions::open(config.checkpoint_dir.as_deref(), counters.version)?;
     counters.version = publish(
