@@ -3,23 +3,16 @@
 //! UNAUTHENTICATED (an unknown token) and PERMISSION_DENIED (a read-only token) are not
 //! network faults.
 
-use capture_actor::{ActorConfig, ActorError, ActorStatus};
+use capture_actor::{ActorConfig, ActorError};
+use capture_cluster::{Cluster, ClusterError, ClusterSpec, LearnerRole, ReplayRole, shutdown};
+use capture_learner::LearnerConfig;
 use capture_planner::PlannerKind;
 use capture_replay::config::{AuthConfig, ReplayConfig};
 use capture_sim::task::{ACT_DIM, OBS_DIM};
-use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::watch;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_actor_whose_replay_token_is_refused_stops_with_an_error() {
-    let (stop_tx, stop_rx) = watch::channel(false);
-    let stopped = move || {
-        let mut rx = stop_rx.clone();
-        async move {
-            let _ = rx.wait_for(|stop| *stop).await;
-        }
-    };
     let replay = ReplayConfig {
         obs_dim: OBS_DIM as u32,
         act_dim: ACT_DIM as u32,
@@ -30,42 +23,29 @@ async fn an_actor_whose_replay_token_is_refused_stops_with_an_error() {
         },
         ..ReplayConfig::default()
     };
-    let replay_listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .expect("bind");
-    let replay_address = format!("http://{}", replay_listener.local_addr().expect("address"));
-    let replay_task = tokio::spawn(capture_replay::server::serve(
-        replay_listener,
-        replay,
-        stopped(),
-    ));
-    let store = Arc::new(capture_learner::ParameterStore::new());
-    let parameters_listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .expect("bind");
-    let parameters_address = format!(
-        "http://{}",
-        parameters_listener.local_addr().expect("address")
-    );
-    let parameters_task = tokio::spawn(
-        capture_learner::serve_parameters(
-            parameters_listener,
-            store,
-            &Default::default(),
-            None,
-            &Default::default(),
-            stopped(),
-        )
-        .expect("parameters server settings"),
-    );
+    // The servers in one cluster, each actor in a cluster of its own, as separate roles run.
+    let servers = ClusterSpec {
+        replay: Some(ReplayRole {
+            config: replay,
+            listen: "127.0.0.1:0".into(),
+        }),
+        learner: Some(LearnerRole {
+            config: LearnerConfig::default(),
+            listen: "127.0.0.1:0".into(),
+            learn: false,
+        }),
+        actors: Vec::new(),
+    };
+    let (stop, shutdown) = shutdown::channel();
+    let servers = Cluster::start(servers, &shutdown).await.expect("servers");
 
     for (token, code) in [
         ("wrong", tonic::Code::Unauthenticated),
         ("reader", tonic::Code::PermissionDenied),
     ] {
         let config = ActorConfig {
-            replay: replay_address.clone(),
-            parameters: parameters_address.clone(),
+            replay: servers.replay_address().expect("replay").to_owned(),
+            parameters: servers.parameters_address().expect("parameters").to_owned(),
             replay_token: Some(token.into()),
             envs: 1,
             threads: 1,
@@ -75,20 +55,25 @@ async fn an_actor_whose_replay_token_is_refused_stops_with_an_error() {
             max_env_steps: None,
             ..ActorConfig::default()
         };
-        let (status_tx, _status) = watch::channel(ActorStatus::default());
-        let run = capture_actor::run(config, status_tx, std::future::pending::<()>());
-        let error = tokio::time::timeout(Duration::from_secs(60), run)
+        let spec = ClusterSpec {
+            actors: vec![config],
+            ..ClusterSpec::default()
+        };
+        let mut actor = Cluster::start(spec, &shutdown).await.expect("actor");
+        let error = tokio::time::timeout(Duration::from_secs(60), actor.actors_finished())
             .await
             .expect("the actor stops on its own")
             .expect_err("a refused token is an error");
         match &error {
-            ActorError::ReplayTokenRefused { code: got, .. } => assert_eq!(*got, code, "{error}"),
+            ClusterError::Actor(ActorError::ReplayTokenRefused { code: got, .. }) => {
+                assert_eq!(*got, code, "{error}")
+            }
             other => panic!("expected ReplayTokenRefused, got {other}"),
         }
         assert!(error.to_string().contains("replay_token"), "{error}");
+        actor.join().await.expect("nothing else failed");
     }
 
-    let _ = stop_tx.send(true);
-    replay_task.await.expect("join").expect("replay");
-    parameters_task.await.expect("join").expect("parameters");
+    stop.fire();
+    servers.join().await.expect("the servers stop cleanly");
 }

@@ -4,61 +4,23 @@
 //! the demonstrator's episodes are counted apart from the policy's.
 
 use capture_actor::{ActorConfig, ActorError, ActorStatus};
+use capture_cluster::{Cluster, ClusterSpec, LearnerRole, ReplayRole, shutdown};
+use capture_learner::LearnerConfig;
 use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM};
-use std::sync::Arc;
 use tokio::sync::watch;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_demonstrator_environment_captures_and_streams_beside_the_policy() {
-    let (stop_tx, stop_rx) = watch::channel(false);
-    let stopped = move || {
-        let mut rx = stop_rx.clone();
-        async move {
-            let _ = rx.wait_for(|stop| *stop).await;
-        }
-    };
     let replay = ReplayConfig {
         obs_dim: OBS_DIM as u32,
         act_dim: ACT_DIM as u32,
         capacity: 10_000,
         ..ReplayConfig::default()
     };
-    let replay_listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .expect("bind");
-    let replay_address = format!("http://{}", replay_listener.local_addr().expect("address"));
-    let replay_task = tokio::spawn(capture_replay::server::serve(
-        replay_listener,
-        replay,
-        stopped(),
-    ));
-    // A parameters server with no weights: the policy environment acts randomly throughout.
-    let store = Arc::new(capture_learner::ParameterStore::new());
-    let parameters_listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .expect("bind");
-    let parameters_address = format!(
-        "http://{}",
-        parameters_listener.local_addr().expect("address")
-    );
-    let parameters_task = tokio::spawn(
-        capture_learner::serve_parameters(
-            parameters_listener,
-            store,
-            &Default::default(),
-            None,
-            &Default::default(),
-            stopped(),
-        )
-        .expect("parameters server settings"),
-    );
-
     let steps_per_env = 300u64;
     let config = ActorConfig {
-        replay: replay_address.clone(),
-        parameters: parameters_address,
         envs: 2,
         threads: 1,
         demonstrators: 1,
@@ -67,10 +29,28 @@ async fn a_demonstrator_environment_captures_and_streams_beside_the_policy() {
         max_env_steps: Some(2 * steps_per_env),
         ..ActorConfig::default()
     };
-    let (status_tx, status) = watch::channel(ActorStatus::default());
-    capture_actor::run(config.clone(), status_tx, std::future::pending::<()>())
-        .await
-        .expect("actor");
+    // A parameters server with no weights (no learner): the policy environment acts randomly
+    // throughout.
+    let spec = ClusterSpec {
+        replay: Some(ReplayRole {
+            config: replay,
+            listen: "127.0.0.1:0".into(),
+        }),
+        learner: Some(LearnerRole {
+            config: LearnerConfig::default(),
+            listen: "127.0.0.1:0".into(),
+            learn: false,
+        }),
+        actors: vec![config.clone()],
+    };
+    let (stop, shutdown) = shutdown::channel();
+    let mut cluster = Cluster::start(spec, &shutdown).await.expect("cluster");
+    cluster.actors_finished().await.expect("actor");
+    let (replay_address, parameters_address) = (
+        cluster.replay_address().expect("replay").to_owned(),
+        cluster.parameters_address().expect("parameters").to_owned(),
+    );
+    let status = &cluster.actor_status()[0];
     let status = status.borrow().clone();
     assert_eq!(status.env_steps, 2 * steps_per_env);
     // The scripted controller captures fig11 in about 13 s (264 steps); the default task ends
@@ -102,7 +82,7 @@ async fn a_demonstrator_environment_captures_and_streams_beside_the_policy() {
 
     // Every transition of both environments is in the replay.
     let mut client = capture_replay::client::ReplayClient::connect(
-        capture_replay::client::ClientConfig::new(replay_address),
+        capture_replay::client::ClientConfig::new(replay_address.clone()),
     )
     .await
     .expect("connect");
@@ -114,6 +94,8 @@ async fn a_demonstrator_environment_captures_and_streams_beside_the_policy() {
     let error = capture_actor::run(
         ActorConfig {
             demonstrators: 3,
+            replay: replay_address,
+            parameters: parameters_address,
             ..config
         },
         status_tx,
@@ -123,7 +105,6 @@ async fn a_demonstrator_environment_captures_and_streams_beside_the_policy() {
     .expect_err("3 demonstrators of 2 envs");
     assert!(matches!(error, ActorError::Config(_)), "{error}");
 
-    let _ = stop_tx.send(true);
-    replay_task.await.expect("join").expect("replay");
-    parameters_task.await.expect("join").expect("parameters");
+    stop.fire();
+    cluster.join().await.expect("the cluster stops cleanly");
 }

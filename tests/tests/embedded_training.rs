@@ -4,15 +4,14 @@
 //! backend, the learner's and the actor's alike; the candle learner's final checkpoint resumes
 //! in the fused learner.
 
-use capture_actor::{ActorConfig, ActorStatus};
+use capture_actor::ActorConfig;
 use capture_agent::OacConfig;
+use capture_cluster::{Cluster, ClusterSpec, shutdown};
 use capture_learner::checkpoint;
 use capture_learner::engine::Engine;
-use capture_learner::{Backend, LearnerConfig, LearnerStatus, ParameterStore};
+use capture_learner::{Backend, LearnerConfig};
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM};
-use std::sync::Arc;
-use tokio::sync::watch;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn learner_trains_on_streamed_transitions_and_publishes_weights() {
@@ -94,45 +93,7 @@ async fn trains_and_publishes(
     replay.rate_limiter.samples_per_insert = 16.0;
     replay.rate_limiter.tolerance = 64_000.0;
 
-    let (stop_tx, stop_rx) = watch::channel(false);
-    let stopped = move || {
-        let mut rx = stop_rx.clone();
-        async move {
-            let _ = rx.wait_for(|stop| *stop).await;
-        }
-    };
-    let replay_listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .expect("bind");
-    let replay_address = format!("http://{}", replay_listener.local_addr().expect("address"));
-    let replay_task = tokio::spawn(capture_replay::server::serve(
-        replay_listener,
-        replay,
-        stopped(),
-    ));
-
-    let store = Arc::new(ParameterStore::new());
-    let parameters_listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .expect("bind");
-    let parameters_address = format!(
-        "http://{}",
-        parameters_listener.local_addr().expect("address")
-    );
-    let parameters_task = tokio::spawn(
-        capture_learner::serve_parameters(
-            parameters_listener,
-            store.clone(),
-            &Default::default(),
-            None,
-            &Default::default(),
-            stopped(),
-        )
-        .expect("parameters server settings"),
-    );
-
     let learner_config = LearnerConfig {
-        replay: replay_address.clone(),
         oac: oac.clone(),
         obs_dim: OBS_DIM,
         act_dim: ACT_DIM,
@@ -143,17 +104,7 @@ async fn trains_and_publishes(
         expert_labels,
         ..LearnerConfig::default()
     };
-    let (learner_tx, mut learner_status) = watch::channel(LearnerStatus::default());
-    let learner_task = tokio::spawn(capture_learner::run(
-        learner_config,
-        store.clone(),
-        learner_tx,
-        stopped(),
-    ));
-
     let actor_config = ActorConfig {
-        replay: replay_address,
-        parameters: parameters_address.clone(),
         envs: 2,
         threads: 1,
         scenario: "fig11".into(),
@@ -163,14 +114,19 @@ async fn trains_and_publishes(
         backend,
         ..ActorConfig::default()
     };
-    let (actor_tx, actor_status) = watch::channel(ActorStatus::default());
-    let actor_task = tokio::spawn(capture_actor::run(actor_config, actor_tx, stopped()));
+    let (stop, shutdown) = shutdown::channel();
+    let mut cluster = Cluster::start(
+        ClusterSpec::in_process(replay, learner_config, vec![actor_config]),
+        &shutdown,
+    )
+    .await
+    .expect("cluster");
+    let parameters_address = cluster.parameters_address().expect("parameters").to_owned();
+    let mut learner_status = cluster.learner_status().expect("learner").clone();
+    let actor_status = cluster.actor_status()[0].clone();
 
     // The learner stops by itself after `updates` updates; wait for that, not for time.
-    learner_task
-        .await
-        .expect("learner task")
-        .expect("learner ran");
+    cluster.learner_finished().await.expect("learner ran");
     let status = learner_status.borrow_and_update().clone();
     assert!(status.updates >= updates, "{status:?}");
     let metrics = status.last.expect("metrics");
@@ -224,12 +180,7 @@ async fn trains_and_publishes(
         matches!(acted, Ok(true)),
         "the actor never acted with published weights: {last:?}"
     );
-    stop_tx.send(true).expect("stop");
-    actor_task.await.expect("actor task").expect("actor ran");
-    replay_task.await.expect("replay task").expect("replay ran");
-    parameters_task
-        .await
-        .expect("parameters task")
-        .expect("parameters ran");
+    stop.fire();
+    cluster.join().await.expect("the cluster stops cleanly");
     checkpoints
 }

@@ -5,11 +5,11 @@
 //! updates/s, the learner's wait share, the rate limiter's hold on actors, and how long a
 //! weights fetch of the latest version takes.
 
-use crate::commands::embedded::{Services, stopped};
 use anyhow::Context;
 use capture_actor::weights::WeightsSource;
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::OacConfig;
+use capture_cluster::{Cluster, ClusterSpec, shutdown};
 use capture_learner::{LearnerConfig, LearnerStatus};
 use capture_replay::client::{ClientConfig, ReplayClient};
 use capture_replay::config::RateLimiterConfig;
@@ -200,68 +200,66 @@ async fn measure(
     oac: &OacConfig,
     replay: capture_replay::config::ReplayConfig,
 ) -> anyhow::Result<Row> {
-    // Actors stop first, so that they flush into a replay server that is still up.
-    let (stop_actors, actors_stop) = watch::channel(false);
-    let (stop_services, services_stop) = watch::channel(false);
     let learner = LearnerConfig {
         oac: oac.clone(),
         obs_dim: OBS_DIM,
         act_dim: ACT_DIM,
         ..LearnerConfig::default()
     };
-    let services = Services::start(replay, learner, &services_stop).await?;
-    let mut learner_status = services.learner_status.clone();
-    let mut actor_statuses = Vec::new();
-    let mut actor_tasks = Vec::new();
-    for index in 0..actors {
-        let config = ActorConfig {
-            replay: services.replay_address.clone(),
-            parameters: services.parameters_address.clone(),
+    let actor_configs = (0..actors)
+        .map(|index| ActorConfig {
             envs: args.envs_per_actor,
             threads: 1,
             seed: index as u64 + 1,
             oac: oac.clone(),
             ..ActorConfig::default()
-        };
-        let (status_tx, status) = watch::channel(ActorStatus::default());
-        actor_statuses.push(status);
-        actor_tasks.push(tokio::spawn(capture_actor::run(
-            config,
-            status_tx,
-            stopped(&actors_stop),
-        )));
-    }
-    let mut replay_client =
-        ReplayClient::connect(ClientConfig::new(services.replay_address.clone())).await?;
-    let weights = WeightsSource::new(&services.parameters_address, None, None)?;
+        })
+        .collect();
+    // The actors stop before the servers (`Cluster::join`), so they flush into a replay server
+    // that is still up.
+    let (stop, shutdown) = shutdown::channel();
+    let cluster = Cluster::start(
+        ClusterSpec::in_process(replay, learner, actor_configs),
+        &shutdown,
+    )
+    .await?;
+    let (replay_address, parameters_address) = (
+        cluster
+            .replay_address()
+            .context("replay runs here")?
+            .to_owned(),
+        cluster
+            .parameters_address()
+            .context("parameters server runs here")?
+            .to_owned(),
+    );
+    let mut learner_status = cluster
+        .learner_status()
+        .context("learner runs here")?
+        .clone();
+    let mut actor_statuses = cluster.actor_status().to_vec();
+    let mut replay_client = ReplayClient::connect(ClientConfig::new(replay_address)).await?;
+    let weights = WeightsSource::new(&parameters_address, None, None)?;
 
     // Warm-up: every actor acts with published weights and the learner has updated. A role
     // that stops drops its status sender, which ends the wait.
     let warm = async {
         for (index, status) in actor_statuses.iter_mut().enumerate() {
             if status.wait_for(|s| s.weights_version > 0).await.is_err() {
-                return Err(Some(index));
+                return Err(format!("actor {index}"));
             }
         }
         match learner_status.wait_for(|s| s.updates > 0).await {
             Ok(_) => Ok(()),
-            Err(_) => Err(None),
+            Err(_) => Err("the learner".to_owned()),
         }
     };
     match tokio::time::timeout(WARM_UP_LIMIT, warm).await {
         Ok(Ok(())) => {}
-        Ok(Err(Some(index))) => {
-            actor_tasks
-                .swap_remove(index)
-                .await
-                .context("actor task")?
-                .with_context(|| format!("actor {index}"))?;
-            anyhow::bail!("actor {index} stopped during warm-up");
-        }
-        Ok(Err(None)) => {
-            let _ = stop_services.send(true);
-            services.join().await?;
-            anyhow::bail!("the learner stopped during warm-up");
+        Ok(Err(role)) => {
+            stop.fire();
+            cluster.join().await?;
+            anyhow::bail!("{role} stopped during warm-up");
         }
         Err(_) => anyhow::bail!(
             "{actors} actor(s): not warm within {} s",
@@ -296,12 +294,8 @@ async fn measure(
     }
     let after = counters(&actor_statuses, &learner_status, &mut replay_client).await?;
 
-    let _ = stop_actors.send(true);
-    for task in actor_tasks {
-        task.await.context("actor task")??;
-    }
-    let _ = stop_services.send(true);
-    services.join().await?;
+    stop.fire();
+    cluster.join().await?;
     Ok(row(
         actors,
         &before,

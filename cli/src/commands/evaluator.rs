@@ -7,9 +7,9 @@
 
 use super::roles::{
     EvaluateArgs, describe_evaluator_metrics, evaluation_setup, install_metrics, runtime,
-    terminated,
 };
 use anyhow::Context;
+use capture_cluster::shutdown::terminated;
 use capture_replay::parameters::WeightsVersion;
 use tokio::sync::watch;
 

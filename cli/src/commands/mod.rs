@@ -1,7 +1,6 @@
 //! Subcommands of `capture`, one module each.
 
 mod bench;
-mod embedded;
 mod env;
 mod evaluation_table;
 mod evaluator;
@@ -11,7 +10,6 @@ mod imitate;
 mod model;
 pub(crate) mod planner;
 mod policy;
-mod recipe;
 mod render;
 mod report;
 pub(crate) mod roles;

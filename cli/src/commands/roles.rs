@@ -5,17 +5,16 @@
 
 use super::planner::PlannerArgs;
 use anyhow::Context;
-use capture_actor::{ActorConfig, ActorStatus};
+use capture_actor::ActorConfig;
 use capture_agent::Dims;
-use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
+use capture_cluster::{Cluster, ClusterSpec, LearnerRole, ReplayRole, Shutdown};
+use capture_learner::LearnerConfig;
 use capture_planner::PlannerKind;
 use capture_replay::config::{AuthConfig, ReplayConfig};
 use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
 use clap::Args;
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use tokio::sync::watch;
 
 pub(crate) fn read_config<T: DeserializeOwned + Default>(path: Option<&Path>) -> anyhow::Result<T> {
     let Some(path) = path else {
@@ -152,26 +151,6 @@ pub fn install_metrics(listen: Option<&str>, roles: &[fn()]) -> anyhow::Result<(
     Ok(())
 }
 
-/// Resolves on Ctrl-C or SIGTERM.
-pub(crate) async fn terminated() {
-    #[cfg(unix)]
-    {
-        let mut term =
-            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-                Ok(signal) => signal,
-                Err(_) => return std::future::pending().await,
-            };
-        tokio::select! {
-            _ = tokio::signal::ctrl_c() => {}
-            _ = term.recv() => {}
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
-}
-
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
     /// ReplayConfig TOML.
@@ -212,15 +191,24 @@ pub fn replay(args: ReplayArgs) -> anyhow::Result<()> {
     config.validate()?;
     capture_replay::tls::server_builder(tonic::transport::Server::builder(), config.tls.as_ref())?;
     runtime()?.block_on(async move {
-        let listener = tokio::net::TcpListener::bind(&args.listen)
-            .await
-            .with_context(|| format!("cannot listen on {}", args.listen))?;
-        println!("replay listening on {}", listener.local_addr()?);
+        let (_trigger, shutdown) = Shutdown::on_terminate();
+        let spec = ClusterSpec {
+            replay: Some(ReplayRole {
+                config,
+                listen: args.listen.clone(),
+            }),
+            ..ClusterSpec::default()
+        };
+        let cluster = Cluster::start(spec, &shutdown).await?;
+        println!(
+            "replay listening on {}",
+            listening_on(cluster.replay_address())
+        );
         install_metrics(
             args.metrics_listen.as_deref(),
             &[capture_replay::metrics::describe],
         )?;
-        capture_replay::server::serve(listener, config, terminated()).await?;
+        cluster.join().await?;
         Ok(())
     })
 }
@@ -277,40 +265,36 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         ],
     )?;
     runtime()?.block_on(async move {
-        let listener = tokio::net::TcpListener::bind(&args.listen)
-            .await
-            .with_context(|| format!("cannot listen on {}", args.listen))?;
-        let address = listener.local_addr()?;
-        let store = Arc::new(ParameterStore::new());
-        let (stop_tx, stop_rx) = watch::channel(false);
-        let stopped = move || {
-            let mut rx = stop_rx.clone();
-            async move {
-                let _ = rx.wait_for(|stop| *stop).await;
-            }
-        };
+        let (_trigger, shutdown) = Shutdown::on_terminate();
         // Bad `[parameters_auth]` tokens and TLS files fail here, before "listening".
-        let serving = capture_learner::serve_parameters(
-            listener,
-            store.clone(),
-            &config.parameters_auth,
-            config.parameters_tls.as_ref(),
-            &config.parameters_limits,
-            stopped(),
-        )?;
-        println!("learner parameters listening on {address}");
+        let spec = ClusterSpec {
+            learner: Some(LearnerRole {
+                config,
+                listen: args.listen.clone(),
+                learn: true,
+            }),
+            ..ClusterSpec::default()
+        };
+        let cluster = Cluster::start(spec, &shutdown).await?;
+        println!(
+            "learner parameters listening on {}",
+            listening_on(cluster.parameters_address())
+        );
         install_metrics(
             args.metrics_listen.as_deref(),
             &[capture_learner::metrics::describe],
         )?;
-        let server = tokio::spawn(serving);
-        let (status_tx, _status) = watch::channel(LearnerStatus::default());
-        let result = capture_learner::run(config, store, status_tx, terminated()).await;
-        let _ = stop_tx.send(true);
-        server.await??;
-        result?;
+        cluster.join().await?;
         Ok(())
     })
+}
+
+/// host:port of a server's `http(s)://host:port` address, as the roles print it.
+fn listening_on(address: Option<&str>) -> &str {
+    let address = address.unwrap_or_default();
+    address
+        .split_once("://")
+        .map_or(address, |(_, host_port)| host_port)
 }
 
 #[derive(Debug, Args)]
@@ -410,8 +394,12 @@ pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
             args.metrics_listen.as_deref(),
             &[capture_actor::metrics::describe],
         )?;
-        let (status_tx, _status) = watch::channel(ActorStatus::default());
-        capture_actor::run(config, status_tx, terminated()).await?;
+        let (_trigger, shutdown) = Shutdown::on_terminate();
+        let spec = ClusterSpec {
+            actors: vec![config],
+            ..ClusterSpec::default()
+        };
+        Cluster::start(spec, &shutdown).await?.join().await?;
         Ok(())
     })
 }

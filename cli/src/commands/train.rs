@@ -2,22 +2,18 @@
 //! evaluator run in one process on one machine, talking over real gRPC on 127.0.0.1 through
 //! the same service code the separate processes use.
 
-#[path = "train_metrics.rs"]
-mod metrics;
-
-use super::embedded::{Services, stopped};
 use super::planner::PlannerArgs;
-use super::recipe::{Recipe, RecipeName};
 use anyhow::Context;
-use capture_actor::{ActorConfig, ActorStatus};
+use capture_actor::ActorConfig;
 use capture_agent::{OacConfig, Preset};
+use capture_cluster::metrics_files as metrics;
+use capture_cluster::{Cluster, ClusterSpec, Recipe, RecipeName, Record, shutdown};
 use capture_learner::{Backend, LearnerConfig, LearnerStatus};
 use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
 use clap::Args;
-use metrics::Ends;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
@@ -42,34 +38,26 @@ pub struct TrainArgs {
     /// Overrides the preset's β_UB (ignored with --sac).
     #[arg(long)]
     pub beta_ub: Option<f64>,
-    /// Overrides the preset's δ (ignored with --sac). Default 1, not the `oac-reference`
-    /// preset's 23.53: on the reacher δ = 23.53 left OAC 1.3 behind SAC and δ = 1 closed most
-    /// of the gap (`docs/experiments/README.md`); every capture run used 1.
-    #[arg(long, default_value_t = 1.0)]
-    pub delta: f64,
+    /// δ of OAC's optimistic shift (ignored with --sac). Overrides the recipe.
+    #[arg(long)]
+    pub delta: Option<f64>,
     /// Overrides the preset's discount γ (0.99 in both presets).
     #[arg(long)]
     pub gamma: Option<f64>,
-    /// Target entropy of the temperature loss (the agent's default is −|A| = −14). During the
-    /// approach the eight finger actions are replaced by the open-hand hold, so their entropy
-    /// costs the policy nothing and they sit near the maximum (≈ 0.69 nats each); −14 then
-    /// leaves the six arm dimensions about −19.5 nats, i.e. almost no exploration of the arm
-    /// (`docs/training/README.md`, attempt v2). Default 0.
-    #[arg(long, allow_hyphen_values = true, default_value_t = 0.0)]
-    pub target_entropy: f64,
+    /// Target entropy of the temperature loss. Overrides the recipe.
+    #[arg(long, allow_hyphen_values = true)]
+    pub target_entropy: Option<f64>,
     /// What the arm part of the action commands: `torque` (the paper's end-to-end torques),
-    /// `joint-velocity` or `grasp-twist` (`capture_sim::task::action`). It overrides the
-    /// config file's `[task.action].arm` (the file's gains stay). Default `joint-velocity`:
-    /// the residual's base, the scripted controller, plans and follows joint-space paths, and
-    /// it captures 97–100 % of held-out poses per target when it commands joint speeds but
-    /// 65 % through a grasp-centre twist, whose speed limits bend those paths into the target
-    /// (`docs/training/README.md`, v10).
-    #[arg(long, default_value = "joint-velocity")]
-    pub arm_action: capture_sim::task::action::ArmAction,
+    /// `joint-velocity` or `grasp-twist` (`capture_sim::task::action`). Overrides the recipe
+    /// and the config file's `[task.action].arm` (the file's gains stay).
+    #[arg(long)]
+    pub arm_action: Option<capture_sim::task::action::ArmAction>,
     /// The set of training choices the flags below start from: `standalone` (the policy acts
-    /// alone, taught by the scripted controller's labels and demonstrations) or `residual`
-    /// (the policy corrects the scripted controller's command). Each flag below overrides it.
-    #[arg(long, value_enum, default_value = "standalone")]
+    /// alone, taught by the scripted controller's labels, demonstrations and roll-ins),
+    /// `jump-start` (standalone with roll-ins that hand over earlier as the policy succeeds)
+    /// or `residual` (the policy corrects the scripted controller's command). Each flag below
+    /// overrides it (`capture_cluster::recipe`).
+    #[arg(long, default_value_t = RecipeName::Standalone)]
     pub recipe: RecipeName,
     /// Makes the policy's action a residual on the scripted controller with weight k: the
     /// environment applies clamp(a_scripted + k·a, −1, 1) (`ActionConfig::residual_scale`);
@@ -142,10 +130,9 @@ pub struct TrainArgs {
     /// `candle` (on CUDA in a build with the `cuda` feature on a machine with a GPU).
     #[arg(long, default_value = "fused")]
     pub actor_backend: Backend,
-    /// Scenario the actor draws training episodes from. Default `random`, the held-out
-    /// evaluations' distribution; `random-curriculum` starts half the episodes on the planned
-    /// approach axis (a reverse curriculum, which the policies acting alone needed to capture
-    /// at all; `docs/training/README.md`, v4–v8).
+    /// Scenario the actor draws training episodes from: `random`, the held-out evaluations'
+    /// distribution, or `random-curriculum`, which starts half the episodes on the planned
+    /// approach axis (a reverse curriculum).
     #[arg(long, default_value = "random")]
     pub scenario: String,
     /// Gradient steps per environment step (the replay's samples-per-insert ÷ batch size).
@@ -176,6 +163,13 @@ pub struct TrainArgs {
     /// checkpoint and ignores it.
     #[arg(long)]
     pub init_from: Option<PathBuf>,
+    /// With `--init-from`: the loaded policy's log σ_T outputs start at this value (zero
+    /// weights), its μ_T outputs as loaded. A cloned policy's log σ head was never fitted.
+    #[arg(long, allow_hyphen_values = true, requires = "init_from")]
+    pub init_log_std: Option<f64>,
+    /// With `--init-from`: the temperature α starts at this value instead of the loaded one.
+    #[arg(long, requires = "init_from")]
+    pub init_alpha: Option<f64>,
 }
 
 impl TrainArgs {
@@ -183,6 +177,9 @@ impl TrainArgs {
     pub fn resolve_recipe(&self) -> Recipe {
         let base = self.recipe.recipe();
         Recipe {
+            arm_action: self.arm_action.unwrap_or(base.arm_action),
+            delta: self.delta.unwrap_or(base.delta),
+            target_entropy: self.target_entropy.unwrap_or(base.target_entropy),
             residual_scale: self.residual_scale.unwrap_or(base.residual_scale),
             residual_bound: self.residual_bound.unwrap_or(base.residual_bound),
             initial_log_std: self.initial_log_std.map_or(base.initial_log_std, |v| v.0),
@@ -252,53 +249,9 @@ struct RunConfig<'a> {
     replay: &'a ReplayConfig,
     /// The learner blob the run's weights started from (`--init-from`), if any.
     init_from: Option<&'a std::path::Path>,
-}
-
-/// One metrics record (JSONL line and CSV row; `train_metrics.rs`). The counters run over
-/// every invocation of the run: a `--resume` continues them from the last record.
-#[derive(Debug, Default, Serialize, Deserialize)]
-#[serde(default)]
-struct Record {
-    /// Seconds of training over every invocation of the run.
-    wall_s: f64,
-    env_steps: u64,
-    /// Of `env_steps`, those whose action came from the scripted controller (demonstrators and
-    /// guided roll-ins).
-    expert_env_steps: u64,
-    /// Training episodes of the policy (not the demonstrators' or the guided ones).
-    episodes: u64,
-    updates: u64,
-    updates_per_s: f64,
-    env_steps_per_s: f64,
-    learner_wait_fraction: f64,
-    weights_version: u64,
-    replay_size: u64,
-    train_return: Option<f64>,
-    train_success_rate: Option<f64>,
-    /// Share of training episodes that reached the enclose stage.
-    train_enclose_rate: Option<f64>,
-    critic_loss: Option<f64>,
-    policy_loss: Option<f64>,
-    alpha: Option<f64>,
-    /// −E[log π(a|s)] over the last update's batch, nats.
-    entropy: Option<f64>,
-    /// Mean Q over the last update's batch.
-    mean_q: Option<f64>,
-    /// Σ w ‖tanh μ − â‖² / Σ w over the last update's batch (0 without expert labels).
-    bc_error: Option<f64>,
-    eval_success_rate: Option<f64>,
-    /// How the training episodes ended (cumulative).
-    ends: Ends,
-    /// How the demonstrators' episodes ended (cumulative; `--demonstrators`).
-    demonstration_ends: Ends,
-    /// How the policy's episodes that began with a guided roll-in ended (cumulative;
-    /// `--roll-in-steps`).
-    guided_ends: Ends,
-    /// Of `guided_ends`, the episodes handed over to the policy before they ended.
-    handed_over_ends: Ends,
-    /// The roll-ins' hand-over horizon, in decisions (`--roll-in-curriculum-step` moves it
-    /// back); a resumed run starts from it.
-    roll_in_horizon: Option<usize>,
+    /// `--init-log-std` and `--init-alpha`, applied to the `init_from` blob.
+    init_log_std: Option<f64>,
+    init_alpha: Option<f64>,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -325,16 +278,16 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let preset: Preset = args.preset.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut oac = preset.config();
     oac.seed = args.seed;
+    let recipe = args.resolve_recipe();
     if args.sac {
         oac.beta_ub = 0.0;
         oac.delta = 0.0;
     } else {
         oac.beta_ub = args.beta_ub.unwrap_or(oac.beta_ub);
-        oac.delta = args.delta;
+        oac.delta = recipe.delta;
     }
-    oac.target_entropy = Some(args.target_entropy);
+    oac.target_entropy = Some(recipe.target_entropy);
     oac.gamma = args.gamma.unwrap_or(oac.gamma);
-    let recipe = args.resolve_recipe();
     oac.initial_log_std = recipe.initial_log_std;
     oac.critic_burn_in_updates = recipe.critic_burn_in_updates;
     oac.action_penalty = recipe.action_penalty;
@@ -362,7 +315,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     let checkpoints = args.out.join("checkpoints");
     let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
     let mut task = capture_config.task.clone();
-    task.action.arm = args.arm_action;
+    task.action.arm = recipe.arm_action;
     task.action.residual_scale = recipe.residual_scale;
     task.action.residual_bound = recipe.residual_bound;
     let train_task = TaskConfig {
@@ -418,14 +371,16 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         planner_weights: planner_weights.as_deref(),
         replay: &replay,
         init_from: args.init_from.as_deref(),
+        init_log_std: args.init_log_std,
+        init_alpha: args.init_alpha,
     };
     std::fs::write(
         args.out.join("config.json"),
         serde_json::to_vec_pretty(&run_config)?,
     )?;
 
-    // Replay server, the learner and its parameters server (embedded: plaintext, no tokens).
-    let (shutdown_tx, shutdown) = watch::channel(false);
+    // The replay server, the learner with its parameters server and the actor, in this
+    // process (plaintext, no tokens).
     let learner_config = LearnerConfig {
         oac: oac.clone(),
         obs_dim: OBS_DIM,
@@ -434,11 +389,10 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         backend: args.learner_backend,
         expert_labels: recipe.expert_labels,
         initial_weights: args.init_from.clone(),
+        warm_start_log_std: args.init_log_std,
+        warm_start_alpha: args.init_alpha,
         ..LearnerConfig::default()
     };
-    let services = Services::start(replay.clone(), learner_config, &shutdown).await?;
-    let (store, learner_status) = (services.store.clone(), services.learner_status.clone());
-
     // Actor. A resumed run's counters go on from its last record.
     let before: Record = if args.resume {
         metrics::last_record(&args.out).unwrap_or_default()
@@ -447,8 +401,6 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     };
     let previous_steps = before.env_steps;
     let actor_config = ActorConfig {
-        replay: services.replay_address.clone(),
-        parameters: services.parameters_address.clone(),
         envs: args.envs,
         threads: 2,
         seed: args.seed.wrapping_add(previous_steps),
@@ -470,12 +422,22 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         roll_in_curriculum: recipe.roll_in_curriculum,
         ..ActorConfig::default()
     };
-    let (actor_status_tx, actor_status) = watch::channel(ActorStatus::default());
-    let mut actor_task = tokio::spawn(capture_actor::run(
-        actor_config,
-        actor_status_tx,
-        stopped(&shutdown),
-    ));
+    let (stop, shutdown) = shutdown::channel();
+    let mut cluster = Cluster::start(
+        ClusterSpec::in_process(replay.clone(), learner_config, vec![actor_config]),
+        &shutdown,
+    )
+    .await?;
+    let replay_address = cluster
+        .replay_address()
+        .context("replay runs here")?
+        .to_owned();
+    let store = cluster.store().context("learner runs here")?.clone();
+    let learner_status = cluster
+        .learner_status()
+        .context("learner runs here")?
+        .clone();
+    let actor_status = cluster.actor_status()[0].clone();
 
     let progress = indicatif::ProgressBar::new(args.env_steps);
     progress.set_style(
@@ -510,7 +472,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
                 progress.println("interrupted: writing final checkpoints");
                 interrupted = true;
             }
-            result = &mut actor_task => {
+            result = cluster.actors_finished() => {
                 actor_result = Some(result);
                 break;
             }
@@ -521,7 +483,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         let mut actor = actor_status.borrow().clone();
         let learner = learner_status_or_published(&learner_status, &store);
         if actor.replay_size == 0 {
-            actor.replay_size = replay_size(&mut replay_client, &services.replay_address).await;
+            actor.replay_size = replay_size(&mut replay_client, &replay_address).await;
         }
         last_return = actor.mean_return.or(last_return);
         last_success = actor.success_rate.or(last_success);
@@ -590,12 +552,11 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
             None => String::new(),
         });
     }
-    let _ = shutdown_tx.send(true);
-    let actor_result = match actor_result {
-        Some(result) => result,
-        None => actor_task.await,
-    };
-    actor_result.context("actor task")??;
+    stop.fire();
+    if let Some(result) = actor_result {
+        result?;
+    }
+    cluster.join().await?;
     let actor = actor_status.borrow().clone();
     let learner = learner_status_or_published(&learner_status, &store);
     let final_record = Record::from_status(
@@ -611,7 +572,6 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         None,
     );
     metrics_files.append(&final_record)?;
-    services.join().await?;
     // The bar stays where the run stopped (`finish` would fill it to the budget).
     progress.set_position(final_record.env_steps.max(progress.position()));
     if interrupted {
@@ -777,122 +737,9 @@ fn write_plots(out: &std::path::Path, algo: &str) -> anyhow::Result<Vec<&'static
     Ok(written)
 }
 
-impl Record {
-    /// A record of the roles' latest status, `wall_s` into this invocation, whose counters go
-    /// on from `before` (the last record of the run this one resumes; the default otherwise).
-    fn from_status(
-        wall_s: f64,
-        before: &Record,
-        actor: &ActorStatus,
-        learner: &LearnerStatus,
-        [train_return, train_success_rate, train_enclose_rate]: [Option<f64>; 3],
-        eval_success_rate: Option<f64>,
-    ) -> Self {
-        // Until the resumed learner has published and the replay server has answered, the
-        // last values they reported stand (a new run's are 0).
-        let learner_reported = learner.updates > 0 || learner.version > 0;
-        Self {
-            wall_s: before.wall_s + wall_s,
-            env_steps: before.env_steps + actor.env_steps,
-            expert_env_steps: before.expert_env_steps + actor.expert_env_steps,
-            episodes: before.episodes + actor.episodes,
-            updates: if learner_reported {
-                learner.updates
-            } else {
-                before.updates
-            },
-            updates_per_s: learner.updates_per_s,
-            env_steps_per_s: actor.env_steps_per_s,
-            learner_wait_fraction: learner.wait_fraction,
-            weights_version: if learner_reported {
-                learner.version
-            } else {
-                before.weights_version
-            },
-            replay_size: if actor.replay_size > 0 {
-                actor.replay_size
-            } else {
-                before.replay_size
-            },
-            train_return,
-            train_success_rate,
-            train_enclose_rate,
-            critic_loss: learner.last.as_ref().map(|m| m.critic_loss),
-            policy_loss: learner.last.as_ref().map(|m| m.policy_loss),
-            alpha: learner.last.as_ref().map(|m| m.alpha),
-            entropy: learner.last.as_ref().map(|m| m.entropy),
-            mean_q: learner.last.as_ref().map(|m| m.mean_q),
-            bc_error: learner.last.as_ref().map(|m| m.bc_error),
-            eval_success_rate,
-            ends: before.ends.plus(actor.ends),
-            demonstration_ends: before.demonstration_ends.plus(actor.demonstration_ends),
-            guided_ends: before.guided_ends.plus(actor.guided_ends),
-            handed_over_ends: before.handed_over_ends.plus(actor.handed_over_ends),
-            roll_in_horizon: if actor.env_steps > 0 {
-                Some(actor.roll_in_horizon)
-            } else {
-                before.roll_in_horizon
-            },
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
-    use super::{InitialLogStd, Record};
-
-    #[test]
-    fn the_csv_carries_every_count_the_jsonl_does() -> anyhow::Result<()> {
-        let columns = super::metrics::csv_columns(&Record::default())?;
-        for column in [
-            "wall_s",
-            "episodes",
-            "bc_error",
-            "expert_env_steps",
-            "ends_captured",
-            "demonstration_ends_captured",
-            "demonstration_ends_time_limit",
-            "guided_ends_success",
-        ] {
-            assert!(columns.iter().any(|c| c == column), "{column}: {columns:?}");
-        }
-        Ok(())
-    }
-
-    #[test]
-    fn a_resumed_record_goes_on_from_the_last_one() {
-        let before = Record {
-            wall_s: 100.0,
-            env_steps: 19_108,
-            episodes: 40,
-            updates: 4_000,
-            weights_version: 40,
-            replay_size: 19_108,
-            ..Record::default()
-        };
-        let actor = capture_actor::ActorStatus {
-            env_steps: 10,
-            episodes: 2,
-            ..Default::default()
-        };
-        let record =
-            Record::from_status(5.0, &before, &actor, &Default::default(), [None; 3], None);
-        assert_eq!(record.wall_s, 105.0);
-        assert_eq!(record.env_steps, 19_118);
-        assert_eq!(record.episodes, 42);
-        // The learner and the replay have not reported yet: their last values stand.
-        assert_eq!(
-            (record.updates, record.weights_version, record.replay_size),
-            (4_000, 40, 19_108)
-        );
-        let learner = capture_learner::LearnerStatus {
-            updates: 4_100,
-            version: 41,
-            ..Default::default()
-        };
-        let record = Record::from_status(5.0, &before, &actor, &learner, [None; 3], None);
-        assert_eq!((record.updates, record.weights_version), (4_100, 41));
-    }
+    use super::InitialLogStd;
 
     #[test]
     fn initial_log_std_reads_drawn_or_a_number() {

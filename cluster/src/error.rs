@@ -1,0 +1,31 @@
+//! The one error type of the cluster.
+
+use capture_actor::ActorError;
+use capture_learner::LearnerError;
+use capture_replay::error::ReplayError;
+
+/// What stops a cluster from starting, or what one of its roles stopped with.
+#[derive(Debug, thiserror::Error)]
+pub enum ClusterError {
+    /// A role's listen address could not be bound.
+    #[error("cannot listen on {address}: {source}")]
+    Listen {
+        address: String,
+        source: std::io::Error,
+    },
+    /// The replay server's own error, as it says it.
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
+    /// The learner's or its parameters server's own error, as it says it.
+    #[error(transparent)]
+    Learner(#[from] LearnerError),
+    /// An actor's own error, as it says it.
+    #[error(transparent)]
+    Actor(#[from] ActorError),
+    /// A metrics file (`metrics.jsonl`, `metrics.csv`) could not be read or written.
+    #[error("metrics file {path}: {message}")]
+    Metrics { path: String, message: String },
+    /// A role's task panicked or was cancelled.
+    #[error("the {role} task stopped abnormally: {message}")]
+    Task { role: &'static str, message: String },
+}
