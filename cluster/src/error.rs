@@ -25,6 +25,9 @@ pub enum ClusterError {
     /// A metrics file (`metrics.jsonl`, `metrics.csv`) could not be read or written.
     #[error("metrics file {path}: {message}")]
     Metrics { path: String, message: String },
+    /// A benchmark's cluster did not warm up, or a role stopped during it.
+    #[error("bench: {0}")]
+    Bench(String),
     /// A role's task panicked or was cancelled.
     #[error("the {role} task stopped abnormally: {message}")]
     Task { role: &'static str, message: String },

@@ -11,9 +11,11 @@
 //! ([`ClusterSpec::in_process`]); `capture replay`, `capture learner` and `capture actor` each
 //! run one, with the others on other machines; the cross-crate tests build theirs the same way.
 //!
-//! Beside the builder: the named training recipes ([`recipe`]), and the metrics record of a
-//! training run ([`record`]) with its JSONL and CSV files ([`metrics_files`]).
+//! Beside the builder: the named training recipes ([`recipe`]), the metrics record of a
+//! training run ([`record`]) with its JSONL and CSV files ([`metrics_files`]), and the
+//! benchmark of a cluster in one process ([`bench`]).
 
+pub mod bench;
 mod cluster;
 pub mod error;
 pub mod metrics_files;

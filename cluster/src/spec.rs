@@ -1,8 +1,10 @@
 //! What a cluster runs in this process.
 
 use capture_actor::ActorConfig;
+use capture_agent::OacConfig;
 use capture_learner::LearnerConfig;
 use capture_replay::config::ReplayConfig;
+use capture_sim::task::{ACT_DIM, OBS_DIM};
 
 /// The replay server, and where it listens (host:port; port 0 lets the OS pick).
 #[derive(Debug, Clone)]
@@ -53,4 +55,21 @@ impl ClusterSpec {
             actors,
         }
     }
+}
+
+/// The replay server of a training run: `oac`'s capacity, the task's sizes, and the rate
+/// limiter at `updates_per_step` gradient steps per environment step, serving samples from
+/// `oac.warmup_steps` transitions on (`capture bench cluster` measures with the same).
+pub fn training_replay(oac: &OacConfig, updates_per_step: f64, seed: u64) -> ReplayConfig {
+    let mut replay = ReplayConfig {
+        capacity: oac.buffer_capacity as u64,
+        obs_dim: OBS_DIM as u32,
+        act_dim: ACT_DIM as u32,
+        seed,
+        ..ReplayConfig::default()
+    };
+    replay.rate_limiter.samples_per_insert = updates_per_step * oac.batch_size as f64;
+    replay.rate_limiter.min_size_to_sample = (oac.warmup_steps as u64).max(oac.batch_size as u64);
+    replay.rate_limiter.tolerance = 1000.0 * oac.batch_size as f64;
+    replay
 }

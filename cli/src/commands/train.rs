@@ -331,7 +331,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         capture_config.planner,
         capture_config.planner_weights.clone(),
     )?;
-    let mut replay = replay_config(&oac, args.updates_per_step, args.seed);
+    let mut replay = capture_cluster::spec::training_replay(&oac, args.updates_per_step, args.seed);
     if recipe.expert_labels {
         replay.extras_dim = capture_agent::expert_extras_dim(capture_agent::CAPTURE_DIMS) as u32;
     }
@@ -662,23 +662,6 @@ fn run_contents(out: &std::path::Path, plots: &[&str]) -> Vec<String> {
     }
     contents.extend(plots.iter().map(|plot| format!("plots/{plot}")));
     contents
-}
-
-/// The replay server of an embedded run: `oac`'s capacity, the task's sizes, and the rate
-/// limiter at `updates_per_step` gradient steps per environment step, serving samples from
-/// `oac.warmup_steps` transitions on (`capture bench cluster` measures with the same).
-pub(crate) fn replay_config(oac: &OacConfig, updates_per_step: f64, seed: u64) -> ReplayConfig {
-    let mut replay = ReplayConfig {
-        capacity: oac.buffer_capacity as u64,
-        obs_dim: OBS_DIM as u32,
-        act_dim: ACT_DIM as u32,
-        seed,
-        ..ReplayConfig::default()
-    };
-    replay.rate_limiter.samples_per_insert = updates_per_step * oac.batch_size as f64;
-    replay.rate_limiter.min_size_to_sample = (oac.warmup_steps as u64).max(oac.batch_size as u64);
-    replay.rate_limiter.tolerance = 1000.0 * oac.batch_size as f64;
-    replay
 }
 
 /// Plots training return and success rate against environment steps into `plots/`; returns
