@@ -20,6 +20,7 @@
 pub mod config;
 pub mod dagger;
 mod error;
+pub mod evaluation;
 pub mod hand_over;
 pub mod metrics;
 pub mod policy;

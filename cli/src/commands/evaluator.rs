@@ -18,7 +18,7 @@ use tokio::sync::watch;
 pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
     let setup = evaluation_setup(&args)?;
     // Checked before anything connects: a typo in `--scenarios` fails at once.
-    let held_out = super::policy::HeldOut {
+    let held_out = capture_actor::evaluation::HeldOut {
         specs: capture_sim::task::evaluate::scenario_set(&args.scenarios, &[])?,
         episodes: args.episodes,
         seed: args.seed,
@@ -69,7 +69,7 @@ pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
             let blob = weights.blob.to_vec();
             let planner = planner.clone();
             let scoring = tokio::task::spawn_blocking(move || {
-                super::policy::score_weights_on(blob, &oac, &name, &task, planner, &held_out)
+                capture_actor::evaluation::score_weights(blob, &oac, &name, &task, planner, &held_out)
             });
             let mut report = tokio::select! {
                 _ = &mut stop => break,

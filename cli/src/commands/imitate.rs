@@ -201,7 +201,7 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
     let _logs_above_the_bar = crate::terminal::logs_above(&bar);
     let mut lines = std::fs::File::create(args.out.join("rounds.jsonl"))?;
     let started = Instant::now();
-    let held_out = super::policy::HeldOut {
+    let held_out = capture_actor::evaluation::HeldOut {
         specs: capture_sim::task::evaluate::scenario_set("all", &[])?,
         episodes: args.check_episodes,
         seed: args.check_seed,
@@ -226,7 +226,7 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
             .save(&args.out.join("learner.safetensors"))?;
         let check = if args.check_episodes > 0 {
             bar.set_message(format!("round {round}: held-out check"));
-            let evaluation = super::policy::score_weights_on(
+            let evaluation = capture_actor::evaluation::score_weights(
                 dagger.learner().actor_bytes()?,
                 &oac,
                 &format!("imitate round {round}"),

@@ -151,61 +151,6 @@ pub fn choose(policy: Option<&str>, checkpoint_path: Option<&PathBuf>) -> anyhow
     }
 }
 
-/// The held-out set an evaluation scores: the scenarios of a `--scenarios` set (a fixed
-/// scenario runs once), `episodes` draws of each random one, picked by `seed`.
-#[derive(Debug, Clone)]
-pub struct HeldOut {
-    pub specs: Vec<capture_sim::task::ScenarioSpec>,
-    pub episodes: usize,
-    pub seed: u64,
-}
-
-/// Scores published weights (a safetensors blob of the policy) with the deterministic policy on
-/// `episodes` held-out poses of every target type; the evaluation of `capture train`.
-/// Blocking: run it off the async runtime.
-pub fn score_weights(
-    blob: Vec<u8>,
-    oac: &OacConfig,
-    label: &str,
-    task: &capture_sim::task::TaskConfig,
-    planner: std::sync::Arc<dyn capture_sim::CapturePlanner>,
-    episodes: usize,
-    seed: u64,
-) -> anyhow::Result<capture_sim::task::evaluate::EvaluationReport> {
-    let held_out = HeldOut {
-        specs: capture_sim::task::evaluate::scenario_set("all", &[])?,
-        episodes,
-        seed,
-    };
-    score_weights_on(blob, oac, label, task, planner, &held_out)
-}
-
-/// [`score_weights`] on the held-out set `held_out`; the evaluation of `capture evaluate
-/// --watch`, which takes the set from `--scenarios`.
-pub fn score_weights_on(
-    blob: Vec<u8>,
-    oac: &OacConfig,
-    label: &str,
-    task: &capture_sim::task::TaskConfig,
-    planner: std::sync::Arc<dyn capture_sim::CapturePlanner>,
-    held_out: &HeldOut,
-) -> anyhow::Result<capture_sim::task::evaluate::EvaluationReport> {
-    let dims = Dims {
-        obs_dim: OBS_DIM,
-        act_dim: ACT_DIM,
-    };
-    let mut policy = capture_actor::policy::DeterministicPolicy::from_bytes(blob, oac, dims)?;
-    Ok(capture_sim::task::evaluate::evaluate_scenarios(
-        &mut policy,
-        label,
-        task,
-        planner,
-        &held_out.specs,
-        held_out.episodes,
-        held_out.seed,
-    )?)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

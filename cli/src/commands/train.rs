@@ -513,7 +513,11 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
                 let seed = args.seed;
                 let label = if args.sac { "sac" } else { "oac" };
                 let handle = tokio::task::spawn_blocking(move || {
-                    super::policy::score_weights(blob, &oac, label, &task, planner, episodes, seed)
+                    let held_out =
+                        capture_actor::evaluation::HeldOut::every_target(episodes, seed)?;
+                    Ok(capture_actor::evaluation::score_weights(
+                        blob, &oac, label, &task, planner, &held_out,
+                    )?)
                 });
                 pending_eval = Some((actor.env_steps + previous_steps, handle));
             }
