@@ -147,6 +147,10 @@ pub fn warm_start_blob(
             "a warm start needs a finite log σ and a positive, finite α (got {log_std:?}, {alpha:?})"
         )));
     }
+    if log_std.is_none() && alpha.is_none() {
+        // Nothing to change: the blob is loaded as it is (and checked there).
+        return Ok(bytes.to_vec());
+    }
     let mut tensors = from_safetensors(bytes, &Device::Cpu)?;
     let take = |tensors: &mut HashMap<String, Tensor>, name: &str| {
         tensors
