@@ -20,10 +20,11 @@ pub struct HeldOut {
 }
 
 impl HeldOut {
-    /// `episodes` draws of each target type (the `all` set), picked by `seed`.
-    pub fn every_target(episodes: usize, seed: u64) -> Result<Self, ActorError> {
+    /// `episodes` draws of each scenario of the `--scenarios` set `set` (`all`: every
+    /// target type), picked by `seed`.
+    pub fn of_set(set: &str, episodes: usize, seed: u64) -> Result<Self, ActorError> {
         Ok(Self {
-            specs: evaluate::scenario_set("all", &[])?,
+            specs: evaluate::scenario_set(set, &[])?,
             episodes,
             seed,
         })

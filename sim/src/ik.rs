@@ -52,7 +52,7 @@ pub fn solve(
     position_only: bool,
     options: &IkOptions,
 ) -> Result<IkSolution> {
-    let ranges = arm_ranges();
+    let ranges = physics.options().arm_ranges();
     let mut q = physics.joint_positions();
     let mut solution = IkSolution {
         arm: [0.0; N_ARM],
@@ -165,14 +165,6 @@ pub fn solve_with_restarts(
     physics.reset_robot(&with_open_hand(&best.arm));
     physics.forward();
     Ok(best)
-}
-
-/// Arm joint ranges, rad.
-pub fn arm_ranges() -> [[f64; 2]; N_ARM] {
-    std::array::from_fn(|k| {
-        let [lo, hi] = crate::robot::ARM[k].range_deg;
-        [lo.to_radians(), hi.to_radians()]
-    })
 }
 
 /// A full joint vector: the given arm angles and the open hand.

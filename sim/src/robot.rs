@@ -277,8 +277,9 @@ pub fn defaults_xml(damping: Damping) -> String {
     )
 }
 
-/// The base and the arm, as children of `<worldbody>`.
-pub fn worldbody_xml(damping: Damping) -> String {
+/// The base and the arm, as children of `<worldbody>`, with the base joint's range
+/// ±`base_range_deg`.
+pub fn worldbody_xml(damping: Damping, base_range_deg: f64) -> String {
     let mut xml = String::new();
     let b = BASE_HALF_EXTENTS;
     xml.push_str(&format!(
@@ -288,8 +289,12 @@ pub fn worldbody_xml(damping: Damping) -> String {
     ));
     let mut indent = String::from("    ");
     let mut offset = 0.0;
-    for (link, arm_d) in ARM.iter().zip(damping.arm) {
-        let [lo, hi] = link.range_deg;
+    for (k, (link, arm_d)) in ARM.iter().zip(damping.arm).enumerate() {
+        let [lo, hi] = if k == 0 {
+            [-base_range_deg, base_range_deg]
+        } else {
+            link.range_deg
+        };
         xml.push_str(&format!(
             "{indent}<body name=\"{body}\" pos=\"0 0 {offset}\" childclass=\"robot\">\n\
              {indent}  <inertial pos=\"0 0 {half}\" quat=\"{iq}\" mass=\"{mass}\" diaginertia=\"{inertia}\"/>\n\

@@ -23,6 +23,10 @@ pub struct SceneOptions {
     /// The simulated model against the nominal one (mass, inertia, friction, damping),
     /// applied to the compiled model (`Physics::new`).
     pub scales: ModelScales,
+    /// Range of the base joint (arm joint 1), ±degrees: Table 1 gives none; the arm is built
+    /// with ±180° ([`crate::robot::ARM`]), and a wider one (a cable-wrapped joint of ±270°, as on
+    /// Canadarm2) lets the arm turn the short way to a target behind the ±180° stop.
+    pub base_range_deg: f64,
 }
 
 /// Scale factors of the simulated model against the nominal one (all 1: nominal).
@@ -83,7 +87,26 @@ impl SceneOptions {
             integrator: Integrator::default(),
             clearance: 0.0,
             scales: ModelScales::default(),
+            base_range_deg: crate::robot::ARM[0].range_deg[1],
         }
+    }
+
+    /// The scene with the base joint's range ±`degrees`.
+    pub fn with_base_range_deg(mut self, degrees: f64) -> Self {
+        self.base_range_deg = degrees;
+        self
+    }
+
+    /// The arm joints' ranges in this scene, rad.
+    pub fn arm_ranges(&self) -> [[f64; 2]; crate::physics::N_ARM] {
+        std::array::from_fn(|k| {
+            let [lo, hi] = if k == 0 {
+                [-self.base_range_deg, self.base_range_deg]
+            } else {
+                crate::robot::ARM[k].range_deg
+            };
+            [lo.to_radians(), hi.to_radians()]
+        })
     }
 
     /// No joint damping: the free motion conserves kinetic energy (used by the checks).
@@ -152,7 +175,7 @@ impl SceneOptions {
                 String::new()
             },
             defaults = robot::defaults_xml(self.damping),
-            worldbody = robot::worldbody_xml(self.damping),
+            worldbody = robot::worldbody_xml(self.damping, self.base_range_deg),
             target_body = self.target.body_xml(&self.target_pose),
             contact = robot::contact_xml(),
             actuator = robot::actuator_xml(),

@@ -151,11 +151,18 @@ fn blocked_ends_and_free_straight_segments_are_answered_without_searching() {
 #[test]
 fn the_scripted_controller_captures_poses_whose_direct_way_is_blocked() {
     for route in [Route::Quickest, Route::Consistent] {
-        captures_blocked_poses(route);
+        captures_blocked_poses(route, capture_sim::task::scripted::PATH_CLEARANCE);
     }
 }
 
-fn captures_blocked_poses(route: Route) {
+/// The same poses with the routes planned 8 cm clear of the target
+/// (`docs/results/evaluations/scripted-twist-clearance`).
+#[test]
+fn a_wider_clearance_still_finds_routes_round_the_blocked_way() {
+    captures_blocked_poses(Route::Quickest, 0.08);
+}
+
+fn captures_blocked_poses(route: Route, clearance: f64) {
     let cases = [
         ("random-satellite", 5_608_802_727_735_121_296u64),
         ("random-plate", 11_278_944_974_805_221_786),
@@ -165,6 +172,7 @@ fn captures_blocked_poses(route: Route) {
     let mut config = TaskConfig::default();
     config.action.arm = ArmAction::JointVelocity;
     config.scripted.route = route;
+    config.scripted.clearance = clearance;
     let controller = ScriptedController::default();
     for (name, seed) in cases {
         let spec = scenario::find(name, &[]).expect("scenario");
@@ -181,7 +189,7 @@ fn captures_blocked_poses(route: Route) {
         assert_eq!(
             end.0,
             EndReason::Success,
-            "{route:?}: {name} seed {seed} ended {end:?}"
+            "{route:?}, clearance {clearance}: {name} seed {seed} ended {end:?}"
         );
     }
 }

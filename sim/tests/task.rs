@@ -477,3 +477,143 @@ fn the_curriculum_starts_some_episodes_at_the_pre_grasp_pose() {
     bad.pre_grasp_start = 1.5;
     assert!(bad.validate().is_err());
 }
+
+/// Every `facing-<target>` draw opens its grasp towards the hand's start point, within the
+/// cone; the `random-<target>` draws of the same seeds do not, in most cases.
+#[test]
+fn facing_scenarios_turn_the_capture_face_towards_the_hand() {
+    let mut simulations = std::collections::BTreeMap::new();
+    let hand = nalgebra::Vector3::from(scenario::FIG11_EE_START);
+    let mut random_outside = 0;
+    for kind in capture_sim::TargetKind::ALL {
+        let facing = spec(&format!("facing-{kind}"));
+        assert_eq!(facing.facing_cone_deg, Some(scenario::FACING_CONE_DEG));
+        let random = spec(&format!("random-{kind}"));
+        for seed in 0..6 {
+            let drawn = facing.draw(seed, &mut simulations).expect("facing draw");
+            assert_eq!(drawn.target, kind);
+            let angle = scenario::open_side_angle_deg(kind, &drawn.target_pose, &hand);
+            assert!(
+                angle <= scenario::FACING_CONE_DEG,
+                "{kind} seed {seed}: open side {angle:.1}° from the hand"
+            );
+            let drawn = random.draw(seed, &mut simulations).expect("random draw");
+            let angle = scenario::open_side_angle_deg(kind, &drawn.target_pose, &hand);
+            random_outside += usize::from(angle > scenario::FACING_CONE_DEG);
+        }
+    }
+    assert!(
+        random_outside >= 8,
+        "{random_outside} of 24 random draws outside the cone"
+    );
+    for cone in [0.0, -5.0, 181.0, f64::NAN] {
+        let mut bad = spec("facing");
+        bad.facing_cone_deg = Some(cone);
+        let error = bad.validate().expect_err("a cone outside (0, 180]");
+        assert!(error.to_string().contains("facing_cone_deg"), "{error}");
+    }
+}
+
+/// Under `route = "cartesian"` the scripted controller's command is a function of the state:
+/// a controller that has driven the arm for 120 decisions and a fresh one asked at the same
+/// state command the same. Under the default route the fresh one plans anew from there, so
+/// that its memory matters.
+#[test]
+fn the_cartesian_route_commands_from_the_state_alone() {
+    use capture_sim::task::scripted::Route;
+    let mut config = TaskConfig::default();
+    config.action.arm = capture_sim::task::action::ArmAction::GraspTwist;
+    config.scripted.route = Route::Cartesian;
+    let controller = ScriptedController::default();
+    let mut env = CaptureEnv::new(config).expect("env");
+    env.reset(3, &spec("facing-plate")).expect("reset");
+    let mut driving = ScriptedState::default();
+    let start = env.step(&[0.0; ACT_DIM]).expect("step").info.d_p;
+    for _ in 0..120 {
+        let action = controller.act(&env, &mut driving);
+        let result = env.step(&action).expect("step");
+        assert!(
+            result.info.end.is_none(),
+            "ended early: {:?}",
+            result.info.end
+        );
+    }
+    let driven = controller.act(&env, &mut driving);
+    let fresh = controller.act(&env, &mut ScriptedState::default());
+    assert_eq!(driven, fresh);
+    let moved = env.step(&driven).expect("step").info.d_p;
+    assert!(moved < start - 0.2, "d_p {start:.3} -> {moved:.3}");
+}
+
+/// A clearance that is negative, not finite or wider than the arm could keep is a clear
+/// error when the environment is made.
+#[test]
+fn a_clearance_outside_its_range_is_refused() {
+    for clearance in [-0.01, f64::NAN, 0.6] {
+        let mut config = TaskConfig::default();
+        config.scripted.clearance = clearance;
+        let error = CaptureEnv::new(config).expect_err("bad clearance");
+        assert!(
+            error.to_string().contains("task.scripted.clearance"),
+            "{error}"
+        );
+    }
+    let mut config = TaskConfig::default();
+    config.scripted.clearance = 0.08;
+    assert!(CaptureEnv::new(config).is_ok());
+}
+
+/// The base joint's range is the task's `base_range_deg`. On this `facing-plate` pose the
+/// memoryless Cartesian law turns the base towards the target the short way: with the arm's
+/// ±180° it stalls against the stop until the time limit, and with ±270° it goes on past 180°
+/// and captures.
+#[test]
+fn a_wider_base_range_lets_the_arm_turn_past_the_stop() {
+    use capture_sim::task::scripted::{FinalApproach, Route};
+    let run = |base_range_deg: f64| {
+        let mut config = TaskConfig::default();
+        config.action.arm = capture_sim::task::action::ArmAction::GraspTwist;
+        config.action.max_linear_speed = 0.6;
+        config.action.max_angular_speed = 1.5;
+        config.action.damping = 0.01;
+        config.scripted.route = Route::Cartesian;
+        config.scripted.final_approach = FinalApproach::Funnel;
+        config.base_range_deg = base_range_deg;
+        let mut env = CaptureEnv::new(config).expect("env");
+        env.reset(1_563_776_697_997_625_024, &spec("facing-plate"))
+            .expect("reset");
+        let controller = ScriptedController::default();
+        let mut state = ScriptedState::default();
+        let mut largest_base = f64::NEG_INFINITY;
+        loop {
+            let action = controller.act(&env, &mut state);
+            let result = env.step(&action).expect("step");
+            let base = env.physics().expect("physics").joint_positions()[0];
+            largest_base = largest_base.max(base);
+            if let Some(end) = result.info.end {
+                return (end, largest_base);
+            }
+        }
+    };
+    let pi = std::f64::consts::PI;
+    let (end, largest) = run(180.0);
+    assert_eq!(
+        end,
+        EndReason::TimeLimit,
+        "±180°: largest base angle {largest:.3}"
+    );
+    assert!(largest > pi - 0.02 && largest < pi + 0.02, "{largest}");
+    let (end, largest) = run(270.0);
+    assert_eq!(
+        end,
+        EndReason::Success,
+        "±270°: largest base angle {largest:.3}"
+    );
+    assert!(largest > pi + 0.05, "{largest}");
+    let config = TaskConfig {
+        base_range_deg: 400.0,
+        ..TaskConfig::default()
+    };
+    let error = CaptureEnv::new(config).expect_err("beyond a full turn");
+    assert!(error.to_string().contains("task.base_range_deg"), "{error}");
+}

@@ -112,8 +112,12 @@ fn scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
     let config = CaptureConfig::load(args.config.as_deref())?;
     for spec in scenario::builtin().into_iter().chain(config.scenarios) {
         let targets: Vec<&str> = spec.targets.iter().map(|t| t.name()).collect();
+        let facing = spec
+            .facing_cone_deg
+            .map(|cone| format!(", grasp open within {cone}° of the hand"))
+            .unwrap_or_default();
         println!(
-            "{:<18} targets {:<32} position {:?}..{:?} attitude {:?}",
+            "{:<18} targets {:<32} position {:?}..{:?} attitude {:?}{facing}",
             spec.name,
             targets.join(","),
             spec.position_min,

@@ -58,6 +58,10 @@ pub struct ImitateArgs {
     /// `--check-seed`, not with the seed of the final held-out test.
     #[arg(long, default_value_t = 10)]
     pub check_episodes: usize,
+    /// The `--scenarios` set of the held-out check: `all` (`random-<target>`) or
+    /// `all-facing` (`facing-<target>`), as `capture evaluate` takes it.
+    #[arg(long, default_value = "all")]
+    pub check_scenarios: String,
     /// Seed of the held-out check after each round (the final test is `capture evaluate
     /// --seed 1`).
     #[arg(long, default_value_t = 2)]
@@ -202,7 +206,7 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
     let mut lines = std::fs::File::create(args.out.join("rounds.jsonl"))?;
     let started = Instant::now();
     let held_out = capture_actor::evaluation::HeldOut {
-        specs: capture_sim::task::evaluate::scenario_set("all", &[])?,
+        specs: capture_sim::task::evaluate::scenario_set(&args.check_scenarios, &[])?,
         episodes: args.check_episodes,
         seed: args.check_seed,
     };
@@ -268,9 +272,10 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
     println!(
-        "wrote {} (score it with: capture evaluate --checkpoint {} --scenarios all --episodes 100 --seed 1)",
+        "wrote {} (score it with: capture evaluate --checkpoint {} --scenarios {} --episodes 100 --seed 1)",
         args.out.display(),
-        args.out.join("learner.safetensors").display()
+        args.out.join("learner.safetensors").display(),
+        args.check_scenarios
     );
     Ok(())
 }

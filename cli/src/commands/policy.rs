@@ -18,18 +18,25 @@ pub struct Chosen {
     /// another); `None` for a controller that acts in any (the scripted baseline) or whose
     /// training run is unknown (published weights).
     pub action: Option<ActionConfig>,
+    /// The base joint range (`task.base_range_deg`) of the robot a checkpoint's policy was
+    /// trained on; `None` where its run config does not say.
+    pub base_range_deg: Option<f64>,
 }
 
 impl Chosen {
-    /// `task` with the action space this controller acts in.
+    /// `task` with the action space this controller acts in, on the robot it was trained on.
     pub fn task_for(&self, task: &TaskConfig) -> TaskConfig {
-        match &self.action {
+        let mut task = match &self.action {
             Some(action) => TaskConfig {
                 action: action.clone(),
                 ..task.clone()
             },
             None => task.clone(),
+        };
+        if let Some(degrees) = self.base_range_deg {
+            task.base_range_deg = degrees;
         }
+        task
     }
 }
 
@@ -109,6 +116,26 @@ pub fn action_config_for(checkpoint: &Path) -> anyhow::Result<Option<ActionConfi
     }
 }
 
+/// The base joint range of the robot a checkpoint was trained on: `train_task.base_range_deg`
+/// (or `task.base_range_deg`) of the run's `config.json` above it; `None` where no run config
+/// records one (runs written before the range was a setting had ±180°, the default).
+pub fn base_range_for(checkpoint: &Path) -> anyhow::Result<Option<f64>> {
+    let Some((path, degrees)) = run_config_section(checkpoint, |v| {
+        v.get("train_task")
+            .or_else(|| v.get("task").filter(|t| t.is_object()))
+            .and_then(|task| task.get("base_range_deg"))
+    })?
+    else {
+        return Ok(None);
+    };
+    degrees.as_f64().map(Some).with_context(|| {
+        format!(
+            "the base_range_deg of {} is not a number: {degrees}",
+            path.display()
+        )
+    })
+}
+
 /// Loads the deterministic policy of a checkpoint file.
 pub fn checkpoint(path: &Path) -> anyhow::Result<Chosen> {
     let bytes = std::fs::read(path)
@@ -125,6 +152,7 @@ pub fn checkpoint(path: &Path) -> anyhow::Result<Chosen> {
         controller: Box::new(policy),
         scripted: false,
         action: action_config_for(path)?,
+        base_range_deg: base_range_for(path)?,
     })
 }
 
@@ -135,6 +163,7 @@ pub fn scripted() -> Chosen {
         controller: Box::new(Scripted::default()),
         scripted: true,
         action: None,
+        base_range_deg: None,
     }
 }
 
@@ -183,5 +212,24 @@ mod tests {
         .expect("write");
         let error = action_config_for(&checkpoint).expect_err("an unknown arm action");
         assert!(format!("{error:#}").contains("arm_action"), "{error:#}");
+    }
+
+    /// A checkpoint is evaluated on the robot its run trained on: the run's
+    /// `train_task.base_range_deg`, none where the run predates the setting, and a clear
+    /// error where it is not a number.
+    #[test]
+    fn the_base_range_comes_from_the_run_config() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let checkpoint = dir.path().join("checkpoints/learner/learner.safetensors");
+        let write = |config: serde_json::Value| {
+            std::fs::write(dir.path().join("config.json"), config.to_string()).expect("write")
+        };
+        write(serde_json::json!({"train_task": {"base_range_deg": 270.0}}));
+        assert_eq!(base_range_for(&checkpoint).expect("readable"), Some(270.0));
+        write(serde_json::json!({"train_task": {"action": {}}}));
+        assert_eq!(base_range_for(&checkpoint).expect("readable"), None);
+        write(serde_json::json!({"task": {"base_range_deg": "wide"}}));
+        let error = base_range_for(&checkpoint).expect_err("not a number");
+        assert!(format!("{error:#}").contains("base_range_deg"), "{error:#}");
     }
 }

@@ -425,7 +425,8 @@ pub struct EvaluateArgs {
     /// `scripted` scores the classical baseline instead of a network.
     #[arg(long)]
     pub policy: Option<String>,
-    /// `all` (held-out random poses of every target type), or a comma-separated list of
+    /// `all` (held-out random poses of every target type), `all-facing` (the same with the
+    /// capture face turned towards the hand, `facing-<target>`), or a comma-separated list of
     /// target types (`rod` = `random-rod`) and scenario names (`fig11,a1`).
     #[arg(long, default_value = "all")]
     pub scenarios: String,
@@ -536,6 +537,7 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
                 )?),
                 scripted: false,
                 action: None,
+                base_range_deg: None,
             }
         }
         (None, _) => super::policy::choose(args.policy.as_deref(), args.checkpoint.as_ref())?,

@@ -131,8 +131,9 @@ pub struct TrainArgs {
     #[arg(long, default_value = "fused")]
     pub actor_backend: Backend,
     /// Scenario the actor draws training episodes from: `random`, the held-out evaluations'
-    /// distribution, or `random-curriculum`, which starts half the episodes on the planned
-    /// approach axis (a reverse curriculum).
+    /// distribution, `random-curriculum`, which starts half the episodes on the planned
+    /// approach axis (a reverse curriculum), or `facing`, the targets turned with their capture
+    /// face towards the hand (`capture env scenarios`).
     #[arg(long, default_value = "random")]
     pub scenario: String,
     /// Gradient steps per environment step (the replay's samples-per-insert ÷ batch size).
@@ -141,6 +142,10 @@ pub struct TrainArgs {
     /// Evaluate the deterministic policy every this many seconds.
     #[arg(long, default_value_t = 300)]
     pub eval_every_s: u64,
+    /// The `--scenarios` set of the periodic evaluations: `all` (`random-<target>`) or
+    /// `all-facing` (`facing-<target>`), as `capture evaluate` takes it.
+    #[arg(long, default_value = "all")]
+    pub eval_scenarios: String,
     /// Held-out episodes per target type in each evaluation.
     #[arg(long, default_value_t = 5)]
     pub eval_episodes: usize,
@@ -235,6 +240,8 @@ struct RunConfig<'a> {
     env_steps: u64,
     envs: usize,
     scenario: &'a str,
+    /// The `--scenarios` set of the periodic evaluations.
+    eval_scenarios: &'a str,
     updates_per_step: f64,
     seed: u64,
     oac: &'a OacConfig,
@@ -360,6 +367,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         env_steps: args.env_steps,
         envs: args.envs,
         scenario: &args.scenario,
+        eval_scenarios: &args.eval_scenarios,
         updates_per_step: args.updates_per_step,
         seed: args.seed,
         oac: &oac,
@@ -510,11 +518,12 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
                 let task = task.clone();
                 let planner = planner.clone();
                 let episodes = args.eval_episodes;
+                let set = args.eval_scenarios.clone();
                 let seed = args.seed;
                 let label = if args.sac { "sac" } else { "oac" };
                 let handle = tokio::task::spawn_blocking(move || {
                     let held_out =
-                        capture_actor::evaluation::HeldOut::every_target(episodes, seed)?;
+                        capture_actor::evaluation::HeldOut::of_set(&set, episodes, seed)?;
                     Ok(capture_actor::evaluation::score_weights(
                         blob, &oac, label, &task, planner, &held_out,
                     )?)

@@ -214,6 +214,10 @@ pub struct TaskConfig {
     /// How the scripted controller (the baseline, the residual base and the imitation
     /// teacher) picks its route to the pre-grasp pose.
     pub scripted: super::scripted::ScriptedConfig,
+    /// Range of the robot's base joint, ±degrees (default 180, the arm as built; see
+    /// `SceneOptions::base_range_deg`). Every simulation of the task, the controllers' model
+    /// and the scenario draws' reach checks have it.
+    pub base_range_deg: f64,
 }
 
 impl Default for TaskConfig {
@@ -230,6 +234,7 @@ impl Default for TaskConfig {
             end_on_success: true,
             perturbations: Default::default(),
             scripted: Default::default(),
+            base_range_deg: crate::robot::ARM[0].range_deg[1],
         }
     }
 }

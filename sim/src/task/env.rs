@@ -40,7 +40,7 @@ use super::config::TaskConfig;
 use super::observation::{self, ACT_DIM, OBS_DIM, ObservationParts};
 use super::perturbation::{self, Draw, Measurement};
 use super::reward::{self, RewardInputs, RewardTerms};
-use super::scenario::{Scenario, ScenarioSpec, simulation};
+use super::scenario::{Scenario, ScenarioSpec, simulation_with};
 use super::scripted::{ScriptedController, ScriptedState};
 use crate::physics::{N_ARM, NJ, Physics, TargetContacts};
 use crate::planner::{AnalyticPlanner, CapturePlanner};
@@ -204,6 +204,13 @@ impl CaptureEnv {
         }
         config.action.validate().map_err(SimError::Config)?;
         config.perturbations.validate()?;
+        config.scripted.validate()?;
+        if !(config.base_range_deg.is_finite() && (90.0..=360.0).contains(&config.base_range_deg)) {
+            return Err(SimError::Config(format!(
+                "task.base_range_deg {} is not an angle in [90, 360] degrees",
+                config.base_range_deg
+            )));
+        }
         Ok(Self {
             config,
             planner,
@@ -253,6 +260,9 @@ impl CaptureEnv {
     /// Starts an episode of `spec` drawn with `seed` (the perturbations too); returns the first
     /// observation.
     pub fn reset(&mut self, seed: u64, spec: &ScenarioSpec) -> Result<Vec<f32>> {
+        for &kind in &spec.targets {
+            simulation_with(&mut self.simulations, kind, self.config.base_range_deg)?;
+        }
         let scenario = spec.draw(seed, &mut self.simulations)?;
         let draw = self.config.perturbations.draw(seed);
         self.reset_with(scenario, draw)
@@ -268,10 +278,14 @@ impl CaptureEnv {
         let perturbations = &self.config.perturbations;
         let separate = perturbations.perturbs_model() || perturbations.perturbs_sensing();
         self.world = if separate {
-            let options = simulation(&mut self.simulations, scenario.target)?
-                .options()
-                .clone()
-                .with_scales(draw.model);
+            let options = simulation_with(
+                &mut self.simulations,
+                scenario.target,
+                self.config.base_range_deg,
+            )?
+            .options()
+            .clone()
+            .with_scales(draw.model);
             Some(Physics::new(&options)?)
         } else {
             None
@@ -279,7 +293,11 @@ impl CaptureEnv {
         let separate = self.world.is_some();
         let physics = match self.world.as_mut() {
             Some(world) => world,
-            None => simulation(&mut self.simulations, scenario.target)?,
+            None => simulation_with(
+                &mut self.simulations,
+                scenario.target,
+                self.config.base_range_deg,
+            )?,
         };
         physics.reset_robot(&crate::ik::with_open_hand(&scenario.start_arm));
         physics.set_target_pose(&scenario.target_pose);
@@ -325,7 +343,11 @@ impl CaptureEnv {
         };
         let contacts = physics.target_contacts();
         if separate {
-            let belief = simulation(&mut self.simulations, episode.scenario.target)?;
+            let belief = simulation_with(
+                &mut self.simulations,
+                episode.scenario.target,
+                self.config.base_range_deg,
+            )?;
             belief.reset_time();
             sync(belief, &episode.measurements[0]);
             episode.planned_seen = planned_pose(belief, self.planner.as_ref(), episode.symmetry)?;

@@ -201,7 +201,8 @@ pub fn held_out_seed_for(seed: u64, spec: &ScenarioSpec, episode: usize) -> u64 
 }
 
 /// The scenarios of a `--scenarios` set: `all` (held-out random poses of every target type),
-/// or a comma-separated list of target types (each meaning `random-<target>`) and scenario
+/// `all-facing` (the same with the capture face towards the hand: `facing-<target>`), or a
+/// comma-separated list of target types (each meaning `random-<target>`) and scenario
 /// names (built-in or in `extra`).
 pub fn scenario_set(set: &str, extra: &[ScenarioSpec]) -> Result<Vec<ScenarioSpec>> {
     let mut specs = Vec::new();
@@ -211,9 +212,10 @@ pub fn scenario_set(set: &str, extra: &[ScenarioSpec]) -> Result<Vec<ScenarioSpe
                 "scenario set `{set}` has an empty entry"
             )));
         }
-        if item == "all" {
+        if item == "all" || item == "all-facing" {
+            let family = if item == "all" { "random" } else { "facing" };
             for target in TargetKind::ALL {
-                specs.push(scenario::find(&format!("random-{target}"), extra)?);
+                specs.push(scenario::find(&format!("{family}-{target}"), extra)?);
             }
         } else if let Ok(target) = item.parse::<TargetKind>() {
             specs.push(scenario::find(&format!("random-{target}"), extra)?);

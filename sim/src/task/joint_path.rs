@@ -7,7 +7,6 @@
 use crate::ik::with_open_hand;
 use crate::physics::{N_ARM, Physics};
 use crate::pose::Pose;
-use crate::robot;
 use crate::scene::SceneOptions;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -169,11 +168,11 @@ impl Tree {
     }
 }
 
-/// A uniformly drawn configuration within the arm's joint ranges.
-fn sample(rng: &mut ChaCha8Rng) -> ArmAngles {
+/// A uniformly drawn configuration within the arm's joint ranges `ranges`, rad.
+fn sample(rng: &mut ChaCha8Rng, ranges: &[[f64; 2]; N_ARM]) -> ArmAngles {
     std::array::from_fn(|k| {
-        let [lo, hi] = robot::ARM[k].range_deg;
-        rng.random_range(lo.to_radians()..hi.to_radians())
+        let [lo, hi] = ranges[k];
+        rng.random_range(lo..hi)
     })
 }
 
@@ -195,8 +194,9 @@ pub fn rrt_connect(
     let mut from_start = Tree::new(*start);
     let mut from_goal = Tree::new(*goal);
     let mut start_side = true;
+    let ranges = checker.physics.options().arm_ranges();
     for _ in 0..options.max_iterations {
-        let q = sample(&mut rng);
+        let q = sample(&mut rng, &ranges);
         let (grow, other) = if start_side {
             (&mut from_start, &mut from_goal)
         } else {

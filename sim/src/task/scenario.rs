@@ -12,6 +12,14 @@
 //! - `random`: a seeded draw of target type, position in the sampling box and a uniformly
 //!   random attitude, kept only when the capture pose is reachable and nothing touches.
 //! - `random-<target>`: the same for one target type.
+//! - `facing`, `facing-<target>`: as `random`, with the target's capture face turned towards
+//!   the hand: the open side of the grasp (from P back along the approach axis) lies within
+//!   [`FACING_CONE_DEG`] of the line from the target to where the hand starts. This is the
+//!   paper's setting (§2: the servicer "maneuvers to within a capturable range of the target
+//!   and maintains a stable hover" before the arm moves; in Fig. 11 the hand comes in from its
+//!   own side), where `random` also draws targets whose grasp faces away, so that the arm must
+//!   reach round the body. For the plate and the rod, whose far side is the same grasp turned
+//!   over, `facing` loses no target attitude; it picks the near one of the two grasps.
 //!
 //! Users add scenarios in the config file as [`ScenarioSpec`] entries.
 
@@ -33,6 +41,9 @@ pub const PAPER_TARGET_POSITION: [f64; 3] = [-2.0, -1.0, 1.0];
 /// The box the `random` scenarios draw target positions from, m.
 pub const RANDOM_POSITION_MIN: [f64; 3] = [-2.3, -1.3, 0.7];
 pub const RANDOM_POSITION_MAX: [f64; 3] = [-1.7, -0.5, 1.3];
+/// The `facing` scenarios' cone: the largest angle between the grasp's open side and the
+/// line from the target's centre to the hand's start point, degrees.
+pub const FACING_CONE_DEG: f64 = 60.0;
 
 /// How a target's attitude is drawn.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -68,6 +79,12 @@ pub struct ScenarioSpec {
     /// 0 (the default, and every evaluation set) leaves the draws exactly as without it.
     #[serde(default)]
     pub pre_grasp_start: f64,
+    /// Keep only attitudes whose grasp opens towards the hand: the angle between the open side
+    /// of the capture pose (−R·approach, from P back towards the pre-grasp point) and the line
+    /// from the target's centre to the hand's start point is at most this, degrees. `None`
+    /// (the default) keeps every attitude.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub facing_cone_deg: Option<f64>,
 }
 
 /// A drawn scenario: everything `reset` needs.
@@ -89,6 +106,7 @@ fn fixed(name: &str, target: TargetKind, attitude: [f64; 3]) -> ScenarioSpec {
         attitude: AttitudeSpec::Fixed(attitude),
         ee_start: Some(FIG11_EE_START),
         pre_grasp_start: 0.0,
+        facing_cone_deg: None,
     }
 }
 
@@ -101,6 +119,14 @@ fn random(name: &str, targets: Vec<TargetKind>) -> ScenarioSpec {
         attitude: AttitudeSpec::Uniform,
         ee_start: Some(FIG11_EE_START),
         pre_grasp_start: 0.0,
+        facing_cone_deg: None,
+    }
+}
+
+fn facing(name: &str, targets: Vec<TargetKind>) -> ScenarioSpec {
+    ScenarioSpec {
+        facing_cone_deg: Some(FACING_CONE_DEG),
+        ..random(name, targets)
     }
 }
 
@@ -122,6 +148,10 @@ pub fn builtin() -> Vec<ScenarioSpec> {
     ];
     for kind in TargetKind::ALL {
         specs.push(random(&format!("random-{kind}"), vec![kind]));
+    }
+    specs.push(facing("facing", TargetKind::ALL.to_vec()));
+    for kind in TargetKind::ALL {
+        specs.push(facing(&format!("facing-{kind}"), vec![kind]));
     }
     specs
 }
@@ -201,6 +231,13 @@ impl ScenarioSpec {
             }
             _ => Ok(()),
         }?;
+        if let Some(cone) = self.facing_cone_deg
+            && !(cone > 0.0 && cone <= 180.0)
+        {
+            return bad(format!(
+                "facing_cone_deg {cone} is not an angle in (0, 180]"
+            ));
+        }
         if !(0.0..=1.0).contains(&self.pre_grasp_start) {
             return bad(format!(
                 "pre_grasp_start {} is not a share in [0, 1]",
@@ -253,6 +290,13 @@ impl ScenarioSpec {
                 }
             };
             let target_pose = Pose::new(position, rotation);
+            if let Some(cone) = self.facing_cone_deg {
+                let physics = simulation(simulations, target)?;
+                let hand = hand_start_point(physics, self.ee_start);
+                if open_side_angle_deg(target, &target_pose, &hand) > cone {
+                    continue;
+                }
+            }
             // Drawn only when asked for, so that the other draws stay as they were.
             let at_pre_grasp = self.pre_grasp_start > 0.0 && rng.random_bool(self.pre_grasp_start);
             let back = if at_pre_grasp {
@@ -283,6 +327,31 @@ impl ScenarioSpec {
             self.name
         )))
     }
+}
+
+/// Where the grasp centre starts: `ee_start`, or in the ready configuration.
+fn hand_start_point(physics: &mut Physics, ee_start: Option<[f64; 3]>) -> Vector3<f64> {
+    match ee_start {
+        Some(point) => Vector3::from(point),
+        None => {
+            physics.reset_robot(&crate::physics::ready_configuration());
+            physics.forward();
+            physics.grasp_center_pose().position
+        }
+    }
+}
+
+/// The angle between the open side of the grasp of a `kind` target at `target_pose` (−R·z of
+/// its capture pose: from P back towards the pre-grasp point) and the line from the target's
+/// centre to `hand`, degrees.
+pub fn open_side_angle_deg(kind: TargetKind, target_pose: &Pose, hand: &Vector3<f64>) -> f64 {
+    let capture = kind.grasp_region().capture_pose(target_pose);
+    let open_side = -(capture.rotation * Vector3::z());
+    let towards_hand = hand - target_pose.position;
+    if towards_hand.norm() < 1e-9 {
+        return 0.0;
+    }
+    open_side.angle(&towards_hand).to_degrees()
 }
 
 /// The attitude of the hand at a scenario's `ee_start` point: {E} z horizontal, pointing at
@@ -382,16 +451,27 @@ fn feasible_start(
     Ok(Some(start_arm))
 }
 
-/// The simulation of `kind` in `simulations`, compiled on first use.
+/// The simulation of `kind` in `simulations`, compiled on first use (with the arm as built).
 pub(crate) fn simulation(
     simulations: &mut BTreeMap<TargetKind, Physics>,
     kind: TargetKind,
+) -> Result<&mut Physics> {
+    simulation_with(simulations, kind, crate::robot::ARM[0].range_deg[1])
+}
+
+/// The simulation of `kind` in `simulations`, compiled on first use with the base joint's
+/// range ±`base_range_deg`.
+pub(crate) fn simulation_with(
+    simulations: &mut BTreeMap<TargetKind, Physics>,
+    kind: TargetKind,
+    base_range_deg: f64,
 ) -> Result<&mut Physics> {
     if let std::collections::btree_map::Entry::Vacant(slot) = simulations.entry(kind) {
         let options = crate::scene::SceneOptions::new(
             kind,
             crate::scene::SceneOptions::default_target_pose(kind),
-        );
+        )
+        .with_base_range_deg(base_range_deg);
         slot.insert(Physics::new(&options)?);
     }
     simulations

@@ -18,13 +18,41 @@ use nalgebra::{DVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// The scripted controller's settings in the task config (`[task.scripted]`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ScriptedConfig {
     /// How the route to the pre-grasp pose is picked.
     pub route: Route,
     /// How the hand goes from the end of that route to g.
     pub final_approach: FinalApproach,
+    /// How far every part of the robot keeps from the target on a planned route, m
+    /// (default [`PATH_CLEARANCE`]). A wider margin leaves room for a policy that copies the
+    /// route with an error; where no route keeps it, the planner falls back as it does when
+    /// every route is blocked.
+    pub clearance: f64,
+}
+
+impl Default for ScriptedConfig {
+    fn default() -> Self {
+        Self {
+            route: Route::default(),
+            final_approach: FinalApproach::default(),
+            clearance: PATH_CLEARANCE,
+        }
+    }
+}
+
+impl ScriptedConfig {
+    /// Refuses a clearance that is negative, not finite or wider than the arm's reach.
+    pub fn validate(&self) -> crate::Result<()> {
+        if !(self.clearance.is_finite() && (0.0..=0.5).contains(&self.clearance)) {
+            return Err(crate::SimError::Config(format!(
+                "task.scripted.clearance {} is not a distance in [0, 0.5] m",
+                self.clearance
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// How the scripted controller moves the hand onto g at the end of its route.
@@ -74,6 +102,13 @@ pub enum Route {
     /// route changes less between neighbouring poses; on held-out poses RRT-Connect still
     /// plans as many routes as under `Quickest` (docs/training/README.md, "Session 20").
     Consistent,
+    /// No joint-space plan: the resolved-rate law from the start, heading for the funnel's
+    /// goal (see [`FinalApproach::Funnel`]) at every distance, so off the approach axis for
+    /// the pre-grasp point [`PRE_GRASP_DISTANCE`] out and then in along the axis. The command
+    /// is a function of the state alone, a teacher a network can copy. It goes straight in
+    /// the hand's space and avoids nothing, so it suits targets whose grasp opens towards the
+    /// hand (the `facing` scenarios).
+    Cartesian,
 }
 
 /// Gains and limits of the controller.
@@ -169,7 +204,7 @@ const SMOOTHING_ATTEMPTS: usize = 200;
 const PRE_GRASP_FALLBACKS: [f64; 4] = [PRE_GRASP_DISTANCE, 0.2, 0.12, 0.06];
 
 /// Joint-space waypoints from the present angles to arm angles at the pre-grasp pose whose
-/// piecewise straight path keeps [`PATH_CLEARANCE`] from the target, trying several IK
+/// piecewise straight path keeps the configured clearance (`ScriptedConfig::clearance`) from the target, trying several IK
 /// starting points: directly, through the arm raised straight up (turning the base there), or
 /// along a shortcut RRT-Connect path; failing all three, the straight path to the first
 /// solution.
@@ -182,7 +217,8 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
     let start: [f64; N_ARM] = std::array::from_fn(|k| start_full[k]);
     // A start already inside the clearance (the hand begins near the target) is checked
     // against the target itself, or no path would ever leave it.
-    let Ok(mut checker) = PathChecker::new(physics.options(), &target, PATH_CLEARANCE) else {
+    let clearance = env.config().scripted.clearance;
+    let Ok(mut checker) = PathChecker::new(physics.options(), &target, clearance) else {
         return Plan::default();
     };
     if !checker.is_free(&start) {
@@ -558,6 +594,13 @@ impl ScriptedController {
             state.planned = false;
             state.segment_start = None;
         }
+        let cartesian = env.config().scripted.route == Route::Cartesian;
+        if !state.planned && cartesian {
+            state.planned = true;
+            state.planned_for = Some(goal);
+            state.standoff = PRE_GRASP_DISTANCE;
+            state.waypoints.clear();
+        }
         if !state.planned {
             state.planned = true;
             state.planned_for = Some(goal);
@@ -574,8 +617,9 @@ impl ScriptedController {
         if !state.reached_pre_grasp && (ee.position - pre_grasp).norm() < self.pre_grasp_tolerance {
             state.reached_pre_grasp = true;
         }
-        let funnel = env.config().scripted.final_approach == FinalApproach::Funnel
-            && (ee.position - goal.position).norm() <= FUNNEL_RADIUS;
+        let funnel = cartesian
+            || (env.config().scripted.final_approach == FinalApproach::Funnel
+                && (ee.position - goal.position).norm() <= FUNNEL_RADIUS);
         let waypoint = if funnel {
             funnel_goal(&goal, &ee.position, state.standoff)
         } else if state.reached_pre_grasp {
