@@ -58,6 +58,21 @@ const Y_ALONG_Z: [f64; 4] = [
     0.0,
 ];
 
+/// The base joint's range as the arm is built, ±degrees ([`ARM`]`[0]`); a task may widen it
+/// (`TaskConfig::base_range_deg`).
+pub const BASE_RANGE_DEG: f64 = ARM[0].range_deg[1];
+
+/// The arm joints' ranges, degrees: [`ARM`]'s, with the base joint's ±`base_range_deg`.
+pub fn arm_ranges_deg(base_range_deg: f64) -> [[f64; 2]; 6] {
+    std::array::from_fn(|k| {
+        if k == 0 {
+            [-base_range_deg, base_range_deg]
+        } else {
+            ARM[k].range_deg
+        }
+    })
+}
+
 /// The six arm links, base to wrist. Torque limits are chosen for slow (≈0.15 rad/s, §4.2)
 /// motion of a 26 kg arm carrying a 40 kg target: 60 N·m at the shoulder gives about
 /// 0.2–0.4 rad/s² with the arm stretched.
@@ -289,12 +304,8 @@ pub fn worldbody_xml(damping: Damping, base_range_deg: f64) -> String {
     ));
     let mut indent = String::from("    ");
     let mut offset = 0.0;
-    for (k, (link, arm_d)) in ARM.iter().zip(damping.arm).enumerate() {
-        let [lo, hi] = if k == 0 {
-            [-base_range_deg, base_range_deg]
-        } else {
-            link.range_deg
-        };
+    let ranges = arm_ranges_deg(base_range_deg);
+    for ((link, arm_d), [lo, hi]) in ARM.iter().zip(damping.arm).zip(ranges) {
         xml.push_str(&format!(
             "{indent}<body name=\"{body}\" pos=\"0 0 {offset}\" childclass=\"robot\">\n\
              {indent}  <inertial pos=\"0 0 {half}\" quat=\"{iq}\" mass=\"{mass}\" diaginertia=\"{inertia}\"/>\n\

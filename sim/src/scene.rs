@@ -87,7 +87,7 @@ impl SceneOptions {
             integrator: Integrator::default(),
             clearance: 0.0,
             scales: ModelScales::default(),
-            base_range_deg: crate::robot::ARM[0].range_deg[1],
+            base_range_deg: crate::robot::BASE_RANGE_DEG,
         }
     }
 
@@ -99,14 +99,8 @@ impl SceneOptions {
 
     /// The arm joints' ranges in this scene, rad.
     pub fn arm_ranges(&self) -> [[f64; 2]; crate::physics::N_ARM] {
-        std::array::from_fn(|k| {
-            let [lo, hi] = if k == 0 {
-                [-self.base_range_deg, self.base_range_deg]
-            } else {
-                crate::robot::ARM[k].range_deg
-            };
-            [lo.to_radians(), hi.to_radians()]
-        })
+        crate::robot::arm_ranges_deg(self.base_range_deg)
+            .map(|[lo, hi]| [lo.to_radians(), hi.to_radians()])
     }
 
     /// No joint damping: the free motion conserves kinetic energy (used by the checks).

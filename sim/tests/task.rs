@@ -50,7 +50,7 @@ fn different_seeds_draw_different_scenarios() {
 /// Runs a random policy over `steps` control steps with resets, checking every observation.
 #[test]
 fn random_policy_runs_ten_thousand_steps_inside_the_spec() {
-    let bounds = observation::bounds();
+    let bounds = observation::bounds(TaskConfig::default().base_range_deg);
     let mut env = CaptureEnv::new(TaskConfig::default()).expect("env");
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut observation = env.reset(0, &spec("random")).expect("reset");

@@ -234,7 +234,7 @@ impl Default for TaskConfig {
             end_on_success: true,
             perturbations: Default::default(),
             scripted: Default::default(),
-            base_range_deg: crate::robot::ARM[0].range_deg[1],
+            base_range_deg: crate::robot::BASE_RANGE_DEG,
         }
     }
 }

@@ -52,11 +52,12 @@ pub const MAX_JOINT_SPEED: f64 = 20.0;
 /// Largest position an observation may report, m.
 pub const MAX_POSITION: f64 = 10.0;
 
-/// Bounds of every entry: [low, high].
-pub fn bounds() -> Vec<[f64; 2]> {
+/// Bounds of every entry: [low, high], on an arm whose base joint turns ±`base_range_deg`
+/// (`TaskConfig::base_range_deg`).
+pub fn bounds(base_range_deg: f64) -> Vec<[f64; 2]> {
     let mut b = vec![[0.0, 0.0]; OBS_DIM];
-    for (k, slot) in b[ARM_Q].iter_mut().enumerate() {
-        let [lo, hi] = crate::robot::ARM[k].range_deg;
+    let ranges = crate::robot::arm_ranges_deg(base_range_deg);
+    for (slot, [lo, hi]) in b[ARM_Q].iter_mut().zip(ranges) {
         *slot = [lo.to_radians() - 0.05, hi.to_radians() + 0.05];
     }
     for i in 0..4 {

@@ -456,7 +456,7 @@ pub(crate) fn simulation(
     simulations: &mut BTreeMap<TargetKind, Physics>,
     kind: TargetKind,
 ) -> Result<&mut Physics> {
-    simulation_with(simulations, kind, crate::robot::ARM[0].range_deg[1])
+    simulation_with(simulations, kind, crate::robot::BASE_RANGE_DEG)
 }
 
 /// The simulation of `kind` in `simulations`, compiled on first use with the base joint's

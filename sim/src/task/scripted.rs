@@ -204,7 +204,7 @@ const SMOOTHING_ATTEMPTS: usize = 200;
 const PRE_GRASP_FALLBACKS: [f64; 4] = [PRE_GRASP_DISTANCE, 0.2, 0.12, 0.06];
 
 /// Joint-space waypoints from the present angles to arm angles at the pre-grasp pose whose
-/// piecewise straight path keeps the configured clearance (`ScriptedConfig::clearance`) from the target, trying several IK
+/// piecewise straight path keeps `ScriptedConfig::clearance` from the target, trying several IK
 /// starting points: directly, through the arm raised straight up (turning the base there), or
 /// along a shortcut RRT-Connect path; failing all three, the straight path to the first
 /// solution.
