@@ -28,6 +28,9 @@ pub enum ClusterError {
     /// A benchmark's cluster did not warm up, or a role stopped during it.
     #[error("bench: {0}")]
     Bench(String),
+    /// A training run's directory, its files or its roles (`crate::training`).
+    #[error("{0}")]
+    Run(String),
     /// A role's task panicked or was cancelled.
     #[error("the {role} task stopped abnormally: {message}")]
     Task { role: &'static str, message: String },

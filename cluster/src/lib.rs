@@ -11,9 +11,10 @@
 //! ([`ClusterSpec::in_process`]); `capture replay`, `capture learner` and `capture actor` each
 //! run one, with the others on other machines; the cross-crate tests build theirs the same way.
 //!
-//! Beside the builder: the named training recipes ([`recipe`]), the metrics record of a
-//! training run ([`record`]) with its JSONL and CSV files ([`metrics_files`]), and the
-//! benchmark of a cluster in one process ([`bench`]).
+//! On it, the one training loop of a run in this process ([`training`]: `capture train`
+//! runs through it). Beside the builder: the named training recipes ([`recipe`]), the metrics
+//! record of a training run ([`record`]) with its JSONL and CSV files ([`metrics_files`]), and
+//! the benchmark of a cluster in one process ([`bench`]).
 
 pub mod bench;
 mod cluster;
@@ -23,6 +24,7 @@ pub mod recipe;
 pub mod record;
 pub mod shutdown;
 pub mod spec;
+pub mod training;
 
 pub use cluster::Cluster;
 pub use error::ClusterError;
@@ -30,3 +32,4 @@ pub use recipe::{Recipe, RecipeName};
 pub use record::Record;
 pub use shutdown::{Shutdown, ShutdownTrigger};
 pub use spec::{ClusterSpec, LearnerRole, ReplayRole};
+pub use training::{Observer, Outcome, PeriodicEvaluation, Training};

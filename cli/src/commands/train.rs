@@ -1,22 +1,21 @@
 //! `capture train`: the README's main job. Replay server, learner, actors and a periodic
 //! evaluator run in one process on one machine, talking over real gRPC on 127.0.0.1 through
-//! the same service code the separate processes use.
+//! the same service code the separate processes use. The flags resolve to a
+//! [`capture_cluster::Training`], whose loop runs the roles; this file draws its progress bar
+//! and the plots.
 
 use super::planner::PlannerArgs;
-use anyhow::Context;
-use capture_actor::ActorConfig;
+use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::{OacConfig, Preset};
-use capture_cluster::metrics_files as metrics;
-use capture_cluster::{Cluster, ClusterSpec, Recipe, RecipeName, Record, shutdown};
+use capture_cluster::{Observer, PeriodicEvaluation, Recipe, RecipeName, Record, Training};
 use capture_learner::{Backend, LearnerConfig, LearnerStatus};
 use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
-use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig, evaluate};
+use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig};
 use clap::Args;
 use serde::Serialize;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
-use tokio::sync::watch;
+use std::time::Duration;
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
@@ -304,21 +303,6 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         !recipe.expert_labels || recipe.residual_scale == 0.0,
         "--expert-labels labels the policy's own action space, so it needs --residual-scale 0"
     );
-    if args.out.exists() && !args.resume && args.out.join("metrics.jsonl").exists() {
-        anyhow::bail!(
-            "{} already holds a run; pass --resume to continue it or choose another --out",
-            args.out.display()
-        );
-    }
-    if args.resume && !args.out.join("config.json").is_file() {
-        anyhow::bail!(
-            "--resume: {} holds no run to continue (no config.json); leave out --resume to \
-             start a new run there",
-            args.out.display()
-        );
-    }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
     let checkpoints = args.out.join("checkpoints");
     let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
     let mut task = capture_config.task.clone();
@@ -382,10 +366,6 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         init_log_std: args.init_log_std,
         init_alpha: args.init_alpha,
     };
-    std::fs::write(
-        args.out.join("config.json"),
-        serde_json::to_vec_pretty(&run_config)?,
-    )?;
 
     // The replay server, the learner with its parameters server and the actor, in this
     // process (plaintext, no tokens).
@@ -401,51 +381,43 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         warm_start_alpha: args.init_alpha,
         ..LearnerConfig::default()
     };
-    // Actor. A resumed run's counters go on from its last record.
-    let before: Record = if args.resume {
-        metrics::last_record(&args.out).unwrap_or_default()
-    } else {
-        Record::default()
-    };
-    let previous_steps = before.env_steps;
     let actor_config = ActorConfig {
         envs: args.envs,
         threads: 2,
-        seed: args.seed.wrapping_add(previous_steps),
+        seed: args.seed,
         scenario: args.scenario.clone(),
         task: train_task.clone(),
         planner: planner_kind,
         planner_weights: planner_weights.clone(),
         oac: oac.clone(),
         backend: args.actor_backend,
-        max_env_steps: Some(args.env_steps.saturating_sub(previous_steps)),
         demonstrators: recipe.demonstrators,
         expert_labels: recipe.expert_labels,
-        // A curriculum goes on from where the resumed run's hand-over point had moved.
-        roll_in_steps: match (recipe.roll_in_curriculum, before.roll_in_horizon) {
-            (Some(_), Some(horizon)) => horizon,
-            _ => recipe.roll_in_steps,
-        },
+        roll_in_steps: recipe.roll_in_steps,
         roll_in_fraction: recipe.roll_in_fraction,
         roll_in_curriculum: recipe.roll_in_curriculum,
         ..ActorConfig::default()
     };
-    let (stop, shutdown) = shutdown::channel();
-    let mut cluster = Cluster::start(
-        ClusterSpec::in_process(replay.clone(), learner_config, vec![actor_config]),
-        &shutdown,
-    )
-    .await?;
-    let replay_address = cluster
-        .replay_address()
-        .context("replay runs here")?
-        .to_owned();
-    let store = cluster.store().context("learner runs here")?.clone();
-    let learner_status = cluster
-        .learner_status()
-        .context("learner runs here")?
-        .clone();
-    let actor_status = cluster.actor_status()[0].clone();
+    let label = if args.sac { "sac" } else { "oac" };
+    let training = Training {
+        out: args.out.clone(),
+        resume: args.resume,
+        env_steps: args.env_steps,
+        replay: replay.clone(),
+        learner: learner_config,
+        actor: actor_config,
+        evaluation: Some(PeriodicEvaluation {
+            every: Duration::from_secs(args.eval_every_s),
+            scenarios: args.eval_scenarios.clone(),
+            episodes: args.eval_episodes,
+            seed: args.seed,
+            label: label.into(),
+            task: task.clone(),
+            oac: oac.clone(),
+            planner,
+        }),
+    };
+    training.prepare(&run_config)?;
 
     let progress = indicatif::ProgressBar::new(args.env_steps);
     progress.set_style(
@@ -454,148 +426,30 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    progress.set_position(previous_steps);
     let _logs_above_the_bar = crate::terminal::logs_above(&progress);
-    let columns = metrics::csv_columns(&Record::default())?;
-    let mut metrics_files = metrics::MetricsFiles::open::<Record>(&args.out, &columns)?;
-    // Until the actor's first insert is acknowledged it knows no replay size; then it is
-    // asked of the replay server (after a resume it holds the restored transitions).
-    let mut replay_client: Option<capture_replay::client::ReplayClient> = None;
-    let start = Instant::now();
-    let mut last_eval = Instant::now();
-    let mut tick = tokio::time::interval(Duration::from_secs(5));
-    let mut last_return = None;
-    let mut last_success = None;
-    let mut last_enclose = None;
-    let mut interrupted = false;
-    let mut actor_result = None;
-    let mut pending_eval: Option<(
-        u64,
-        tokio::task::JoinHandle<anyhow::Result<evaluate::EvaluationReport>>,
-    )> = None;
-    loop {
-        tokio::select! {
-            _ = tick.tick() => {}
-            _ = tokio::signal::ctrl_c() => {
-                progress.println("interrupted: writing final checkpoints");
-                interrupted = true;
-            }
-            result = cluster.actors_finished() => {
-                actor_result = Some(result);
-                break;
-            }
+    let mut bar = Bar {
+        progress: &progress,
+        env_steps: args.env_steps,
+        curriculum: recipe.roll_in_curriculum.is_some(),
+    };
+    let interrupt = async {
+        // Without a signal handler the run goes on to its budget.
+        if tokio::signal::ctrl_c().await.is_err() {
+            std::future::pending::<()>().await;
         }
-        if interrupted {
-            break;
-        }
-        let mut actor = actor_status.borrow().clone();
-        let learner = learner_status_or_published(&learner_status, &store);
-        if actor.replay_size == 0 {
-            actor.replay_size = replay_size(&mut replay_client, &replay_address).await;
-        }
-        last_return = actor.mean_return.or(last_return);
-        last_success = actor.success_rate.or(last_success);
-        last_enclose = actor.enclose_rate.or(last_enclose);
-        let mut eval_success_rate = None;
-        // Evaluations run beside the loop, so metrics keep flowing while one is under way.
-        if pending_eval
-            .as_ref()
-            .is_some_and(|(_, handle)| handle.is_finished())
-        {
-            let (steps, handle) = pending_eval.take().expect("checked above");
-            let report = handle.await??;
-            let (successes, total) = report.overall();
-            eval_success_rate = Some(successes as f64 / total.max(1) as f64);
-            let path = args.out.join(format!("eval-{steps:09}.json"));
-            std::fs::write(&path, serde_json::to_vec_pretty(&report)?)
-                .with_context(|| format!("cannot write {}", path.display()))?;
-        }
-        if pending_eval.is_none() && last_eval.elapsed() >= Duration::from_secs(args.eval_every_s) {
-            last_eval = Instant::now();
-            if let Some(weights) = store.latest() {
-                let blob = weights.blob.to_vec();
-                let oac = oac.clone();
-                let task = task.clone();
-                let planner = planner.clone();
-                let episodes = args.eval_episodes;
-                let set = args.eval_scenarios.clone();
-                let seed = args.seed;
-                let label = if args.sac { "sac" } else { "oac" };
-                let handle = tokio::task::spawn_blocking(move || {
-                    let held_out =
-                        capture_actor::evaluation::HeldOut::of_set(&set, episodes, seed)?;
-                    Ok(capture_actor::evaluation::score_weights(
-                        blob, &oac, label, &task, planner, &held_out,
-                    )?)
-                });
-                pending_eval = Some((actor.env_steps + previous_steps, handle));
-            }
-        }
-        let record = Record::from_status(
-            start.elapsed().as_secs_f64(),
-            &before,
-            &actor,
-            &learner,
-            [last_return, last_success, last_enclose],
-            eval_success_rate,
-        );
-        metrics_files.append(&record)?;
-        progress.set_position(record.env_steps.min(args.env_steps));
-        progress.set_message(format!(
-            "{:.0} upd/s  {:.0} steps/s  return {}  enclose {}  success {}  episodes {} enclosed {} captured {}",
-            learner.updates_per_s,
-            actor.env_steps_per_s,
-            last_return
-                .map(|r| format!("{r:.1}"))
-                .unwrap_or_else(|| "-".into()),
-            last_enclose
-                .map(|s| format!("{:.0}%", 100.0 * s))
-                .unwrap_or_else(|| "-".into()),
-            last_success
-                .map(|s| format!("{:.0}%", 100.0 * s))
-                .unwrap_or_else(|| "-".into()),
-            record.episodes,
-            record.ends.enclosed,
-            record.ends.captured,
-        ) + &match recipe.roll_in_curriculum {
-            Some(_) => format!(
-                "  hand-over {} (captured {}/{} handed over)",
-                actor.roll_in_horizon, record.handed_over_ends.captured, record.handed_over_ends.episodes()
-            ),
-            None => String::new(),
-        });
-    }
-    stop.fire();
-    if let Some(result) = actor_result {
-        result?;
-    }
-    cluster.join().await?;
-    let actor = actor_status.borrow().clone();
-    let learner = learner_status_or_published(&learner_status, &store);
-    let final_record = Record::from_status(
-        start.elapsed().as_secs_f64(),
-        &before,
-        &actor,
-        &learner,
-        [
-            actor.mean_return.or(last_return),
-            actor.success_rate.or(last_success),
-            actor.enclose_rate.or(last_enclose),
-        ],
-        None,
-    );
-    metrics_files.append(&final_record)?;
+    };
+    let outcome = training.run(&mut bar, interrupt).await?;
     // The bar stays where the run stopped (`finish` would fill it to the budget).
-    progress.set_position(final_record.env_steps.max(progress.position()));
-    if interrupted {
+    progress.set_position(outcome.last.env_steps.max(progress.position()));
+    if outcome.interrupted {
         progress.abandon_with_message(format!(
             "interrupted at {} env steps: continue with --resume",
-            final_record.env_steps
+            outcome.last.env_steps
         ));
     } else {
         progress.abandon_with_message("done");
     }
-    let plots = match write_plots(&args.out, if args.sac { "sac" } else { "oac" }) {
+    let plots = match write_plots(&args.out, label) {
         Ok(plots) => plots,
         Err(error) => {
             eprintln!(
@@ -612,41 +466,54 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The learner's latest status, with its update count and weights version no lower than
-/// those of the weights it has published: a resumed learner publishes its checkpoint's
-/// weights at once, but reports its counters only after its first second of updates.
-fn learner_status_or_published(
-    status: &watch::Receiver<LearnerStatus>,
-    store: &capture_learner::ParameterStore,
-) -> LearnerStatus {
-    let mut learner = status.borrow().clone();
-    if let Some(published) = store.latest() {
-        learner.updates = learner.updates.max(published.training_step);
-        learner.version = learner.version.max(published.version);
-    }
-    learner
+/// The progress bar of `capture train`: env steps against the budget, the roles' rates and
+/// the training episodes' outcomes; the loop's notes above it.
+struct Bar<'a> {
+    progress: &'a indicatif::ProgressBar,
+    env_steps: u64,
+    curriculum: bool,
 }
 
-/// The replay server's size, asked over `client` (connected on first use); 0 while it does
-/// not answer (it may still be restoring its checkpoint).
-async fn replay_size(
-    client: &mut Option<capture_replay::client::ReplayClient>,
-    address: &str,
-) -> u64 {
-    let ask = async {
-        if client.is_none() {
-            let config = capture_replay::client::ClientConfig::new(address.to_string());
-            *client = capture_replay::client::ReplayClient::connect(config)
-                .await
-                .ok();
+impl Observer for Bar<'_> {
+    fn started(&mut self, env_steps: u64) {
+        self.progress.set_position(env_steps);
+    }
+
+    fn record(&mut self, record: &Record, actor: &ActorStatus, learner: &LearnerStatus) {
+        let percent = |rate: Option<f64>| {
+            rate.map(|s| format!("{:.0}%", 100.0 * s))
+                .unwrap_or_else(|| "-".into())
+        };
+        self.progress
+            .set_position(record.env_steps.min(self.env_steps));
+        let mut message = format!(
+            "{:.0} upd/s  {:.0} steps/s  return {}  enclose {}  success {}  episodes {} enclosed {} captured {}",
+            learner.updates_per_s,
+            actor.env_steps_per_s,
+            record
+                .train_return
+                .map(|r| format!("{r:.1}"))
+                .unwrap_or_else(|| "-".into()),
+            percent(record.train_enclose_rate),
+            percent(record.train_success_rate),
+            record.episodes,
+            record.ends.enclosed,
+            record.ends.captured,
+        );
+        if self.curriculum {
+            message += &format!(
+                "  hand-over {} (captured {}/{} handed over)",
+                actor.roll_in_horizon,
+                record.handed_over_ends.captured,
+                record.handed_over_ends.episodes()
+            );
         }
-        client.as_mut()?.info().await.ok().map(|info| info.size)
-    };
-    tokio::time::timeout(Duration::from_secs(1), ask)
-        .await
-        .ok()
-        .flatten()
-        .unwrap_or(0)
+        self.progress.set_message(message);
+    }
+
+    fn note(&mut self, message: &str) {
+        self.progress.println(message);
+    }
 }
 
 /// What the run directory `out` holds, for the closing line: the files every run writes,
