@@ -104,7 +104,7 @@ fn baseline(args: BaselineArgs) -> anyhow::Result<()> {
         "scripted baseline, {} held-out episodes per target, seed {}",
         args.episodes, args.seed
     );
-    print!("{}", super::evaluation_table::text(&report));
+    print!("{}", capture_report::table::text(&report));
     Ok(())
 }
 

@@ -2,7 +2,6 @@
 
 mod bench;
 mod env;
-mod evaluation_table;
 mod evaluator;
 mod experiment;
 mod health;

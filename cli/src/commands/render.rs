@@ -210,7 +210,7 @@ fn write_filmstrip(path: &Path, frames: &[&(f64, Frame)]) -> anyhow::Result<()> 
     let root = BitMapBackend::new(path, (columns * w, rows * (h + caption))).into_drawing_area();
     let plot_error = |e: String| anyhow::anyhow!("drawing {}: {e}", path.display());
     root.fill(&WHITE).map_err(|e| plot_error(e.to_string()))?;
-    let captions = super::report::plot::font_ready();
+    let captions = capture_report::plot::font_ready();
     for (k, (time, frame)) in frames.iter().enumerate() {
         let (x, y) = ((k as u32 % 4) * w, (k as u32 / 4) * (h + caption));
         let element = BitMapElement::with_owned_buffer(

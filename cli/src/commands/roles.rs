@@ -578,7 +578,7 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
                 "{}: non-cooperative suite, {} held-out episodes per scenario, seed {}",
                 chosen.label, args.episodes, args.seed
             );
-            print!("{}", super::evaluation_table::suite_text(&report));
+            print!("{}", capture_report::table::suite_text(&report));
         }
         return Ok(());
     }
@@ -606,7 +606,7 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
         "{}: {} held-out episodes per scenario, seed {}",
         chosen.label, args.episodes, args.seed
     );
-    print!("{}", super::evaluation_table::text(&report));
+    print!("{}", capture_report::table::text(&report));
     Ok(())
 }
 

@@ -548,7 +548,7 @@ fn run_contents(out: &std::path::Path, plots: &[&str]) -> Vec<String> {
 /// the files written. A plot with no point yet (no training episode has finished) is not
 /// drawn, and the run says so.
 fn write_plots(out: &std::path::Path, algo: &str) -> anyhow::Result<Vec<&'static str>> {
-    use super::experiment::{plot, report::Curve};
+    use capture_report::{learning::Curve, learning_plot, plot};
     plot::load_font(std::path::Path::new(
         "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
     ))?;
@@ -594,7 +594,7 @@ fn write_plots(out: &std::path::Path, algo: &str) -> anyhow::Result<Vec<&'static
             continue;
         }
         std::fs::create_dir_all(out.join("plots"))?;
-        plot::draw_titled(&out.join("plots").join(file), title, y, &[curve])?;
+        learning_plot::draw_titled(&out.join("plots").join(file), title, y, &[curve])?;
         written.push(file);
     }
     Ok(written)

@@ -6,9 +6,8 @@
 //!   PNG of evaluation return against environment steps, OAC beside SAC.
 
 mod learn;
-pub(super) mod plot;
 mod replay;
-pub(super) mod report;
+mod report;
 
 use clap::{Subcommand, ValueEnum};
 

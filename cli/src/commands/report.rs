@@ -12,14 +12,11 @@
 //! `RUN_DIR/report`): `figNN.png`/`.svg`, `trajectories/<scenario>.csv`, `frames/`,
 //! `table3.json`, `curves.json`, and the page (`--page`, default `OUT/RESULTS.md`).
 
-mod curves;
-mod figures;
-mod page;
-pub(super) mod plot;
-
 use super::policy::{self, Chosen};
 use super::render::{self, PictureOptions};
 use anyhow::Context;
+use capture_report::page::{self, Recording, Report};
+use capture_report::{curves, figures, plot};
 use capture_sim::task::evaluate::{EvaluationReport, SuiteReport};
 use capture_sim::task::strategy::{self, CaptureStrategy};
 use capture_sim::task::trajectory::{self, Trajectory};
@@ -74,37 +71,6 @@ pub struct ReportArgs {
     /// Config file (TOML): the task, the planner and extra scenarios.
     #[arg(long)]
     pub config: Option<PathBuf>,
-}
-
-/// One recorded scenario and what was made of it.
-#[derive(Debug)]
-pub struct Recording {
-    pub trajectory: Trajectory,
-    pub strategy: CaptureStrategy,
-    pub csv: PathBuf,
-    /// Filmstrip, GIF and the filmstrip's times, when rendered.
-    pub pictures: Option<(PathBuf, PathBuf, Vec<f64>)>,
-}
-
-/// Everything the page shows.
-#[derive(Debug)]
-pub struct Report {
-    pub command: String,
-    pub run_dir: PathBuf,
-    pub policy_label: String,
-    pub scripted: bool,
-    /// Why the scripted baseline stands in, when it does without being asked for.
-    pub fallback_reason: Option<String>,
-    pub curves: Vec<curves::AlgoCurve>,
-    pub evaluations: Vec<(String, PathBuf, EvaluationReport)>,
-    pub suites: Vec<(String, PathBuf, SuiteReport)>,
-    pub recordings: Vec<Recording>,
-    /// Figure files by figure name (`fig09`, …).
-    pub figures: Vec<(String, Vec<PathBuf>)>,
-    /// Why there are no pictures, when there are none.
-    pub render_skipped: Option<String>,
-    /// Why there are no plots, when there are none.
-    pub plots_skipped: Option<String>,
 }
 
 fn find_checkpoint(run_dir: &Path) -> Option<PathBuf> {

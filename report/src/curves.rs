@@ -14,9 +14,9 @@
 //! a mean over the few episodes that ended in 5 s, so each run's series is first smoothed by a
 //! trailing moving average over [`SMOOTHING_SHARE`] of its steps; evaluations are not.
 
-use super::plot::{self, Panel};
-use crate::commands::experiment::report::mean_std;
-use anyhow::Context;
+use crate::ReportError;
+use crate::learning::mean_std;
+use crate::plot::{self, Panel};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -63,8 +63,8 @@ pub fn moving_average(points: &[(f64, f64)], window: f64) -> Vec<(f64, f64)> {
 /// A run's metric name and its (env steps, value) points.
 type Series = (&'static str, Vec<(f64, f64)>);
 
-fn read_run(path: &Path) -> anyhow::Result<Option<Series>> {
-    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+fn read_run(path: &Path) -> crate::Result<Option<Series>> {
+    let text = std::fs::read_to_string(path).map_err(|e| ReportError::read(path, e))?;
     // A run in progress may end with half a line: what does not parse is skipped.
     let records: Vec<serde_json::Value> = text
         .lines()
@@ -137,7 +137,7 @@ fn name(path: &Path) -> String {
 }
 
 /// Every run under `run_dir`, in the layouts of the module documentation.
-pub fn discover(run_dir: &Path) -> anyhow::Result<Vec<RunCurve>> {
+pub fn discover(run_dir: &Path) -> crate::Result<Vec<RunCurve>> {
     let mut candidates = vec![(run_dir.to_path_buf(), name(run_dir))];
     for first in subdirs(run_dir) {
         candidates.push((first.clone(), name(&first)));

@@ -1,21 +1,12 @@
-//! The learning-curve PNG: evaluation return against environment steps, one line per algorithm
+//! The learning-curve PNG (register the font first, [`crate::plot::load_font`]): evaluation return against environment steps, one line per algorithm
 //! (mean over seeds) inside a band of ± one standard deviation.
 
 use std::path::Path;
 
-use anyhow::Context;
 use plotters::prelude::*;
-use plotters::style::{FontStyle, register_font};
 
-use super::report::Curve;
-
-/// Registers `path` as the plot's sans-serif font (read once; kept for the process's life).
-pub fn load_font(path: &Path) -> anyhow::Result<()> {
-    let bytes = std::fs::read(path).with_context(|| format!("font {}", path.display()))?;
-    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-    register_font("sans-serif", FontStyle::Normal, bytes)
-        .map_err(|_| anyhow::anyhow!("{} is not a usable TrueType font", path.display()))
-}
+use crate::ReportError;
+use crate::learning::Curve;
 
 /// Colours of the lines, by label: the algorithm's family (a label starts with the algorithm,
 /// such as `oac-delta1-held`) picks blues for OAC, reds for SAC and greys for anything else,
@@ -56,7 +47,7 @@ fn colours(labels: &[&str]) -> Vec<RGBColor> {
 }
 
 /// Draws the learning curves of `task` into `path` (800 × 500 px).
-pub fn draw(path: &Path, task: &str, curves: &[Curve]) -> anyhow::Result<()> {
+pub fn draw(path: &Path, task: &str, curves: &[Curve]) -> crate::Result<()> {
     draw_titled(
         path,
         &format!("{task}: evaluation return (mean ± std over seeds)"),
@@ -66,7 +57,7 @@ pub fn draw(path: &Path, task: &str, curves: &[Curve]) -> anyhow::Result<()> {
 }
 
 /// Draws `curves` under `title` with `y_desc` on the y axis into `path` (800 × 500 px).
-pub fn draw_titled(path: &Path, title: &str, y_desc: &str, curves: &[Curve]) -> anyhow::Result<()> {
+pub fn draw_titled(path: &Path, title: &str, y_desc: &str, curves: &[Curve]) -> crate::Result<()> {
     let points = curves.iter().flat_map(|c| c.points.iter());
     let (mut x_max, mut y_min, mut y_max) = (1.0f64, f64::INFINITY, f64::NEG_INFINITY);
     for &(x, mean, std, _, _) in points {
@@ -79,7 +70,7 @@ pub fn draw_titled(path: &Path, title: &str, y_desc: &str, curves: &[Curve]) -> 
     }
     let pad = ((y_max - y_min) * 0.05).max(1e-3);
     let root = BitMapBackend::new(path, (800, 500)).into_drawing_area();
-    let plot_error = |e: String| anyhow::anyhow!("plotting {}: {e}", path.display());
+    let plot_error = |e: String| ReportError::draw(path, e);
     root.fill(&WHITE).map_err(|e| plot_error(e.to_string()))?;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))

@@ -2,26 +2,39 @@
 //! Text uses DejaVu Sans (registered once); without that font no figure is drawn and the
 //! caller says why.
 
+use crate::ReportError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 /// The font the figures' text uses.
 pub const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
 
+/// Registers `path` as the plots' sans-serif font (read once; kept for the process's life).
+pub fn load_font(path: &Path) -> crate::Result<()> {
+    let bytes = std::fs::read(path).map_err(|e| ReportError::Font {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    register_font("sans-serif", FontStyle::Normal, bytes).map_err(|_| ReportError::Font {
+        path: path.display().to_string(),
+        message: "not a usable TrueType font".into(),
+    })
+}
+
 /// Registers [`FONT`] once; whether figures can carry text.
 pub fn font_ready() -> bool {
     static READY: OnceLock<bool> = OnceLock::new();
-    *READY.get_or_init(
-        || match super::super::experiment::plot::load_font(Path::new(FONT)) {
-            Ok(()) => true,
-            Err(error) => {
-                tracing::warn!("figures need a font: {error:#}");
-                false
-            }
-        },
-    )
+    *READY.get_or_init(|| match load_font(Path::new(FONT)) {
+        Ok(()) => true,
+        Err(error) => {
+            tracing::warn!("figures need a font: {error}");
+            false
+        }
+    })
 }
 
 /// One line, optionally inside a band (x, low, high).
@@ -194,7 +207,7 @@ fn draw_figure<DB: DrawingBackend>(
 }
 
 /// Writes `dir/stem.png` and `dir/stem.svg`; returns their paths (none without the font).
-pub fn save(figure: &Figure, dir: &Path, stem: &str) -> anyhow::Result<Vec<PathBuf>> {
+pub fn save(figure: &Figure, dir: &Path, stem: &str) -> crate::Result<Vec<PathBuf>> {
     if !font_ready() {
         return Ok(Vec::new());
     }
@@ -206,9 +219,9 @@ pub fn save(figure: &Figure, dir: &Path, stem: &str) -> anyhow::Result<Vec<PathB
     );
     let png = dir.join(format!("{stem}.png"));
     draw_figure(BitMapBackend::new(&png, size).into_drawing_area(), figure)
-        .map_err(|e| anyhow::anyhow!("drawing {}: {e}", png.display()))?;
+        .map_err(|e| ReportError::draw(&png, e))?;
     let svg = dir.join(format!("{stem}.svg"));
     draw_figure(SVGBackend::new(&svg, size).into_drawing_area(), figure)
-        .map_err(|e| anyhow::anyhow!("drawing {}: {e}", svg.display()))?;
+        .map_err(|e| ReportError::draw(&svg, e))?;
     Ok(vec![png, svg])
 }

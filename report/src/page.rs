@@ -1,10 +1,44 @@
 //! The results page (Markdown): every figure embedded, every number next to the command that
 //! produced it. Links are relative to the page's own directory.
 
-use super::{Recording, Report};
-use crate::commands::evaluation_table;
+use crate::curves::AlgoCurve;
+use crate::table as evaluation_table;
+use capture_sim::task::evaluate::{EvaluationReport, SuiteReport};
+use capture_sim::task::strategy::CaptureStrategy;
+use capture_sim::task::trajectory::Trajectory;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+
+/// One recorded scenario and what was made of it.
+#[derive(Debug)]
+pub struct Recording {
+    pub trajectory: Trajectory,
+    pub strategy: CaptureStrategy,
+    pub csv: PathBuf,
+    /// Filmstrip, GIF and the filmstrip's times, when rendered.
+    pub pictures: Option<(PathBuf, PathBuf, Vec<f64>)>,
+}
+
+/// Everything the page shows.
+#[derive(Debug)]
+pub struct Report {
+    pub command: String,
+    pub run_dir: PathBuf,
+    pub policy_label: String,
+    pub scripted: bool,
+    /// Why the scripted baseline stands in, when it does without being asked for.
+    pub fallback_reason: Option<String>,
+    pub curves: Vec<AlgoCurve>,
+    pub evaluations: Vec<(String, PathBuf, EvaluationReport)>,
+    pub suites: Vec<(String, PathBuf, SuiteReport)>,
+    pub recordings: Vec<Recording>,
+    /// Figure files by figure name (`fig09`, …).
+    pub figures: Vec<(String, Vec<PathBuf>)>,
+    /// Why there are no pictures, when there are none.
+    pub render_skipped: Option<String>,
+    /// Why there are no plots, when there are none.
+    pub plots_skipped: Option<String>,
+}
 
 /// `path` as a link from a page in `page_dir`.
 fn link(path: &Path, page_dir: &Path) -> String {
@@ -73,7 +107,7 @@ fn facts(out: &mut String, r: &Recording) {
          {:.1} N.\n",
         s.scenario,
         s.target,
-        super::figures::outcome(&r.trajectory),
+        crate::figures::outcome(&r.trajectory),
         s.max_arm_joint_speed_rad_per_s,
         s.peak_contact_force_n
     );
@@ -100,7 +134,7 @@ fn table3(out: &mut String, report: &Report) {
             "| {} | {} | {} | {} | {} | {} | {:.3} | {} | {} | {} | {} | {} / {} | {:.0} | {:.1} |",
             s.scenario,
             s.target,
-            super::figures::outcome(&r.trajectory),
+            crate::figures::outcome(&r.trajectory),
             opt(s.approach_time_s, 1),
             opt(s.switch_position_error_mm, 1),
             opt(s.switch_orientation_error_deg, 2),

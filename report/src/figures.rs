@@ -1,6 +1,6 @@
 //! The paper's Figs. 9–13 and 15–18 as panels of recorded trajectories.
 
-use super::plot::{Figure, Panel, Series};
+use crate::plot::{Figure, Panel, Series};
 use capture_sim::task::trajectory::{Trajectory, TrajectoryStep};
 use plotters::prelude::SeriesLabelPosition;
 
