@@ -324,6 +324,29 @@ impl Dagger {
     }
 }
 
+impl Dagger {
+    /// `updates` more Adam steps on every row so far, the learning rate annealed from the
+    /// rounds' rate to `lr_end` along half a cosine ([`Cloning::fit_annealed`]); returns the
+    /// mean per-entry error before each step, as a round's `fit_error`. With β = 1 (pure
+    /// behaviour cloning) the rounds' own fits change no row, so a short fit per round and one
+    /// long annealed fit at the end give the policy the data's whole worth.
+    pub fn final_fit(&mut self, updates: usize, lr_end: f64) -> Result<f64, ActorError> {
+        Ok(self
+            .cloning
+            .fit_annealed(&self.learner, batch(&self.rows), updates, lr_end)?)
+    }
+
+    /// Adam steps of behaviour cloning so far, the final fit's included.
+    pub fn updates(&self) -> u64 {
+        self.cloning.updates()
+    }
+
+    /// The mean per-entry error of the policy over every row so far.
+    pub fn error_on_rows(&self) -> Result<f64, ActorError> {
+        Ok(ErrorSums::of(&self.learner, batch(&self.rows))?.error())
+    }
+}
+
 fn batch(rows: &LabelledRows) -> LabelledBatch<'_> {
     LabelledBatch {
         obs: &rows.obs,

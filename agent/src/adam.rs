@@ -54,6 +54,11 @@ impl Adam {
         Ok(Self { lr, step: 0, slots })
     }
 
+    /// Sets the learning rate of the steps to come (the moments stay).
+    pub fn set_lr(&mut self, lr: f64) {
+        self.lr = lr;
+    }
+
     /// One step on `grads`: m ← β1 m + (1 − β1) g, v ← β2 v + (1 − β2) g², θ ← θ − lr·m̂/(√v̂ + ε)
     /// with the bias corrections m̂ = m/(1 − β1^t), v̂ = v/(1 − β2^t). A parameter without a
     /// gradient keeps its value and moments; the step count advances regardless, as in

@@ -51,6 +51,8 @@ impl LabelledBatch<'_> {
 pub struct Cloning {
     optimizer: crate::adam::Adam,
     rng: ChaCha8Rng,
+    /// The learning rate it was made with.
+    lr: f64,
     batch_size: usize,
     updates: u64,
 }
@@ -82,6 +84,7 @@ impl Cloning {
                 lr,
             )?,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            lr,
             batch_size,
             updates: 0,
         })
@@ -100,6 +103,43 @@ impl Cloning {
         rows: LabelledBatch<'_>,
         updates: usize,
     ) -> Result<f64> {
+        let lr = self.lr;
+        self.fit_scheduled(learner, rows, updates, &|_| lr)
+    }
+
+    /// As [`Cloning::fit`], with the learning rate of step k (of `updates`) annealed from the
+    /// rate it was made with down to `lr_end` along half a cosine,
+    /// lr_k = lr_end + (lr − lr_end)·(1 + cos(π·k/updates))/2. The fit of a network to a
+    /// teacher's labels ends in Adam's noise floor at a constant rate; annealing lowers that
+    /// floor. The rate goes back to the one it was made with afterwards.
+    pub fn fit_annealed(
+        &mut self,
+        learner: &Learner,
+        rows: LabelledBatch<'_>,
+        updates: usize,
+        lr_end: f64,
+    ) -> Result<f64> {
+        if !(lr_end >= 0.0 && lr_end.is_finite()) {
+            return Err(AgentError::Config(format!(
+                "behaviour cloning's final learning rate must be finite and >= 0, not {lr_end}"
+            )));
+        }
+        let lr = self.lr;
+        let error = self.fit_scheduled(learner, rows, updates, &|k| {
+            cosine_rate(lr, lr_end, k, updates)
+        });
+        self.optimizer.set_lr(lr);
+        error
+    }
+
+    /// `updates` Adam steps at the rate `rate(k)` for step k.
+    fn fit_scheduled(
+        &mut self,
+        learner: &Learner,
+        rows: LabelledBatch<'_>,
+        updates: usize,
+        rate: &dyn Fn(usize) -> f64,
+    ) -> Result<f64> {
         let n = rows.rows(learner)?;
         if n == 0 {
             return Err(AgentError::Shape {
@@ -117,7 +157,8 @@ impl Cloning {
             Vec::with_capacity(b * a),
         );
         let mut total = 0.0;
-        for _ in 0..updates {
+        for k in 0..updates {
+            self.optimizer.set_lr(rate(k));
             obs.clear();
             labels.clear();
             weights.clear();
@@ -151,6 +192,16 @@ impl Cloning {
     pub fn error(learner: &Learner, rows: LabelledBatch<'_>) -> Result<f64> {
         Ok(ErrorSums::of(learner, rows)?.error())
     }
+}
+
+/// The learning rate of step `k` of `n` on half a cosine from `from` (k = 0) towards `to`
+/// (reached at k = n).
+pub fn cosine_rate(from: f64, to: f64, k: usize, n: usize) -> f64 {
+    if n == 0 {
+        return from;
+    }
+    let phase = std::f64::consts::PI * k as f64 / n as f64;
+    to + (from - to) * (1.0 + phase.cos()) / 2.0
 }
 
 /// Σ w (tanh μ_T − â)² and Σ w over some rows: the parts of [`Cloning::error`], which add up
@@ -214,10 +265,8 @@ mod tests {
     use crate::config::{Dims, OacConfig};
     use candle_core::Device;
 
-    /// Cloning fits a fixed smooth map of the observation: the error on rows it never saw
-    /// falls tenfold, the critics do not move, and entries of weight 0 are not fitted.
-    #[test]
-    fn cloning_fits_a_smooth_expert_and_leaves_the_critics_alone() {
+    /// The tests' small problem: 4 observation entries, 2 action entries, 64×64 layers.
+    fn small() -> (Dims, OacConfig) {
         let dims = Dims {
             obs_dim: 4,
             act_dim: 2,
@@ -226,6 +275,14 @@ mod tests {
             hidden_sizes: [64, 64],
             ..OacConfig::oac_reference()
         };
+        (dims, cfg)
+    }
+
+    /// Cloning fits a fixed smooth map of the observation: the error on rows it never saw
+    /// falls tenfold, the critics do not move, and entries of weight 0 are not fitted.
+    #[test]
+    fn cloning_fits_a_smooth_expert_and_leaves_the_critics_alone() {
+        let (dims, cfg) = small();
         let learner = Learner::new(&cfg, dims, &Device::Cpu).expect("learner");
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let make = |rng: &mut ChaCha8Rng, n: usize| {
@@ -283,5 +340,66 @@ mod tests {
             weights: &weights,
         };
         assert!(cloning.fit(&learner, bad, 1).is_err());
+    }
+
+    #[test]
+    fn the_cosine_rate_runs_from_the_start_rate_to_the_end_rate() {
+        assert_eq!(cosine_rate(1e-3, 1e-5, 0, 100), 1e-3);
+        assert!((cosine_rate(1e-3, 1e-5, 50, 100) - (1e-3 + 1e-5) / 2.0).abs() < 1e-15);
+        assert!((cosine_rate(1e-3, 1e-5, 100, 100) - 1e-5).abs() < 1e-15);
+        assert!(cosine_rate(1e-3, 1e-5, 90, 100) < cosine_rate(1e-3, 1e-5, 80, 100));
+        assert_eq!(cosine_rate(1e-3, 0.0, 0, 0), 1e-3);
+    }
+
+    /// From the same start, on the same minibatches, a fit annealed to a small rate ends with
+    /// a lower error on its training rows than one at the constant rate; an annealed fit whose
+    /// end rate is the start rate is the constant fit, step for step.
+    #[test]
+    fn annealing_the_rate_lowers_the_fit_error() {
+        let (dims, cfg) = small();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let n = 2048;
+        let obs: Vec<f32> = (0..n * 4).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+        let labels: Vec<f32> = (0..n)
+            .flat_map(|r| {
+                let x = &obs[r * 4..(r + 1) * 4];
+                [
+                    (0.8 * (x[0] - 0.5 * x[1])).tanh(),
+                    (0.6 * x[2] * x[3]).tanh(),
+                ]
+            })
+            .collect();
+        let weights = vec![1.0f32; n * 2];
+        let rows = LabelledBatch {
+            obs: &obs,
+            labels: &labels,
+            weights: &weights,
+        };
+        let fitted = |anneal_to: Option<f64>| {
+            let learner = Learner::new(&cfg, dims, &Device::Cpu).expect("learner");
+            // A high rate and small minibatches: the constant fit soon stops improving and
+            // jitters at Adam's noise floor, which the annealed fit settles below.
+            let mut cloning = Cloning::new(&learner, 1e-2, 16, 0).expect("cloning");
+            match anneal_to {
+                None => cloning.fit(&learner, rows, 2000),
+                Some(lr_end) => cloning.fit_annealed(&learner, rows, 2000, lr_end),
+            }
+            .expect("fit");
+            (
+                Cloning::error(&learner, rows).expect("error"),
+                learner.to_bytes().expect("blob"),
+            )
+        };
+        let (constant, constant_blob) = fitted(None);
+        let (annealed, _) = fitted(Some(1e-5));
+        assert!(
+            annealed < 0.8 * constant,
+            "annealed {annealed} against constant {constant}"
+        );
+        let (same, same_blob) = fitted(Some(1e-2));
+        assert_eq!((same, same_blob), (constant, constant_blob));
+        let learner = Learner::new(&cfg, dims, &Device::Cpu).expect("learner");
+        let mut cloning = Cloning::new(&learner, 1e-2, 16, 0).expect("cloning");
+        assert!(cloning.fit_annealed(&learner, rows, 1, f64::NAN).is_err());
     }
 }

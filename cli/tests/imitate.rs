@@ -22,6 +22,7 @@ fn bad_noise_and_hand_over_settings_are_clear_errors() {
         ("--expert-noise-quiet=NaN", "quiet"),
         ("--hand-over=-1", "hand-over"),
         ("--hidden-sizes=16", "two widths"),
+        ("--final-lr=-1", "final-lr"),
     ] {
         let output = capture(&[
             "imitate",
@@ -44,8 +45,8 @@ fn bad_noise_and_hand_over_settings_are_clear_errors() {
 }
 
 /// Two short rounds with noise on the teacher and a hand-over: round 0 is the teacher's, round
-/// 1 the policy's (β = 0), every policy episode counts whether it took over, and the run's
-/// checkpoint and config are written.
+/// 1 the policy's (β = 0), every policy episode counts whether it took over, the final annealed
+/// fit runs after them, and the run's checkpoint and config are written.
 #[test]
 fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -70,6 +71,8 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
         "0.1",
         "--hand-over",
         "0.4",
+        "--final-updates",
+        "20",
         "--seed",
         "3",
     ]);
@@ -98,4 +101,14 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
     assert_eq!(config["dagger"]["episodes"]["hand_over_m"], 0.4);
     assert_eq!(config["dagger"]["episodes"]["expert_noise"]["sigma"], 0.1);
     assert!(out.join("learner.safetensors").is_file());
+    // The final annealed fit ran after the rounds' 2 × 5 steps.
+    let final_fit: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("final-fit.json")).expect("final-fit.json"))
+            .expect("JSON");
+    assert_eq!(final_fit["updates"], 20);
+    assert_eq!(final_fit["total_updates"], 30);
+    for key in ["fit_error", "error_on_rows_after"] {
+        let error = final_fit[key].as_f64().expect("an error");
+        assert!(error.is_finite() && error >= 0.0, "{key}: {final_fit}");
+    }
 }

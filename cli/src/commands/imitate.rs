@@ -41,6 +41,14 @@ pub struct ImitateArgs {
     /// Rows per Adam step.
     #[arg(long, default_value_t = 256)]
     pub batch_size: usize,
+    /// Adam steps of one more fit on every row after the last round, with the learning rate
+    /// annealed from `--lr` to `--final-lr` along half a cosine; 0 is none. Its result is
+    /// `final-fit.json`, and the saved policy is the one after it.
+    #[arg(long, default_value_t = 0)]
+    pub final_updates: usize,
+    /// The learning rate the final fit ends at.
+    #[arg(long, default_value_t = 1e-5)]
+    pub final_lr: f64,
     /// Widths of the policy's two hidden layers (the critics get the same; they are not
     /// trained here), as `256,256` or `256 256`. Default: the preset's.
     #[arg(long, value_delimiter = ',', num_args = 1..=2)]
@@ -150,6 +158,11 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
     };
     episodes.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     anyhow::ensure!(
+        args.final_lr.is_finite() && args.final_lr >= 0.0,
+        "--final-lr {} is not a learning rate (finite and >= 0)",
+        args.final_lr
+    );
+    anyhow::ensure!(
         !args.out.join("rounds.jsonl").exists(),
         "{} already holds a run; choose another --out",
         args.out.display()
@@ -210,6 +223,27 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         episodes: args.check_episodes,
         seed: args.check_seed,
     };
+    // The held-out check of the policy `blob`: written to `path`, and its captures per
+    // scenario returned.
+    let check = |blob: Vec<u8>,
+                 label: &str,
+                 path: &std::path::Path|
+     -> anyhow::Result<Vec<(String, usize, usize)>> {
+        let evaluation = capture_actor::evaluation::score_weights(
+            blob,
+            &oac,
+            label,
+            &task,
+            planner.clone(),
+            &held_out,
+        )?;
+        std::fs::write(path, serde_json::to_vec_pretty(&evaluation)?)?;
+        Ok(evaluation
+            .targets
+            .iter()
+            .map(|t| (t.scenario.clone(), t.successes, t.episodes))
+            .collect())
+    };
     for round in 0..args.rounds {
         let (policy_episodes, policy_captured) = (AtomicUsize::new(0), AtomicUsize::new(0));
         bar.set_message(format!("round {round}"));
@@ -230,25 +264,11 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
             .save(&args.out.join("learner.safetensors"))?;
         let check = if args.check_episodes > 0 {
             bar.set_message(format!("round {round}: held-out check"));
-            let evaluation = capture_actor::evaluation::score_weights(
+            Some(check(
                 dagger.learner().actor_bytes()?,
-                &oac,
                 &format!("imitate round {round}"),
-                &task,
-                planner.clone(),
-                &held_out,
-            )?;
-            std::fs::write(
-                args.out.join(format!("check-round{round}.json")),
-                serde_json::to_vec_pretty(&evaluation)?,
-            )?;
-            Some(
-                evaluation
-                    .targets
-                    .iter()
-                    .map(|t| (t.scenario.clone(), t.successes, t.episodes))
-                    .collect::<Vec<_>>(),
-            )
+                &args.out.join(format!("check-round{round}.json")),
+            )?)
         } else {
             None
         };
@@ -269,6 +289,42 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
             check = ?check,
             "DAgger round"
         );
+    }
+    if args.final_updates > 0 {
+        bar.set_message(format!(
+            "final fit: {} updates, learning rate {} to {}",
+            args.final_updates, args.lr, args.final_lr
+        ));
+        let fit_error = dagger.final_fit(args.final_updates, args.final_lr)?;
+        let error_after = dagger.error_on_rows()?;
+        dagger
+            .learner()
+            .save(&args.out.join("learner.safetensors"))?;
+        let check = if args.check_episodes > 0 {
+            bar.set_message("final fit: held-out check");
+            Some(check(
+                dagger.learner().actor_bytes()?,
+                "imitate final fit",
+                &args.out.join("check-final.json"),
+            )?)
+        } else {
+            None
+        };
+        let summary = serde_json::json!({
+            "updates": args.final_updates,
+            "lr": args.lr,
+            "final_lr": args.final_lr,
+            "fit_error": fit_error,
+            "error_on_rows_after": error_after,
+            "total_updates": dagger.updates(),
+            "check": check,
+            "wall_s": started.elapsed().as_secs_f64(),
+        });
+        std::fs::write(
+            args.out.join("final-fit.json"),
+            serde_json::to_vec_pretty(&summary)?,
+        )?;
+        tracing::info!(fit_error, error_after, check = ?check, "final fit");
     }
     bar.finish_and_clear();
     println!(
