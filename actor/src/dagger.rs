@@ -9,9 +9,11 @@
 //! the paper's state at all, and its weights are the "BC" of "BC, then RL". Every env step,
 //! the controller's and the policy's, is counted.
 
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use candle_core::Tensor;
 use capture_agent::cloning::{Cloning, ErrorSums, LabelledBatch};
 use capture_agent::{Dims, Learner, OacConfig};
 use capture_planner::PlannerKind;
@@ -336,6 +338,79 @@ impl Dagger {
             .fit_annealed(&self.learner, batch(&self.rows), updates, lr_end)?)
     }
 
+    /// Rows so far.
+    pub fn rows(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Writes every row so far to `path` as safetensors: `obs` [n, OBS_DIM], `expert_action`
+    /// and `expert_weight` [n, ACT_DIM], f32. [`Dagger::load_rows`] reads it back, so that a
+    /// fit can be repeated on the same rows without running their episodes again.
+    pub fn save_rows(&self, path: &Path) -> Result<(), ActorError> {
+        let failed = |e: candle_core::Error| ActorError::Rows {
+            path: path.to_owned(),
+            message: e.to_string(),
+        };
+        let n = self.rows.len();
+        let device = candle_core::Device::Cpu;
+        let tensors = std::collections::HashMap::from([
+            (
+                ROWS_OBS.to_string(),
+                Tensor::from_slice(&self.rows.obs, (n, OBS_DIM), &device).map_err(failed)?,
+            ),
+            (
+                ROWS_LABELS.to_string(),
+                Tensor::from_slice(&self.rows.labels, (n, ACT_DIM), &device).map_err(failed)?,
+            ),
+            (
+                ROWS_WEIGHTS.to_string(),
+                Tensor::from_slice(&self.rows.weights, (n, ACT_DIM), &device).map_err(failed)?,
+            ),
+        ]);
+        candle_core::safetensors::save(&tensors, path).map_err(failed)
+    }
+
+    /// Adds the rows of a file [`Dagger::save_rows`] wrote; returns how many. A file that is
+    /// not one (other tensors, shapes or types) is refused and adds nothing.
+    pub fn load_rows(&mut self, path: &Path) -> Result<usize, ActorError> {
+        let refused = |message: String| ActorError::Rows {
+            path: path.to_owned(),
+            message,
+        };
+        let tensors = candle_core::safetensors::load(path, &candle_core::Device::Cpu)
+            .map_err(|e| refused(e.to_string()))?;
+        let column = |name: &str, width: usize| -> Result<Vec<f32>, ActorError> {
+            let tensor = tensors
+                .get(name)
+                .ok_or_else(|| refused(format!("no `{name}` tensor")))?;
+            match tensor.dims() {
+                [_, w] if *w == width && tensor.dtype() == candle_core::DType::F32 => tensor
+                    .flatten_all()
+                    .and_then(|t| t.to_vec1::<f32>())
+                    .map_err(|e| refused(e.to_string())),
+                dims => Err(refused(format!(
+                    "`{name}` is {:?} {dims:?}, not f32 [rows, {width}]",
+                    tensor.dtype()
+                ))),
+            }
+        };
+        let mut rows = LabelledRows {
+            obs: column(ROWS_OBS, OBS_DIM)?,
+            labels: column(ROWS_LABELS, ACT_DIM)?,
+            weights: column(ROWS_WEIGHTS, ACT_DIM)?,
+        };
+        let n = rows.len();
+        if rows.labels.len() != n * ACT_DIM || rows.weights.len() != n * ACT_DIM {
+            return Err(refused(format!(
+                "{n} observations but {} labels and {} weights",
+                rows.labels.len() / ACT_DIM,
+                rows.weights.len() / ACT_DIM
+            )));
+        }
+        self.rows.append(&mut rows);
+        Ok(n)
+    }
+
     /// Adam steps of behaviour cloning so far, the final fit's included.
     pub fn updates(&self) -> u64 {
         self.cloning.updates()
@@ -346,6 +421,11 @@ impl Dagger {
         Ok(ErrorSums::of(&self.learner, batch(&self.rows))?.error())
     }
 }
+
+/// The tensors of a rows file ([`Dagger::save_rows`]).
+const ROWS_OBS: &str = "obs";
+const ROWS_LABELS: &str = "expert_action";
+const ROWS_WEIGHTS: &str = "expert_weight";
 
 fn batch(rows: &LabelledRows) -> LabelledBatch<'_> {
     LabelledBatch {

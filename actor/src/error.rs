@@ -33,6 +33,9 @@ pub enum ActorError {
     Config(String),
     #[error("the environment thread stopped: {0}")]
     Thread(String),
+    /// A file of labelled rows (`Dagger::save_rows`) could not be written, read or used.
+    #[error("labelled rows {}: {message}", path.display())]
+    Rows { path: PathBuf, message: String },
 }
 
 impl From<ReplayError> for ActorError {

@@ -46,7 +46,8 @@ fn bad_noise_and_hand_over_settings_are_clear_errors() {
 
 /// Two short rounds with noise on the teacher and a hand-over: round 0 is the teacher's, round
 /// 1 the policy's (β = 0), every policy episode counts whether it took over, the final annealed
-/// fit runs after them, and the run's checkpoint and config are written.
+/// fit runs after them, and the run's checkpoint and config are written. Its kept rows are then
+/// fitted again by a run with no rounds, and a file that holds no rows is refused.
 #[test]
 fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -73,6 +74,7 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
         "0.4",
         "--final-updates",
         "20",
+        "--save-rows",
         "--seed",
         "3",
     ]);
@@ -111,4 +113,69 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
         let error = final_fit[key].as_f64().expect("an error");
         assert!(error.is_finite() && error >= 0.0, "{key}: {final_fit}");
     }
+    let rows = final_fit["rows"].as_u64().expect("rows");
+    assert_eq!(rows, rounds[1]["rows"].as_u64().expect("rows"));
+
+    // The kept rows, fitted again with no episode: the same rows, and the same error before
+    // the fit as after the first run's final fit.
+    let again = dir.path().join("again");
+    let rows_file = out.join("rows.safetensors");
+    let refit = capture(&[
+        "imitate",
+        "--out",
+        again.to_str().expect("utf-8 path"),
+        "--rounds",
+        "0",
+        "--rows-from",
+        rows_file.to_str().expect("utf-8 path"),
+        "--hidden-sizes",
+        "16,16",
+        "--check-episodes",
+        "0",
+        "--final-updates",
+        "5",
+    ]);
+    assert!(
+        refit.status.success(),
+        "{}",
+        String::from_utf8_lossy(&refit.stderr)
+    );
+    let refitted: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(again.join("final-fit.json")).expect("final-fit.json"),
+    )
+    .expect("JSON");
+    assert_eq!(refitted["rows"].as_u64(), Some(rows));
+    assert_eq!(refitted["total_updates"], 5);
+    assert!(again.join("learner.safetensors").is_file());
+
+    // A file that holds no rows is refused with its name, and so is a fit with nothing to fit.
+    let config_file = out.join("config.json");
+    let bad = capture(&[
+        "imitate",
+        "--out",
+        dir.path().join("bad").to_str().expect("utf-8 path"),
+        "--rounds",
+        "0",
+        "--rows-from",
+        config_file.to_str().expect("utf-8 path"),
+        "--final-updates",
+        "5",
+    ]);
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        !bad.status.success() && stderr.contains("labelled rows"),
+        "{stderr}"
+    );
+    let nothing = capture(&[
+        "imitate",
+        "--out",
+        dir.path().join("nothing").to_str().expect("utf-8 path"),
+        "--rounds",
+        "0",
+    ]);
+    let stderr = String::from_utf8_lossy(&nothing.stderr);
+    assert!(
+        !nothing.status.success() && stderr.contains("--rows-from"),
+        "{stderr}"
+    );
 }

@@ -49,6 +49,15 @@ pub struct ImitateArgs {
     /// The learning rate the final fit ends at.
     #[arg(long, default_value_t = 1e-5)]
     pub final_lr: f64,
+    /// Write every row to `<out>/rows.safetensors` after the rounds (before the final fit),
+    /// for a later `--rows-from`.
+    #[arg(long)]
+    pub save_rows: bool,
+    /// Start from the rows of this file (a `rows.safetensors` of `--save-rows`) before the
+    /// rounds: with `--rounds 0 --final-updates N`, a fit on rows kept from an earlier run,
+    /// with no episodes.
+    #[arg(long)]
+    pub rows_from: Option<PathBuf>,
     /// Widths of the policy's two hidden layers (the critics get the same; they are not
     /// trained here), as `256,256` or `256 256`. Default: the preset's.
     #[arg(long, value_delimiter = ',', num_args = 1..=2)]
@@ -158,6 +167,10 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
     };
     episodes.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     anyhow::ensure!(
+        args.rounds > 0 || args.rows_from.is_some(),
+        "--rounds 0 needs --rows-from: there would be no rows to fit"
+    );
+    anyhow::ensure!(
         args.final_lr.is_finite() && args.final_lr >= 0.0,
         "--final-lr {} is not a learning rate (finite and >= 0)",
         args.final_lr
@@ -208,6 +221,10 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         })?,
     )?;
     let mut dagger = Dagger::new(config, planner.clone())?;
+    if let Some(path) = &args.rows_from {
+        let rows = dagger.load_rows(path)?;
+        tracing::info!(rows, from = %path.display(), "labelled rows loaded");
+    }
     let bar = indicatif::ProgressBar::new((args.rounds * args.episodes) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -290,6 +307,9 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
             "DAgger round"
         );
     }
+    if args.save_rows {
+        dagger.save_rows(&args.out.join("rows.safetensors"))?;
+    }
     if args.final_updates > 0 {
         bar.set_message(format!(
             "final fit: {} updates, learning rate {} to {}",
@@ -317,6 +337,8 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
             "fit_error": fit_error,
             "error_on_rows_after": error_after,
             "total_updates": dagger.updates(),
+            "rows": dagger.rows(),
+            "rows_from": args.rows_from,
             "check": check,
             "wall_s": started.elapsed().as_secs_f64(),
         });
