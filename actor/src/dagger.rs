@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use candle_core::Tensor;
 use capture_agent::cloning::{Cloning, ErrorSums, LabelledBatch};
-use capture_agent::{Dims, Learner, OacConfig};
+use capture_agent::{Backend, Dims, Learner, OacConfig};
 use capture_planner::PlannerKind;
 use capture_sim::CapturePlanner;
 use capture_sim::task::labelled::{
@@ -60,8 +60,12 @@ pub struct DaggerConfig {
     /// Noise on what the controller does in its own episodes (DART; its rows keep the clean
     /// label), and where the policy takes over in its own.
     pub episodes: LabelledOptions,
-    /// Threads that run episodes side by side.
+    /// Threads that run episodes side by side, and that the fits use.
     pub threads: usize,
+    /// Who takes the fits' Adam steps: the fused CPU kernels or candle's autograd. Both draw
+    /// the same minibatches and compute the same gradients.
+    #[serde(default)]
+    pub backend: Backend,
     /// Seed of the training poses, of who acts in each episode and of the minibatches.
     pub seed: u64,
 }
@@ -159,7 +163,14 @@ impl Dagger {
         config.validate()?;
         let spec = scenario::find(&config.scenario, &[])?;
         let learner = Learner::new(&config.oac, DIMS, &candle_core::Device::Cpu)?;
-        let cloning = Cloning::new(&learner, config.lr, config.batch_size, config.seed)?;
+        let cloning = Cloning::on(
+            config.backend,
+            config.threads,
+            &learner,
+            config.lr,
+            config.batch_size,
+            config.seed,
+        )?;
         Ok(Self {
             config,
             spec,
@@ -467,6 +478,7 @@ mod tests {
                 hand_over_m: 0.0,
             },
             threads,
+            backend: Backend::Fused,
             seed: 5,
         }
     }

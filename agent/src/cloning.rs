@@ -7,12 +7,19 @@
 //! the learner's blob (`Learner::to_bytes`, `Learner::save`) holds the cloned policy, with
 //! the critics and α as they were: a checkpoint that `capture evaluate` scores and that RL
 //! goes on from. log σ_T is not trained.
+//!
+//! Two engines take the steps, chosen by [`Backend`]: candle's autograd (on the learner's
+//! device) or the fused CPU kernels ([`crate::fused`]), which hold a flat copy of the policy and
+//! write it back after each fit. Both draw the same minibatches from the same seed and compute
+//! the same gradients (tested tensor by tensor below).
 
 use candle_core::Tensor;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::backend::Backend;
 use crate::error::{AgentError, Result};
+use crate::fused::cloning::FusedCloning;
 use crate::learner::Learner;
 use crate::losses;
 
@@ -47,9 +54,15 @@ impl LabelledBatch<'_> {
     }
 }
 
+/// Who takes the Adam steps.
+enum Engine {
+    Candle(crate::adam::Adam),
+    Fused(Box<FusedCloning>),
+}
+
 /// The optimiser and sampler of behaviour cloning.
 pub struct Cloning {
-    optimizer: crate::adam::Adam,
+    engine: Engine,
     rng: ChaCha8Rng,
     /// The learning rate it was made with.
     lr: f64,
@@ -59,7 +72,12 @@ pub struct Cloning {
 
 impl std::fmt::Debug for Cloning {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let engine = match self.engine {
+            Engine::Candle(_) => Backend::Candle,
+            Engine::Fused(_) => Backend::Fused,
+        };
         f.debug_struct("Cloning")
+            .field("engine", &engine)
             .field("batch_size", &self.batch_size)
             .field("updates", &self.updates)
             .finish_non_exhaustive()
@@ -67,22 +85,49 @@ impl std::fmt::Debug for Cloning {
 }
 
 impl Cloning {
-    /// Adam at learning rate `lr` over `learner`'s policy parameters; minibatches of
-    /// `batch_size` rows drawn with replacement, seeded by `seed`.
+    /// Adam at learning rate `lr` over `learner`'s policy parameters, stepped by candle's
+    /// autograd; minibatches of `batch_size` rows drawn with replacement, seeded by `seed`.
     pub fn new(learner: &Learner, lr: f64, batch_size: usize, seed: u64) -> Result<Self> {
+        Self::on(Backend::Candle, 1, learner, lr, batch_size, seed)
+    }
+
+    /// As [`Cloning::new`], with the steps taken by `backend`: [`Backend::Fused`] runs them on
+    /// the CPU kernels with `threads` threads (the learner must be on the CPU), and
+    /// [`Backend::Candle`] on the learner's device.
+    pub fn on(
+        backend: Backend,
+        threads: usize,
+        learner: &Learner,
+        lr: f64,
+        batch_size: usize,
+        seed: u64,
+    ) -> Result<Self> {
         if !(lr > 0.0 && lr.is_finite()) || batch_size == 0 {
             return Err(AgentError::Config(format!(
                 "behaviour cloning needs lr > 0 and batch_size > 0, not {lr} and {batch_size}"
             )));
         }
-        Ok(Self {
-            optimizer: crate::adam::Adam::new(
+        let engine = match backend {
+            Backend::Candle => Engine::Candle(crate::adam::Adam::new(
                 crate::learner::named(
                     &crate::learner::parameter_names(&[crate::weights::POLICY]),
                     &learner.policy_vars,
                 ),
                 lr,
-            )?,
+            )?),
+            Backend::Fused => {
+                if !learner.device().is_cpu() {
+                    return Err(AgentError::Config(
+                        "the fused behaviour cloning runs on the CPU; use the candle backend \
+                         for a learner on a GPU"
+                            .into(),
+                    ));
+                }
+                Engine::Fused(Box::new(FusedCloning::new(learner, lr, threads)?))
+            }
+        };
+        Ok(Self {
+            engine,
             rng: ChaCha8Rng::seed_from_u64(seed),
             lr,
             batch_size,
@@ -128,7 +173,9 @@ impl Cloning {
         let error = self.fit_scheduled(learner, rows, updates, &|k| {
             cosine_rate(lr, lr_end, k, updates)
         });
-        self.optimizer.set_lr(lr);
+        if let Engine::Candle(optimizer) = &mut self.engine {
+            optimizer.set_lr(lr);
+        }
         error
     }
 
@@ -156,9 +203,11 @@ impl Cloning {
             Vec::with_capacity(b * a),
             Vec::with_capacity(b * a),
         );
+        if let Engine::Fused(fused) = &mut self.engine {
+            fused.load_from(learner)?;
+        }
         let mut total = 0.0;
         for k in 0..updates {
-            self.optimizer.set_lr(rate(k));
             obs.clear();
             labels.clear();
             weights.clear();
@@ -168,17 +217,27 @@ impl Cloning {
                 labels.extend_from_slice(&rows.labels[r * a..(r + 1) * a]);
                 weights.extend_from_slice(&rows.weights[r * a..(r + 1) * a]);
             }
-            let device = learner.device();
-            let obs_t = Tensor::from_slice(&obs, (b, o), device)?;
-            let labels_t = Tensor::from_slice(&labels, (b, a), device)?;
-            let weights_t = Tensor::from_slice(&weights, (b, a), device)?;
-            let mean_action = learner.policy.forward(&obs_t)?.mean.tanh()?;
-            let loss = losses::behaviour_cloning(&mean_action, &labels_t, &weights_t)?;
+            let value = match &mut self.engine {
+                Engine::Candle(optimizer) => {
+                    optimizer.set_lr(rate(k));
+                    let device = learner.device();
+                    let obs_t = Tensor::from_slice(&obs, (b, o), device)?;
+                    let labels_t = Tensor::from_slice(&labels, (b, a), device)?;
+                    let weights_t = Tensor::from_slice(&weights, (b, a), device)?;
+                    let mean_action = learner.policy.forward(&obs_t)?.mean.tanh()?;
+                    let loss = losses::behaviour_cloning(&mean_action, &labels_t, &weights_t)?;
+                    let value = loss.to_dtype(candle_core::DType::F64)?.to_scalar::<f64>()?;
+                    optimizer.backward_step(&loss)?;
+                    value
+                }
+                Engine::Fused(fused) => fused.step(&obs, &labels, &weights, b, rate(k)),
+            };
             let weight_sum: f64 = weights.iter().map(|&w| f64::from(w)).sum();
-            let value = loss.to_dtype(candle_core::DType::F64)?.to_scalar::<f64>()?;
             total += crate::update::bc_error(value, b, weight_sum);
-            self.optimizer.backward_step(&loss)?;
             self.updates += 1;
+        }
+        if let Engine::Fused(fused) = &self.engine {
+            fused.store_into(learner)?;
         }
         Ok(if updates > 0 {
             total / updates as f64
@@ -340,6 +399,149 @@ mod tests {
             weights: &weights,
         };
         assert!(cloning.fit(&learner, bad, 1).is_err());
+    }
+
+    /// Rows of a random problem of `dims`: observations in [−1, 1], labels in (−1, 1), and
+    /// weights of which a fifth are 0.
+    fn random_rows(dims: Dims, n: usize, seed: u64) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let obs = (0..n * dims.obs_dim)
+            .map(|_| rng.random_range(-1.0f32..1.0))
+            .collect();
+        let labels = (0..n * dims.act_dim)
+            .map(|_| rng.random_range(-0.99f32..0.99))
+            .collect();
+        let weights = (0..n * dims.act_dim)
+            .map(|_| {
+                if rng.random_bool(0.2) {
+                    0.0
+                } else {
+                    rng.random_range(0.5f32..2.0)
+                }
+            })
+            .collect();
+        (obs, labels, weights)
+    }
+
+    /// ‖x‖ of a tensor, in f64.
+    fn norm(tensor: &Tensor) -> f64 {
+        tensor
+            .to_dtype(candle_core::DType::F64)
+            .and_then(|t| t.sqr()?.sum_all()?.sqrt()?.to_scalar::<f64>())
+            .expect("norm")
+    }
+
+    /// The fused step's gradients of every policy tensor equal candle's autograd on the same
+    /// parameters and minibatch, to a relative 1e-4 per tensor (both in f32): at the capture
+    /// task's sizes (obs 66, act 14, 256×256, batch 256) on one thread and two, and on a
+    /// batch of 3 (the few-row products). The loss values agree too.
+    #[test]
+    fn fused_gradients_equal_candles_tensor_by_tensor() {
+        let dims = crate::CAPTURE_DIMS;
+        let cfg = OacConfig::oac_reference();
+        assert_eq!(cfg.hidden_sizes, [256, 256]);
+        let learner = Learner::new(&cfg, dims, &Device::Cpu).expect("learner");
+        for (rows, threads) in [(256, 1), (256, 2), (3, 1), (3, 2)] {
+            let (obs, labels, weights) = random_rows(dims, rows, rows as u64);
+            let (o, a) = (dims.obs_dim, dims.act_dim);
+            let obs_t = Tensor::from_slice(&obs, (rows, o), &Device::Cpu).expect("obs");
+            let labels_t = Tensor::from_slice(&labels, (rows, a), &Device::Cpu).expect("labels");
+            let weights_t = Tensor::from_slice(&weights, (rows, a), &Device::Cpu).expect("weights");
+            let mean_action = learner
+                .policy
+                .forward(&obs_t)
+                .and_then(|out| Ok(out.mean.tanh()?))
+                .expect("forward");
+            let loss =
+                losses::behaviour_cloning(&mean_action, &labels_t, &weights_t).expect("loss");
+            let want_loss = loss.to_scalar::<f32>().expect("scalar");
+            let grads = loss.backward().expect("backward");
+            let mut fused = FusedCloning::new(&learner, 1e-3, threads).expect("fused");
+            let got_loss = fused.gradients_of(&obs, &labels, &weights, rows);
+            assert!(
+                (got_loss - f64::from(want_loss)).abs() <= 1e-5 * f64::from(want_loss),
+                "loss {got_loss} against {want_loss}"
+            );
+            let got = fused.gradients().expect("gradients");
+            let vars = crate::learner::named(
+                &crate::learner::parameter_names(&[crate::weights::POLICY]),
+                &learner.policy_vars,
+            );
+            assert_eq!(vars.len(), 6);
+            assert_eq!(got.len(), 6);
+            for (name, var) in vars {
+                let want = grads.get(var.as_tensor()).expect("candle's gradient");
+                let (_, actual) = got.iter().find(|(n, _)| *n == name).expect("tensor");
+                assert_eq!(want.dims(), actual.dims(), "{name}");
+                let gap = norm(&(actual - want).expect("gap"));
+                let scale = norm(want);
+                assert!(scale > 1e-7, "{name}: candle's gradient vanishes");
+                assert!(
+                    gap <= 1e-4 * scale,
+                    "{name}, {rows} rows, {threads} threads: ‖Δ‖ {gap:e} against ‖g‖ {scale:e}"
+                );
+            }
+        }
+    }
+
+    /// Both engines, from the same start and seed, draw the same minibatches and fit alike: the
+    /// errors on the training rows after 300 steps agree to 2 %, both far below the start, and
+    /// the fused engine wrote its parameters back into the learner (which the error reads).
+    /// Bad rows are an error for either engine.
+    #[test]
+    fn the_fused_engine_fits_as_candle_does() {
+        let (dims, cfg) = small();
+        let (obs, _, weights) = random_rows(dims, 1024, 9);
+        let labels: Vec<f32> = (0..1024)
+            .flat_map(|r| {
+                let x = &obs[r * 4..(r + 1) * 4];
+                [
+                    (0.8 * (x[0] - 0.5 * x[1])).tanh(),
+                    (0.6 * x[2] * x[3]).tanh(),
+                ]
+            })
+            .collect();
+        let rows = LabelledBatch {
+            obs: &obs,
+            labels: &labels,
+            weights: &weights,
+        };
+        let start = Cloning::error(
+            &Learner::new(&cfg, dims, &Device::Cpu).expect("learner"),
+            rows,
+        )
+        .expect("error");
+        let fitted = |backend: Backend, threads: usize| {
+            let learner = Learner::new(&cfg, dims, &Device::Cpu).expect("learner");
+            let mut cloning =
+                Cloning::on(backend, threads, &learner, 1e-3, 64, 4).expect("cloning");
+            let during = cloning
+                .fit_annealed(&learner, rows, 300, 1e-4)
+                .expect("fit");
+            assert_eq!(cloning.updates(), 300);
+            let after = Cloning::error(&learner, rows).expect("error");
+            let blob = learner.to_bytes().expect("blob");
+            let bad = LabelledBatch {
+                obs: &obs[..5],
+                labels: &labels,
+                weights: &weights,
+            };
+            assert!(cloning.fit(&learner, bad, 1).is_err());
+            (during, after, blob)
+        };
+        let (candle_during, candle_after, _) = fitted(Backend::Candle, 1);
+        let (fused_during, fused_after, fused_blob) = fitted(Backend::Fused, 1);
+        assert!(candle_after < start / 5.0, "{start} -> {candle_after}");
+        for (got, want) in [(fused_during, candle_during), (fused_after, candle_after)] {
+            assert!(
+                (got - want).abs() <= 0.02 * want,
+                "fused {got} against candle {want}"
+            );
+        }
+        // The fused fit cuts every minibatch in the same two halves whatever its threads, so
+        // two threads give the same weights, bit for bit.
+        let (_, _, two_threads) = fitted(Backend::Fused, 2);
+        assert!(fused_blob == two_threads, "the fit depends on the threads");
     }
 
     #[test]

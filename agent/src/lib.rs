@@ -16,7 +16,8 @@
 //! - [`actor`]: [`Actor`], what an environment worker holds (policy + both critics).
 //! - [`backend`]: [`Backend`], fused or candle, wherever a caller can choose.
 //! - [`weights`]: names, seeded init, safetensors blobs (actor and learner).
-//! - [`noise`], [`device`], [`error`]; [`bench`](mod@bench): learner and actor throughput.
+//! - [`noise`], [`device`], [`error`]; [`bench`](mod@bench): learner and actor throughput;
+//!   [`cloning_bench`]: behaviour cloning's steps/s, candle against fused.
 //!
 //! Shapes: B rows (transitions or observations), `obs_dim`, `act_dim` (|A|); actions are in
 //! (−1, 1) after tanh. All parameters are f32.
@@ -27,6 +28,7 @@ pub mod backend;
 pub mod batch;
 pub mod bench;
 pub mod cloning;
+pub mod cloning_bench;
 pub mod config;
 pub mod critic;
 pub mod device;

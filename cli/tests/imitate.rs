@@ -23,6 +23,7 @@ fn bad_noise_and_hand_over_settings_are_clear_errors() {
         ("--hand-over=-1", "hand-over"),
         ("--hidden-sizes=16", "two widths"),
         ("--final-lr=-1", "final-lr"),
+        ("--backend=cuda", "fused or candle"),
     ] {
         let output = capture(&[
             "imitate",
@@ -118,35 +119,54 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
 
     // The kept rows, fitted again with no episode: the same rows, and the same error before
     // the fit as after the first run's final fit.
-    let again = dir.path().join("again");
     let rows_file = out.join("rows.safetensors");
-    let refit = capture(&[
-        "imitate",
-        "--out",
-        again.to_str().expect("utf-8 path"),
-        "--rounds",
-        "0",
-        "--rows-from",
-        rows_file.to_str().expect("utf-8 path"),
-        "--hidden-sizes",
-        "16,16",
-        "--check-episodes",
-        "0",
-        "--final-updates",
-        "5",
-    ]);
-    assert!(
-        refit.status.success(),
-        "{}",
-        String::from_utf8_lossy(&refit.stderr)
-    );
-    let refitted: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(again.join("final-fit.json")).expect("final-fit.json"),
-    )
-    .expect("JSON");
+    let refit = |name: &str, backend: &str| {
+        let again = dir.path().join(name);
+        let output = capture(&[
+            "imitate",
+            "--out",
+            again.to_str().expect("utf-8 path"),
+            "--rounds",
+            "0",
+            "--rows-from",
+            rows_file.to_str().expect("utf-8 path"),
+            "--hidden-sizes",
+            "16,16",
+            "--check-episodes",
+            "0",
+            "--final-updates",
+            "5",
+            "--backend",
+            backend,
+        ]);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        assert!(again.join("learner.safetensors").is_file());
+        let summary: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(again.join("final-fit.json")).expect("final-fit.json"),
+        )
+        .expect("JSON");
+        summary
+    };
+    let refitted = refit("again", "fused");
     assert_eq!(refitted["rows"].as_u64(), Some(rows));
     assert_eq!(refitted["total_updates"], 5);
-    assert!(again.join("learner.safetensors").is_file());
+    assert_eq!(refitted["backend"], "fused");
+    assert!(refitted["fit_wall_s"].as_f64().is_some_and(|s| s > 0.0));
+
+    // The same refit on candle's autograd draws the same minibatches and computes the same
+    // gradients, so it ends at the fused refit's error (to float rounding).
+    let on_candle = refit("on-candle", "candle");
+    let error =
+        |summary: &serde_json::Value| summary["error_on_rows_after"].as_f64().expect("an error");
+    let (fused, candle) = (error(&refitted), error(&on_candle));
+    assert!(
+        (fused - candle).abs() <= 1e-3 * candle,
+        "fused {fused} against candle {candle}"
+    );
 
     // A file that holds no rows is refused with its name, and so is a fit with nothing to fit.
     let config_file = out.join("config.json");

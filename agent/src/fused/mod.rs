@@ -7,6 +7,7 @@
 //! numbers up to float rounding (tested against it), and writes the same weight blobs.
 
 mod actor;
+pub(crate) mod cloning;
 mod dense;
 mod flops;
 pub(crate) mod state;

@@ -23,6 +23,9 @@ pub enum BenchCommand {
     /// Full OAC learner updates per second (batch 256, obs 66, act 14, 256x256), beside the
     /// PyTorch reference when torch is importable.
     Learner(bench_learner::LearnerArgs),
+    /// Behaviour cloning Adam steps per second (batch 256, obs 66, act 14, 256x256): candle's
+    /// autograd beside the fused kernels, in alternating rounds.
+    Cloning(bench_learner::CloningArgs),
     /// Optimistic exploration actions per second for batches of 1, 8 and 32 observations.
     Act(bench_learner::ActArgs),
     /// Replay, parameters server, learner and N actors in one process over loopback gRPC:
@@ -50,6 +53,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Replay(args) => bench_replay::replay(args),
         BenchCommand::Learner(args) => bench_learner::learner(args),
         BenchCommand::Act(args) => bench_learner::act(args),
+        BenchCommand::Cloning(args) => bench_learner::cloning(args),
         BenchCommand::Cluster(args) => bench_cluster::cluster(args),
     }
 }

@@ -229,3 +229,63 @@ pub fn act(args: ActArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[derive(Debug, Args)]
+pub struct CloningArgs {
+    /// Threads for candle (sets RAYON_NUM_THREADS and CANDLE_NUM_THREADS) and for the fused
+    /// engine's products.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Timed rounds per engine, alternating; the report gives min, median and max.
+    #[arg(long, default_value_t = 5)]
+    pub rounds: usize,
+    /// Adam steps per round.
+    #[arg(long, default_value_t = 200)]
+    pub steps_per_round: usize,
+    /// Rows per step.
+    #[arg(long, default_value_t = 256)]
+    pub batch: usize,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn cloning(args: CloningArgs) -> anyhow::Result<()> {
+    crate::commands::set_compute_threads(args.threads)?;
+    let report =
+        capture_agent::cloning_bench::cloning(&capture_agent::cloning_bench::CloningBenchConfig {
+            threads: args.threads,
+            rounds: args.rounds,
+            steps_per_round: args.steps_per_round,
+            batch: args.batch,
+            ..Default::default()
+        })?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+        return Ok(());
+    }
+    println!(
+        "behaviour cloning Adam steps/s: batch {}, obs {}, act {}, hidden {}x2, {} thread(s), {} rounds x {} steps, {} rows",
+        report.config.batch,
+        capture_agent::CAPTURE_DIMS.obs_dim,
+        capture_agent::CAPTURE_DIMS.act_dim,
+        bench::BENCH_HIDDEN,
+        report.config.threads,
+        report.config.rounds,
+        report.config.steps_per_round,
+        report.config.rows,
+    );
+    println!("CPU: {} ({})", report.cpu_model, report.cpu_simd);
+    println!(
+        "{:<10} {:>10} {:>10} {:>10}",
+        "engine", "min", "median", "max"
+    );
+    for row in &report.engines {
+        println!(
+            "{:<10} {:>10.1} {:>10.1} {:>10.1}",
+            row.engine, row.min_steps_per_s, row.median_steps_per_s, row.max_steps_per_s
+        );
+    }
+    println!("fused / candle = {:.2}", report.fused_to_candle);
+    Ok(())
+}

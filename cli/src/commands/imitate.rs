@@ -105,9 +105,14 @@ pub struct ImitateArgs {
     /// pre-grasp stand-off (0.3) asks the policy for the final approach and enclosing alone.
     #[arg(long, default_value_t = 0.0)]
     pub hand_over: f64,
-    /// Threads that run episodes side by side.
+    /// Threads that run episodes side by side, and that the fits use.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// Who takes the fits' Adam steps: `fused` (the hand-written CPU kernels, the faster on a
+    /// CPU) or `candle` (candle's autograd, on a GPU where the build has CUDA). Both draw the
+    /// same minibatches and compute the same gradients.
+    #[arg(long, default_value = "fused")]
+    pub backend: capture_agent::Backend,
     /// Seed of the training poses, of the initial weights and of the minibatches.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -208,6 +213,7 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         teacher: args.expert == Expert::Teacher,
         episodes,
         threads: args.threads,
+        backend: args.backend,
         seed: args.seed,
     };
     std::fs::write(
@@ -315,7 +321,9 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
             "final fit: {} updates, learning rate {} to {}",
             args.final_updates, args.lr, args.final_lr
         ));
+        let fit_started = std::time::Instant::now();
         let fit_error = dagger.final_fit(args.final_updates, args.final_lr)?;
+        let fit_wall_s = fit_started.elapsed().as_secs_f64();
         let error_after = dagger.error_on_rows()?;
         dagger
             .learner()
@@ -340,6 +348,8 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
             "rows": dagger.rows(),
             "rows_from": args.rows_from,
             "check": check,
+            "backend": args.backend.name(),
+            "fit_wall_s": fit_wall_s,
             "wall_s": started.elapsed().as_secs_f64(),
         });
         std::fs::write(
