@@ -87,3 +87,37 @@ fn a_tiny_learner_bench_reports_its_work_against_the_peak() {
     assert!(report["torch_updates_per_s"].is_null(), "{report}");
     assert_eq!(report["torch_note"], "skipped (--no-torch)", "{report}");
 }
+
+#[test]
+fn a_tiny_cloning_bench_reports_both_engines_and_their_ratio() {
+    let report = bench_json(&[
+        "cloning",
+        "--threads",
+        "1",
+        "--rounds",
+        "1",
+        "--steps-per-round",
+        "2",
+        "--batch",
+        "16",
+    ]);
+    let engines = report["engines"].as_array().expect("engines");
+    let rate = |name: &str| {
+        engines
+            .iter()
+            .find(|row| row["engine"] == name)
+            .and_then(|row| row["median_steps_per_s"].as_f64())
+            .unwrap_or(f64::NAN)
+    };
+    assert!(rate("candle") > 0.0 && rate("fused") > 0.0, "{report}");
+    let ratio = report["fused_to_candle"].as_f64().expect("ratio");
+    assert!(
+        (ratio - rate("fused") / rate("candle")).abs() < 1e-9 * ratio,
+        "{report}"
+    );
+    assert_eq!(report["config"]["batch"], 16, "{report}");
+    assert!(
+        report["cpu_model"].is_string() && report["cpu_simd"].is_string(),
+        "{report}"
+    );
+}
