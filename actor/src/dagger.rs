@@ -66,6 +66,10 @@ pub struct DaggerConfig {
     /// the same minibatches and compute the same gradients.
     #[serde(default)]
     pub backend: Backend,
+    /// Whether the fits run on observations standardised by the first fit's rows
+    /// ([`Cloning::standardize_inputs`]; the checkpoint is the same function of the raw state).
+    #[serde(default)]
+    pub standardize_inputs: bool,
     /// Seed of the training poses, of who acts in each episode and of the minibatches.
     pub seed: u64,
 }
@@ -170,7 +174,8 @@ impl Dagger {
             config.lr,
             config.batch_size,
             config.seed,
-        )?;
+        )?
+        .standardize_inputs(config.standardize_inputs);
         Ok(Self {
             config,
             spec,
@@ -478,6 +483,7 @@ mod tests {
                 hand_over_m: 0.0,
             },
             threads,
+            standardize_inputs: false,
             backend: Backend::Fused,
             seed: 5,
         }

@@ -12,6 +12,15 @@
 //! device) or the fused CPU kernels ([`crate::fused`]), which hold a flat copy of the policy and
 //! write it back after each fit. Both draw the same minibatches from the same seed and compute
 //! the same gradients (tested tensor by tensor below).
+//!
+//! With [`Cloning::standardize_inputs`] the fits take their steps on standardised
+//! observations, (o − m) / s per entry with the mean m and standard deviation s of the rows of
+//! the first fit (the usual input normalisation of behaviour cloning, as in robomimic). The
+//! policy's first layer is moved into those coordinates before each fit,
+//! W' = W·diag(s), b' = b + W·m, and back after it, so the network outside a fit is the same
+//! function of the raw observation and every checkpoint keeps its format. The paper's state
+//! mixes metres of distance with rad/s of joint speed and centimetres of P − x near the
+//! grasp; standardised, every entry reaches the first layer at the same scale.
 
 use candle_core::Tensor;
 use rand::{Rng, SeedableRng};
@@ -63,6 +72,10 @@ enum Engine {
 /// The optimiser and sampler of behaviour cloning.
 pub struct Cloning {
     engine: Engine,
+    /// Whether the fits run on standardised observations, and, once the first fit has
+    /// measured them, the rows' per-entry mean and scale.
+    standardize: bool,
+    input_scale: Option<InputScale>,
     rng: ChaCha8Rng,
     /// The learning rate it was made with.
     lr: f64,
@@ -128,11 +141,27 @@ impl Cloning {
         };
         Ok(Self {
             engine,
+            standardize: false,
+            input_scale: None,
             rng: ChaCha8Rng::seed_from_u64(seed),
             lr,
             batch_size,
             updates: 0,
         })
+    }
+
+    /// Fits on standardised observations (module docs). The mean and scale are measured on
+    /// the rows of the first fit and kept for every later one, so that Adam's moments stay in
+    /// one set of coordinates.
+    pub fn standardize_inputs(mut self, on: bool) -> Self {
+        self.standardize = on;
+        self
+    }
+
+    /// The per-entry mean and scale the fits standardise with (`None` before the first fit, or
+    /// without [`Cloning::standardize_inputs`]).
+    pub fn input_scale(&self) -> Option<&InputScale> {
+        self.input_scale.as_ref()
     }
 
     /// Steps taken so far.
@@ -198,6 +227,13 @@ impl Cloning {
         let dims = learner.dims();
         let (o, a) = (dims.obs_dim, dims.act_dim);
         let b = self.batch_size;
+        if self.standardize && self.input_scale.is_none() {
+            self.input_scale = Some(InputScale::of(rows.obs, o));
+        }
+        let scale = self.input_scale.clone();
+        if let Some(scale) = &scale {
+            scale.move_first_layer(learner, Direction::IntoStandard)?;
+        }
         let (mut obs, mut labels, mut weights) = (
             Vec::with_capacity(b * o),
             Vec::with_capacity(b * a),
@@ -214,6 +250,10 @@ impl Cloning {
             for _ in 0..b {
                 let r = self.rng.random_range(0..n);
                 obs.extend_from_slice(&rows.obs[r * o..(r + 1) * o]);
+                if let Some(scale) = &scale {
+                    let at = obs.len() - o;
+                    scale.apply(&mut obs[at..]);
+                }
                 labels.extend_from_slice(&rows.labels[r * a..(r + 1) * a]);
                 weights.extend_from_slice(&rows.weights[r * a..(r + 1) * a]);
             }
@@ -239,6 +279,9 @@ impl Cloning {
         if let Engine::Fused(fused) = &self.engine {
             fused.store_into(learner)?;
         }
+        if let Some(scale) = &scale {
+            scale.move_first_layer(learner, Direction::OutOfStandard)?;
+        }
         Ok(if updates > 0 {
             total / updates as f64
         } else {
@@ -250,6 +293,116 @@ impl Cloning {
     /// `rows` (no step taken): the fit on rows it was not trained on.
     pub fn error(learner: &Learner, rows: LabelledBatch<'_>) -> Result<f64> {
         Ok(ErrorSums::of(learner, rows)?.error())
+    }
+}
+
+/// Below this standard deviation an observation entry is scaled by it instead (an entry
+/// that barely varies in the rows is not blown up).
+pub const INPUT_STD_FLOOR: f32 = 1e-2;
+
+/// The per-entry mean m and scale s = max(std, [`INPUT_STD_FLOOR`]) of observations.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputScale {
+    pub mean: Vec<f32>,
+    pub scale: Vec<f32>,
+}
+
+/// Which way [`InputScale::move_first_layer`] moves the first layer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Direction {
+    /// W' = W·diag(s), b' = b + W·m: the same function of (o − m) / s as before of o.
+    IntoStandard,
+    /// The inverse.
+    OutOfStandard,
+}
+
+impl InputScale {
+    /// The statistics of the rows of `obs` (`dim` entries each), summed in f64.
+    pub fn of(obs: &[f32], dim: usize) -> Self {
+        let n = (obs.len() / dim.max(1)).max(1) as f64;
+        let mut sum = vec![0.0f64; dim];
+        let mut square = vec![0.0f64; dim];
+        for row in obs.chunks_exact(dim) {
+            for (k, &x) in row.iter().enumerate() {
+                sum[k] += f64::from(x);
+                square[k] += f64::from(x) * f64::from(x);
+            }
+        }
+        let mean: Vec<f64> = sum.iter().map(|s| s / n).collect();
+        let scale = square
+            .iter()
+            .zip(&mean)
+            .map(|(q, m)| ((q / n - m * m).max(0.0).sqrt() as f32).max(INPUT_STD_FLOOR))
+            .collect();
+        Self {
+            mean: mean.into_iter().map(|m| m as f32).collect(),
+            scale,
+        }
+    }
+
+    /// Standardises one observation in place.
+    pub fn apply(&self, row: &mut [f32]) {
+        for ((x, m), s) in row.iter_mut().zip(&self.mean).zip(&self.scale) {
+            *x = (*x - m) / s;
+        }
+    }
+
+    /// Rewrites `learner`'s `policy.fc1` (weight `[hidden, obs_dim]`, bias `[hidden]`) so
+    /// that the network computes the same function in the other coordinates.
+    fn move_first_layer(&self, learner: &Learner, direction: Direction) -> Result<()> {
+        let vars = crate::learner::named(
+            &crate::learner::parameter_names(&[crate::weights::POLICY]),
+            &learner.policy_vars,
+        );
+        let find = |name: &str| {
+            vars.iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, v)| v.clone())
+                .ok_or_else(|| AgentError::Weights(format!("missing tensor {name}")))
+        };
+        let (weight, bias) = (find("policy.fc1.weight")?, find("policy.fc1.bias")?);
+        let device = learner.device();
+        let mut w = weight
+            .as_tensor()
+            .to_device(&candle_core::Device::Cpu)?
+            .to_vec2::<f32>()?;
+        let mut b = bias
+            .as_tensor()
+            .to_device(&candle_core::Device::Cpu)?
+            .to_vec1::<f32>()?;
+        let (hidden, input) = (w.len(), self.mean.len());
+        for (row, bias) in w.iter_mut().zip(b.iter_mut()) {
+            if row.len() != input {
+                return Err(AgentError::Shape {
+                    column: "obs",
+                    expected: row.len(),
+                    got: input,
+                });
+            }
+            if direction == Direction::OutOfStandard {
+                for (x, s) in row.iter_mut().zip(&self.scale) {
+                    *x /= s;
+                }
+            }
+            let shift: f64 = row
+                .iter()
+                .zip(&self.mean)
+                .map(|(x, m)| f64::from(*x) * f64::from(*m))
+                .sum();
+            *bias = match direction {
+                Direction::IntoStandard => (f64::from(*bias) + shift) as f32,
+                Direction::OutOfStandard => (f64::from(*bias) - shift) as f32,
+            };
+            if direction == Direction::IntoStandard {
+                for (x, s) in row.iter_mut().zip(&self.scale) {
+                    *x *= s;
+                }
+            }
+        }
+        let flat: Vec<f32> = w.into_iter().flatten().collect();
+        weight.set(&Tensor::from_vec(flat, (hidden, input), device)?)?;
+        bias.set(&Tensor::from_vec(b, hidden, device)?)?;
+        Ok(())
     }
 }
 
@@ -603,5 +756,122 @@ mod tests {
         let learner = Learner::new(&cfg, dims, &Device::Cpu).expect("learner");
         let mut cloning = Cloning::new(&learner, 1e-2, 16, 0).expect("cloning");
         assert!(cloning.fit_annealed(&learner, rows, 1, f64::NAN).is_err());
+    }
+
+    /// Moving the first layer into standardised coordinates leaves the policy the same
+    /// function: its action on (o − m) / s then equals the original's on o, and moving back
+    /// restores the original weights.
+    #[test]
+    fn the_first_layer_moves_into_standard_coordinates_and_back() {
+        let dims = crate::CAPTURE_DIMS;
+        let cfg = OacConfig::oac_reference();
+        let learner = Learner::new(&cfg, dims, &Device::Cpu).expect("learner");
+        let o = dims.obs_dim;
+        let (mut obs, _, _) = random_rows(dims, 64, 1);
+        for (k, x) in obs.iter_mut().enumerate() {
+            // Entries of very different sizes and offsets, as in the capture state.
+            *x = *x * [2.0, 0.05, 0.01, 1.0][k % o % 4] + [1.5, -0.3, 0.0, 0.2][k % o % 4];
+        }
+        let scale = InputScale::of(&obs, o);
+        assert!(scale.scale.iter().all(|&s| s >= INPUT_STD_FLOOR));
+        let action = |learner: &Learner, obs: &[f32]| {
+            let t = Tensor::from_slice(obs, (obs.len() / o, o), &Device::Cpu).expect("obs");
+            learner
+                .policy
+                .deterministic(&t)
+                .and_then(|a| Ok(a.flatten_all()?.to_vec1::<f32>()?))
+                .expect("action")
+        };
+        let before = action(&learner, &obs);
+        let blob = learner.to_bytes().expect("blob");
+        scale
+            .move_first_layer(&learner, Direction::IntoStandard)
+            .expect("into");
+        let mut standard = obs.clone();
+        for row in standard.chunks_exact_mut(o) {
+            scale.apply(row);
+        }
+        let largest_gap = |other: &[f32]| {
+            before
+                .iter()
+                .zip(other)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max)
+        };
+        let gap = largest_gap(&action(&learner, &standard));
+        assert!(
+            gap < 1e-4,
+            "the moved layer computes another function: {gap}"
+        );
+        assert!(action(&learner, &obs) != before, "the layer did not move");
+        scale
+            .move_first_layer(&learner, Direction::OutOfStandard)
+            .expect("out");
+        let gap = largest_gap(&action(&learner, &obs));
+        assert!(gap < 1e-4, "moving back changed the policy: {gap}");
+        let old = crate::weights::from_safetensors(&blob, &Device::Cpu).expect("old");
+        let new =
+            crate::weights::from_safetensors(&learner.to_bytes().expect("blob"), &Device::Cpu)
+                .expect("new");
+        let w = (&old["policy.fc1.weight"] - &new["policy.fc1.weight"]).expect("gap");
+        assert!(norm(&w) <= 1e-5 * norm(&old["policy.fc1.weight"]));
+        // A scale of another width is an error, not a panic.
+        let narrow = InputScale::of(&obs[..4 * 8], 4);
+        assert!(
+            narrow
+                .move_first_layer(&learner, Direction::IntoStandard)
+                .is_err()
+        );
+    }
+
+    /// On observations whose entries differ in scale by 10⁴ (a label that rests on an entry of
+    /// centimetres beside entries of tens of metres), a fit on standardised inputs ends with
+    /// under a hundredth of the error of the same fit on raw inputs (2.3e-5 against 0.097
+    /// here), with either engine; the error is
+    /// measured on the raw rows, so the fitted layer was moved back.
+    #[test]
+    fn standardised_inputs_fit_badly_scaled_entries_better() {
+        let (dims, cfg) = small();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let n = 2048;
+        let obs: Vec<f32> = (0..n * 4)
+            .map(|k| {
+                let x = rng.random_range(-1.0f32..1.0);
+                [50.0 + 30.0 * x, 0.01 * x, 2.0 + x, 0.003 * x][k % 4]
+            })
+            .collect();
+        let labels: Vec<f32> = (0..n)
+            .flat_map(|r| {
+                let x = &obs[r * 4..(r + 1) * 4];
+                [
+                    (60.0 * x[1]).tanh(),
+                    (200.0 * x[3] - 0.3 * (x[2] - 2.0)).tanh(),
+                ]
+            })
+            .collect();
+        let weights = vec![1.0f32; n * 2];
+        let rows = LabelledBatch {
+            obs: &obs,
+            labels: &labels,
+            weights: &weights,
+        };
+        for backend in [Backend::Candle, Backend::Fused] {
+            let fitted = |standardize: bool| {
+                let learner = Learner::new(&cfg, dims, &Device::Cpu).expect("learner");
+                let mut cloning = Cloning::on(backend, 1, &learner, 3e-3, 64, 2)
+                    .expect("cloning")
+                    .standardize_inputs(standardize);
+                cloning
+                    .fit_annealed(&learner, rows, 2000, 1e-4)
+                    .expect("fit");
+                assert_eq!(cloning.input_scale().is_some(), standardize);
+                Cloning::error(&learner, rows).expect("error")
+            };
+            let (raw, standard) = (fitted(false), fitted(true));
+            assert!(
+                standard < 0.01 * raw,
+                "{backend:?}: standardised {standard} against raw {raw}"
+            );
+        }
     }
 }

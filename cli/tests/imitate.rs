@@ -120,9 +120,9 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
     // The kept rows, fitted again with no episode: the same rows, and the same error before
     // the fit as after the first run's final fit.
     let rows_file = out.join("rows.safetensors");
-    let refit = |name: &str, backend: &str| {
+    let refit = |name: &str, backend: &str, extra: &[&str]| {
         let again = dir.path().join(name);
-        let output = capture(&[
+        let mut args = vec![
             "imitate",
             "--out",
             again.to_str().expect("utf-8 path"),
@@ -138,7 +138,9 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
             "5",
             "--backend",
             backend,
-        ]);
+        ];
+        args.extend_from_slice(extra);
+        let output = capture(&args);
         assert!(
             output.status.success(),
             "{}",
@@ -151,7 +153,7 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
         .expect("JSON");
         summary
     };
-    let refitted = refit("again", "fused");
+    let refitted = refit("again", "fused", &[]);
     assert_eq!(refitted["rows"].as_u64(), Some(rows));
     assert_eq!(refitted["total_updates"], 5);
     assert_eq!(refitted["backend"], "fused");
@@ -159,13 +161,24 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
 
     // The same refit on candle's autograd draws the same minibatches and computes the same
     // gradients, so it ends at the fused refit's error (to float rounding).
-    let on_candle = refit("on-candle", "candle");
+    let on_candle = refit("on-candle", "candle", &[]);
     let error =
         |summary: &serde_json::Value| summary["error_on_rows_after"].as_f64().expect("an error");
     let (fused, candle) = (error(&refitted), error(&on_candle));
     assert!(
         (fused - candle).abs() <= 1e-3 * candle,
         "fused {fused} against candle {candle}"
+    );
+
+    // With standardised inputs the refit is recorded as such, and its error is read on the
+    // raw rows as any other (the fitted layer was moved back).
+    let standard = refit("standard", "fused", &["--standardize-inputs"]);
+    assert_eq!(standard["standardize_inputs"], true);
+    assert_eq!(refitted["standardize_inputs"], false);
+    let standard_error = error(&standard);
+    assert!(
+        standard_error.is_finite() && standard_error < 1.0,
+        "{standard}"
     );
 
     // A file that holds no rows is refused with its name, and so is a fit with nothing to fit.

@@ -113,6 +113,11 @@ pub struct ImitateArgs {
     /// same minibatches and compute the same gradients.
     #[arg(long, default_value = "fused")]
     pub backend: capture_agent::Backend,
+    /// Fit on observations standardised per entry by the mean and standard deviation of the
+    /// first fit's rows (the network is moved back to the raw state after each fit, so the
+    /// checkpoint reads the state as any other).
+    #[arg(long)]
+    pub standardize_inputs: bool,
     /// Seed of the training poses, of the initial weights and of the minibatches.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -214,6 +219,7 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         episodes,
         threads: args.threads,
         backend: args.backend,
+        standardize_inputs: args.standardize_inputs,
         seed: args.seed,
     };
     std::fs::write(
@@ -349,6 +355,7 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
             "rows_from": args.rows_from,
             "check": check,
             "backend": args.backend.name(),
+            "standardize_inputs": args.standardize_inputs,
             "fit_wall_s": fit_wall_s,
             "wall_s": started.elapsed().as_secs_f64(),
         });
