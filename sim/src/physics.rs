@@ -472,6 +472,37 @@ impl Physics {
         ApproachContacts { arm, palm, finger }
     }
 
+    /// Every robot–target pair the collision pass reported (in a scene built
+    /// [`SceneOptions::with_clearance`]`(r)`, every pair nearer than r): its signed distance d,
+    /// m (negative: overlap), and ∂d/∂q over the arm joints, from the contact normal and the
+    /// robot body's point Jacobian at the contact. Call [`Physics::forward`] first.
+    pub fn target_distances(&self) -> Vec<(f64, [f64; N_ARM])> {
+        let nv = self.model.ffi().nv as usize;
+        let bodies = self.model.geom_bodyid();
+        let mut pairs = Vec::new();
+        for contact in self.data.contact() {
+            let roles = [0, 1].map(|k| self.index.geom_role[contact.geom[k] as usize]);
+            let robot = match roles {
+                [GeomRole::Target, r] if r != GeomRole::Target && r != GeomRole::Other => 1,
+                [r, GeomRole::Target] if r != GeomRole::Target && r != GeomRole::Other => 0,
+                _ => continue,
+            };
+            // The normal points from the first geom to the second: moving the robot's point
+            // along it brings the robot nearer when the robot is the first geom.
+            let sign = if robot == 0 { -1.0 } else { 1.0 };
+            let body = bodies[contact.geom[robot] as usize] as usize;
+            let (jacp, _) = self.data.jac(true, false, &contact.pos, body);
+            let gradient = std::array::from_fn(|k| {
+                let column = self.index.dof[k];
+                sign * (0..3)
+                    .map(|r| contact.frame[r] * jacp[r * nv + column])
+                    .sum::<f64>()
+            });
+            pairs.push((contact.dist, gradient));
+        }
+        pairs
+    }
+
     /// Contacts between the robot and the target.
     pub fn target_contacts(&self) -> TargetContacts {
         let mut summary = TargetContacts::default();

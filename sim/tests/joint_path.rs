@@ -147,10 +147,10 @@ fn blocked_ends_and_free_straight_segments_are_answered_without_searching() {
 /// Held-out poses (`capture evaluate --seed 1`) on which the controller of session 5, whose
 /// only detour was the raised arm, touched the target with a finger on its way (three) or ran
 /// out of time (the plate): the direct way in is blocked there, and the planned one is free,
-/// with either way of picking the route.
+/// with every way of picking the route.
 #[test]
 fn the_scripted_controller_captures_poses_whose_direct_way_is_blocked() {
-    for route in [Route::Quickest, Route::Consistent] {
+    for route in [Route::Quickest, Route::Consistent, Route::Detour] {
         captures_blocked_poses(route, capture_sim::task::scripted::PATH_CLEARANCE);
     }
 }

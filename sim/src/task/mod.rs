@@ -10,7 +10,8 @@
 //! - [`env`]: `reset(seed, scenario)` and `step(action)`, two stages, termination vs truncation;
 //! - [`vec_env`]: N environments stepped together on worker threads;
 //! - [`scripted`]: a classical controller that solves the task without learning, with
-//!   [`joint_path`] planning its way around the target;
+//!   [`joint_path`] planning its way around the target and [`detour`] bending a straight
+//!   route away from it;
 //! - [`labelled`]: episodes labelled by the scripted controller, whoever acts (behaviour
 //!   cloning, DAgger);
 //! - [`evaluate`]: held-out scoring per scenario and target type ([`distribution`] holds the
@@ -20,6 +21,7 @@
 
 pub mod action;
 pub mod config;
+pub mod detour;
 pub mod distribution;
 pub mod env;
 pub mod evaluate;

@@ -7,6 +7,7 @@
 //! success rate per target is reported by `capture env rollout`/`capture evaluate`.
 
 use super::action;
+use super::detour::{ClearanceField, Curve, Detour, DetourOptions, route_free, smooth_detour};
 use super::env::{CaptureEnv, Stage};
 use super::joint_path::{PathChecker, RrtOptions, duration, rrt_connect, smooth};
 use super::observation::ACT_DIM;
@@ -30,6 +31,23 @@ pub struct ScriptedConfig {
     /// route with an error; where no route keeps it, the planner falls back as it does when
     /// every route is blocked.
     pub clearance: f64,
+    /// In which order [`Route::Detour`] tries the IK branches.
+    pub detour_order: DetourOrder,
+}
+
+/// The order in which [`Route::Detour`] tries the IK branches.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DetourOrder {
+    /// Nearest first: by the duration of the straight segment to each. Which branch is the
+    /// nearest changes from pose to pose; cloned, 136 of 400 held out against 188 for
+    /// `Seeded` (docs/training/README.md, "Session 26").
+    Nearest,
+    /// In the order of the IK seeds: the solution from the arm's start configuration first
+    /// (it moves continuously with the pose as long as the solver converges), then from the
+    /// ready configuration, then from the base turned in steps.
+    #[default]
+    Seeded,
 }
 
 impl Default for ScriptedConfig {
@@ -38,6 +56,7 @@ impl Default for ScriptedConfig {
             route: Route::default(),
             final_approach: FinalApproach::default(),
             clearance: PATH_CLEARANCE,
+            detour_order: DetourOrder::default(),
         }
     }
 }
@@ -109,7 +128,17 @@ pub enum Route {
     /// the hand's space and avoids nothing, so it suits targets whose grasp opens towards the
     /// hand (the `facing` scenarios).
     Cartesian,
+    /// The IK branches of `Quickest`, in the order `detour_order` says; to each of the first
+    /// [`DETOUR_BRANCHES`] the straight segment bent away from the target by gradient descent
+    /// on its nearness ([`super::detour`]); the first bent route that keeps the clearance wins.
+    /// Where the straight segment keeps its distance the route is that segment, and elsewhere
+    /// it bends by an amount that varies smoothly with the pose. Where no bent route is free,
+    /// the search of `Quickest`.
+    Detour,
 }
+
+/// IK branches [`Route::Detour`] bends a route to before it falls back on the quickest search.
+pub const DETOUR_BRANCHES: usize = 3;
 
 /// Gains and limits of the controller.
 #[derive(Debug, Clone, Copy)]
@@ -183,6 +212,8 @@ pub struct ScriptedState {
     /// Where the present segment of the path began (the arm's angles when it was planned,
     /// then each waypoint as it is reached).
     segment_start: Option<[f64; N_ARM]>,
+    /// [`Route::Detour`]'s bent route, tracked by pure pursuit.
+    curve: Option<Curve>,
     /// g when the path was planned: a target that has since moved (spin, drift) is planned
     /// for again.
     planned_for: Option<Pose>,
@@ -273,6 +304,22 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
         "pre-grasp inverse kinematics"
     );
     let speed = ScriptedController::default().max_joint_speed;
+    if env.config().scripted.route == Route::Detour
+        && let Some(detour) = plan_detour(
+            physics.options(),
+            &target,
+            &mut checker,
+            &start,
+            &solutions,
+            env.config().scripted.detour_order,
+        )
+    {
+        return Plan {
+            standoff,
+            waypoints: detour.waypoints,
+            curve: Some(detour.curve),
+        };
+    }
     // The quickest free straight path, if there is one.
     let direct = solutions
         .iter()
@@ -289,6 +336,7 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
         return Plan {
             standoff,
             waypoints: vec![pre],
+            curve: None,
         };
     }
     // Of the paths found, the quickest to run: through the raised arm, or along a shortcut
@@ -327,6 +375,7 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
         return Plan {
             standoff,
             waypoints: path[1..].to_vec(),
+            curve: None,
         };
     }
     // No free path found: go straight and accept the risk of touching the target.
@@ -334,7 +383,65 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
     Plan {
         standoff,
         waypoints: solutions.first().map(|pre| vec![*pre]).unwrap_or_default(),
+        curve: None,
     }
+}
+
+/// [`Route::Detour`]'s route: the first bent route to the nearest [`DETOUR_BRANCHES`] of
+/// `solutions` that keeps the checker's clearance.
+fn plan_detour(
+    options: &crate::scene::SceneOptions,
+    target: &Pose,
+    checker: &mut PathChecker,
+    start: &[f64; N_ARM],
+    solutions: &[[f64; N_ARM]],
+    order: DetourOrder,
+) -> Option<Detour> {
+    let settings = DetourOptions::default();
+    let mut field = ClearanceField::new(options, target, settings.influence).ok()?;
+    let speed = ScriptedController::default().max_joint_speed;
+    let mut nearest: Vec<&[f64; N_ARM]> = solutions.iter().collect();
+    if order == DetourOrder::Nearest {
+        nearest.sort_by(|a, b| {
+            duration(&[*start, **a], speed).total_cmp(&duration(&[*start, **b], speed))
+        });
+    }
+    // Seeds that converge on one branch give near-equal solutions: each branch once.
+    let mut branches: Vec<&[f64; N_ARM]> = Vec::new();
+    for pre in nearest {
+        if branches
+            .iter()
+            .all(|b| (0..N_ARM).any(|k| (b[k] - pre[k]).abs() > 0.05))
+        {
+            branches.push(pre);
+        }
+    }
+    for (branch, pre) in branches.into_iter().take(DETOUR_BRANCHES).enumerate() {
+        let detour = smooth_detour(&mut field, start, pre, &settings);
+        if route_free(checker, start, &detour.waypoints) {
+            let mut path = vec![*start];
+            path.extend_from_slice(&detour.waypoints);
+            tracing::debug!(
+                path = "detour",
+                branch,
+                bend_rad = detour.bend,
+                straight_cost = detour.straight_cost,
+                cost = detour.cost,
+                duration_s = duration(&path, speed),
+                evaluations = field.evaluations,
+                checks = checker.checks,
+                "pre-grasp path"
+            );
+            return Some(detour);
+        }
+        tracing::debug!(
+            branch,
+            bend_rad = detour.bend,
+            cost = detour.cost,
+            "detour not free"
+        );
+    }
+    None
 }
 
 /// The route through the arm raised straight up, turning the base there, if every segment
@@ -427,6 +534,7 @@ fn plan_consistent(
         Plan {
             standoff,
             waypoints: path[1..].to_vec(),
+            curve: None,
         }
     };
     if checker.segment_free(start, &pre) {
@@ -462,6 +570,8 @@ struct Plan {
     standoff: f64,
     /// Arm angles to pass through on the way to the pre-grasp angles (the last).
     waypoints: Vec<[f64; N_ARM]>,
+    /// [`Route::Detour`]'s bent route, followed by pure pursuit instead of the waypoints.
+    curve: Option<Curve>,
 }
 
 impl Default for Plan {
@@ -469,6 +579,7 @@ impl Default for Plan {
         Self {
             standoff: PRE_GRASP_DISTANCE,
             waypoints: Vec::new(),
+            curve: None,
         }
     }
 }
@@ -524,6 +635,22 @@ const VIA_GAIN: f64 = 4.0;
 
 /// Gain back onto the planned joint-space segment, 1/s.
 const LINE_GAIN: f64 = 4.0;
+
+/// How far ahead along [`Route::Detour`]'s curve the arm heads, rad.
+const LOOKAHEAD: f64 = 0.15;
+/// Width of the band beyond [`FUNNEL_RADIUS`] over which the pursuit of the curve hands over
+/// to the funnel, m.
+const BLEND_WIDTH: f64 = 0.1;
+
+/// Joint speeds of pure pursuit along `curve`: towards the point [`LOOKAHEAD`] ahead of the
+/// nearest, at [`VIA_GAIN`], capped at `max_joint_speed` (and so slowing to rest at the end).
+fn pursue(curve: &Curve, q: &[f64; NJ], max_joint_speed: f64) -> DVector<f64> {
+    let arm: [f64; N_ARM] = std::array::from_fn(|k| q[k]);
+    let carrot = curve.carrot(&arm, LOOKAHEAD);
+    let mut qdot = DVector::from_fn(N_ARM, |k, _| VIA_GAIN * (carrot[k] - arm[k]));
+    action::cap_joint_speeds(&mut qdot, max_joint_speed);
+    qdot
+}
 
 /// Joint speeds along the piecewise straight path `path` (its reached waypoints are
 /// removed): towards the next waypoint at `gain_last` for the last one and [`VIA_GAIN`]
@@ -600,6 +727,7 @@ impl ScriptedController {
             state.planned_for = Some(goal);
             state.standoff = PRE_GRASP_DISTANCE;
             state.waypoints.clear();
+            state.curve = None;
         }
         if !state.planned {
             state.planned = true;
@@ -607,6 +735,7 @@ impl ScriptedController {
             let plan = plan_pre_grasp(env, &goal);
             state.standoff = plan.standoff;
             state.waypoints = plan.waypoints;
+            state.curve = plan.curve;
             tracing::debug!(
                 waypoints = state.waypoints.len(),
                 standoff = state.standoff,
@@ -643,7 +772,35 @@ impl ScriptedController {
         let mut qdot_des = action::resolve_twist(&j, &v, &w, self.damping);
         // Phase 1: piecewise straight joint-space motion to the planned pre-grasp angles (then
         // the resolved-rate law above along the approach axis).
-        if !funnel && !state.reached_pre_grasp && !state.waypoints.is_empty() {
+        let funnel_mode = env.config().scripted.final_approach == FinalApproach::Funnel;
+        if let Some(curve) = state
+            .curve
+            .as_ref()
+            .filter(|_| !funnel && !state.reached_pre_grasp && !enclosing)
+        {
+            // Pure pursuit of the bent route; with the funnel, blended into the funnel's
+            // command over the last BLEND_WIDTH before the funnel takes over. A continuous
+            // function of the state and the plan, with no waypoint to pass.
+            let route = pursue(curve, &q, self.max_joint_speed);
+            let d_p = (ee.position - goal.position).norm();
+            let blend = if funnel_mode {
+                ((FUNNEL_RADIUS + BLEND_WIDTH - d_p) / BLEND_WIDTH).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            qdot_des = if blend > 0.0 {
+                let towards = funnel_goal(&goal, &ee.position, state.standoff);
+                let mut v = (towards - ee.position) * self.k_position;
+                if v.norm() > self.max_speed {
+                    v *= self.max_speed / v.norm();
+                }
+                let mut funnel_qdot = action::resolve_twist(&j, &v, &w, self.damping);
+                action::cap_joint_speeds(&mut funnel_qdot, self.max_joint_speed);
+                route * (1.0 - blend) + funnel_qdot * blend
+            } else {
+                route
+            };
+        } else if !funnel && !state.reached_pre_grasp && !state.waypoints.is_empty() {
             qdot_des = follow(
                 &mut state.waypoints,
                 &mut state.segment_start,
