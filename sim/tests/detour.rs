@@ -189,3 +189,22 @@ fn the_detour_route_commands_from_the_state_and_the_plan() {
         .fold(0.0, f64::max);
     assert!(moved > 0.1, "the arm moved {moved} rad");
 }
+
+/// An influence that is not a positive distance of at most 1 m is a clear error when the
+/// environment is made; 0.25 m is taken.
+#[test]
+fn a_detour_influence_outside_its_range_is_refused() {
+    use capture_sim::task::{CaptureEnv, TaskConfig};
+    for influence in [0.0, -0.1, f64::NAN, 1.5] {
+        let mut config = TaskConfig::default();
+        config.scripted.detour_influence = influence;
+        let error = CaptureEnv::new(config).expect_err("bad influence");
+        assert!(
+            error.to_string().contains("task.scripted.detour_influence"),
+            "{error}"
+        );
+    }
+    let mut config = TaskConfig::default();
+    config.scripted.detour_influence = 0.25;
+    assert!(CaptureEnv::new(config).is_ok());
+}

@@ -33,6 +33,8 @@ pub struct ScriptedConfig {
     pub clearance: f64,
     /// In which order [`Route::Detour`] tries the IK branches.
     pub detour_order: DetourOrder,
+    /// ρ of [`Route::Detour`]: robot–target pairs nearer than this push the route away, m.
+    pub detour_influence: f64,
 }
 
 /// The order in which [`Route::Detour`] tries the IK branches.
@@ -57,6 +59,7 @@ impl Default for ScriptedConfig {
             final_approach: FinalApproach::default(),
             clearance: PATH_CLEARANCE,
             detour_order: DetourOrder::default(),
+            detour_influence: DetourOptions::default().influence,
         }
     }
 }
@@ -68,6 +71,15 @@ impl ScriptedConfig {
             return Err(crate::SimError::Config(format!(
                 "task.scripted.clearance {} is not a distance in [0, 0.5] m",
                 self.clearance
+            )));
+        }
+        if !(self.detour_influence.is_finite()
+            && self.detour_influence > 0.0
+            && self.detour_influence <= 1.0)
+        {
+            return Err(crate::SimError::Config(format!(
+                "task.scripted.detour_influence {} is not a distance in (0, 1] m",
+                self.detour_influence
             )));
         }
         Ok(())
@@ -311,7 +323,7 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
             &mut checker,
             &start,
             &solutions,
-            env.config().scripted.detour_order,
+            &env.config().scripted,
         )
     {
         return Plan {
@@ -395,9 +407,13 @@ fn plan_detour(
     checker: &mut PathChecker,
     start: &[f64; N_ARM],
     solutions: &[[f64; N_ARM]],
-    order: DetourOrder,
+    config: &ScriptedConfig,
 ) -> Option<Detour> {
-    let settings = DetourOptions::default();
+    let order = config.detour_order;
+    let settings = DetourOptions {
+        influence: config.detour_influence,
+        ..DetourOptions::default()
+    };
     let mut field = ClearanceField::new(options, target, settings.influence).ok()?;
     let speed = ScriptedController::default().max_joint_speed;
     let mut nearest: Vec<&[f64; N_ARM]> = solutions.iter().collect();
