@@ -42,8 +42,8 @@ pub struct ScriptedConfig {
 #[serde(rename_all = "snake_case")]
 pub enum DetourOrder {
     /// Nearest first: by the duration of the straight segment to each. Which branch is the
-    /// nearest changes from pose to pose; cloned, 136 of 400 held out against 188 for
-    /// `Seeded` (docs/training/README.md, "Session 26").
+    /// nearest changes from pose to pose; cloned (training seed 0), 136 of 400 held out
+    /// against 188 for `Seeded` (docs/training/README.md, "Session 26").
     Nearest,
     /// In the order of the IK seeds: the solution from the arm's start configuration first
     /// (it moves continuously with the pose as long as the solver converges), then from the
