@@ -17,34 +17,13 @@ With BRANCHES=FILE the plans are read from FILE when it exists and written to it
 import collections
 import json
 import os
-import re
-import subprocess
 import sys
 
-CAPTURE = os.environ.get("CAPTURE", "./target/release/capture")
+from plan_log import plan_fields
+
 CONFIG = os.environ.get(
     "PLAN_CONFIG",
     "docs/results/evaluations/scripted-twist-detour-seeded-base270/config.toml")
-LINE = re.compile(r"pre-grasp path\s+(.*)")
-FIELD = re.compile(r'(\w+)=("[^"]*"|[\w.\-]+)')
-
-
-def plan(scenario, seed):
-    """The fields of the plan's debug line for the episode `seed` of `scenario`."""
-    env = dict(os.environ, RUST_LOG="capture_sim::task::scripted=debug", NO_COLOR="1")
-    proc = subprocess.Popen(
-        [CAPTURE, "env", "rollout", "--policy", "scripted", "--scenario", scenario,
-         "--seed", str(seed), "--config", CONFIG, "--json"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
-    fields = {}
-    for line in proc.stderr:
-        match = LINE.search(re.sub(r"\x1b\[[0-9;]*m", "", line))
-        if match:
-            fields = {k: v.strip('"') for k, v in FIELD.findall(match.group(1))}
-            break
-    proc.kill()
-    proc.wait()
-    return fields
 
 
 def kind(fields):
@@ -61,7 +40,7 @@ def main(paths):
     if cache and os.path.exists(cache):
         plans = json.load(open(cache))
     else:
-        plans = [plan(e["scenario"], e["seed"]) for e in episodes]
+        plans = [plan_fields(e["scenario"], e["seed"], CONFIG) for e in episodes]
         if cache:
             json.dump(plans, open(cache, "w"))
     kinds = {(e["scenario"], e["seed"]): kind(p) for e, p in zip(episodes, plans)}

@@ -23,37 +23,25 @@ import collections
 import json
 import os
 import re
-import subprocess
 import sys
 
-CAPTURE = os.environ.get("CAPTURE", "./target/release/capture")
+from plan_log import plan_fields
+
 CONFIG = os.environ.get(
     "PLAN_CONFIG", "docs/results/evaluations/scripted-joint-velocity/config.toml")
 CONSISTENT = re.search(r'^route\s*=\s*"consistent"', open(CONFIG).read(), re.M) is not None
-KIND = re.compile(r'pre-grasp path\S*\s+\S*path\S*="(\w+)"')
 
 
 def route(scenario, seed):
     """The route the scripted controller plans for the episode `seed` of `scenario`."""
-    env = dict(os.environ, RUST_LOG="capture_sim::task::scripted=debug", NO_COLOR="1")
-    proc = subprocess.Popen(
-        [CAPTURE, "env", "rollout", "--policy", "scripted", "--scenario", scenario,
-         "--seed", str(seed), "--config", CONFIG, "--json"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
-    kind = None
-    # The plan is made before the first step; stop the rollout once it is logged.
-    for line in proc.stderr:
-        line = re.sub(r"\x1b\[[0-9;]*m", "", line)
-        match = KIND.search(line)
-        if match:
-            kind = match.group(1)
-            # Under `route = "consistent"`, a plan of the quickest search is its fallback.
-            if CONSISTENT and 'route="consistent"' not in line:
-                kind += "-fallback"
-            break
-    proc.kill()
-    proc.wait()
-    return kind or "none"
+    fields = plan_fields(scenario, seed, CONFIG)
+    kind = fields.get("path")
+    if kind is None:
+        return "none"
+    # Under `route = "consistent"`, a plan of the quickest search is its fallback.
+    if CONSISTENT and fields.get("route") != "consistent":
+        kind += "-fallback"
+    return kind
 
 
 def main(paths):
