@@ -775,17 +775,18 @@ impl ScriptedController {
         let enclosing = stage == Stage::Enclose;
         let q = physics.joint_positions();
 
-        // Desired grasp-centre twist.
-        let mut v = (waypoint - ee.position) * self.k_position;
-        if enclosing {
-            v = (goal.position - ee.position) * self.k_position;
-        }
-        if v.norm() > self.max_speed {
-            v *= self.max_speed / v.norm();
-        }
+        // The resolved-rate law: joint speeds that move the grasp centre towards `towards` (at
+        // most `max_speed`) while turning it to g's attitude.
         let w = (goal.rotation * ee.rotation.inverse()).scaled_axis() * self.k_orientation;
         let j = action::arm_jacobian(physics);
-        let mut qdot_des = action::resolve_twist(&j, &v, &w, self.damping);
+        let resolved_rate = |towards: Vector3<f64>| {
+            let mut v = (towards - ee.position) * self.k_position;
+            if v.norm() > self.max_speed {
+                v *= self.max_speed / v.norm();
+            }
+            action::resolve_twist(&j, &v, &w, self.damping)
+        };
+        let mut qdot_des = resolved_rate(if enclosing { goal.position } else { waypoint });
         // Phase 1: piecewise straight joint-space motion to the planned pre-grasp angles (then
         // the resolved-rate law above along the approach axis).
         let funnel_mode = env.config().scripted.final_approach == FinalApproach::Funnel;
@@ -804,13 +805,11 @@ impl ScriptedController {
             } else {
                 0.0
             };
+            // Both commands are capped before they are blended, so that the blend's direction
+            // mixes the two as they would act, not a route command many times the cap.
             qdot_des = if blend > 0.0 {
-                let towards = funnel_goal(&goal, &ee.position, state.standoff);
-                let mut v = (towards - ee.position) * self.k_position;
-                if v.norm() > self.max_speed {
-                    v *= self.max_speed / v.norm();
-                }
-                let mut funnel_qdot = action::resolve_twist(&j, &v, &w, self.damping);
+                let mut funnel_qdot =
+                    resolved_rate(funnel_goal(&goal, &ee.position, state.standoff));
                 action::cap_joint_speeds(&mut funnel_qdot, self.max_joint_speed);
                 route * (1.0 - blend) + funnel_qdot * blend
             } else {
