@@ -11,6 +11,33 @@ use crate::ActorError;
 use crate::hand_over::RollInCurriculum;
 use crate::weights::WeightsSource;
 
+/// Which labelled transitions (`ActorConfig::expert_labels`) count in the behaviour-cloning
+/// term.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LabelRows {
+    /// Every transition: the scripted controller's command in the policy's own states too, as
+    /// in DAgger (Ross et al. 2011).
+    #[default]
+    All,
+    /// Only the transitions the scripted controller acted in (a demonstrator's, or a guided
+    /// roll-in's before the hand-over); the policy's own transitions carry weight 0, so the
+    /// term regularises towards the demonstrations alone, as in TD3+BC (Fujimoto and Gu 2021)
+    /// on the expert's data.
+    Expert,
+}
+
+impl std::str::FromStr for LabelRows {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "all" => Ok(Self::All),
+            "expert" => Ok(Self::Expert),
+            other => Err(format!("unknown label rows `{other}`: use all or expert")),
+        }
+    }
+}
+
 /// Everything an actor needs; every field has a typed default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -71,6 +98,9 @@ pub struct ActorConfig {
     /// The replay must store `act_dim + 1` extras. The label never enters the observation.
     /// Needs an action space that is not a residual. Default false.
     pub expert_labels: bool,
+    /// Which of the labelled transitions count in the behaviour-cloning term
+    /// ([`LabelRows`]). Default `all`.
+    pub label_rows: LabelRows,
     /// Guided roll-ins (Jump-Start RL, Uchendu et al. 2023): at the start of half of the
     /// policy environments' episodes a roll-in length h is drawn uniformly from
     /// `0..=roll_in_steps` decisions, for which the scripted controller acts before the policy
@@ -112,6 +142,7 @@ impl Default for ActorConfig {
             max_env_steps: None,
             demonstrators: 0,
             expert_labels: false,
+            label_rows: LabelRows::All,
             roll_in_steps: 0,
             roll_in_fraction: 0.5,
             roll_in_curriculum: None,

@@ -3,6 +3,7 @@
 //! runtime. The two meet in a bounded queue, which is the local buffer kept while the replay
 //! server is unreachable.
 
+use crate::config::LabelRows;
 use crate::hand_over::{GuidedEnd, HandOver};
 use crate::policy::ExploringPolicy;
 use crate::{ActorConfig, ActorError};
@@ -136,6 +137,12 @@ pub async fn run(
                 .into(),
         ));
     }
+    if config.label_rows == LabelRows::Expert && !config.expert_labels {
+        return Err(ActorError::Config(
+            "label_rows = expert weighs the labels of the scripted controller's own              transitions, so it needs expert_labels"
+                .into(),
+        ));
+    }
     if !(0.0..=1.0).contains(&config.roll_in_fraction) {
         return Err(ActorError::Config(format!(
             "roll_in_fraction ({}) must be in [0, 1]",
@@ -265,9 +272,14 @@ pub async fn run(
                         actions[i * ACT_DIM..(i + 1) * ACT_DIM].copy_from_slice(&action);
                     }
                     if config.expert_labels {
+                        let expert_acted = i < config.demonstrators || roll_in[i] > 0;
                         let row = &mut extras[i * extras_dim..(i + 1) * extras_dim];
                         row[..ACT_DIM].copy_from_slice(&action);
-                        row[ACT_DIM..].copy_from_slice(&label_weights(&env.envs()[i]));
+                        if expert_acted || config.label_rows == LabelRows::All {
+                            row[ACT_DIM..].copy_from_slice(&label_weights(&env.envs()[i]));
+                        } else {
+                            row[ACT_DIM..].fill(0.0);
+                        }
                     }
                 }
                 let step = env.step(&actions)?;

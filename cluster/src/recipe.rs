@@ -3,6 +3,7 @@
 //! no override, `capture train` trains exactly [`RecipeName::Standalone`].
 //! `docs/training/README.md` records why each value is what it is.
 
+use capture_actor::config::LabelRows;
 use capture_actor::hand_over::RollInCurriculum;
 use capture_sim::task::action::{ArmAction, ResidualBound};
 use serde::{Deserialize, Serialize};
@@ -84,6 +85,9 @@ pub struct Recipe {
     pub demonstrators: usize,
     /// `ActorConfig::expert_labels`.
     pub expert_labels: bool,
+    /// `ActorConfig::label_rows`.
+    #[serde(default)]
+    pub label_rows: LabelRows,
     /// `OacConfig::bc_weight` λ_BC.
     pub bc_weight: f64,
     /// `ActorConfig::roll_in_steps`.
@@ -109,6 +113,7 @@ impl RecipeName {
                 action_penalty: 0.0,
                 demonstrators: 1,
                 expert_labels: true,
+                label_rows: LabelRows::All,
                 bc_weight: 10.0,
                 roll_in_steps: 500,
                 roll_in_fraction: 0.5,

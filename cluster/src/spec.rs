@@ -55,6 +55,16 @@ impl ClusterSpec {
             actors,
         }
     }
+
+    /// A replay server and a parameters server that never learns (so it serves no weights and
+    /// the actors' policy environments act randomly), with `actors`, all on 127.0.0.1.
+    pub fn without_learning(replay: ReplayConfig, actors: Vec<ActorConfig>) -> Self {
+        let mut spec = Self::in_process(replay, LearnerConfig::default(), actors);
+        if let Some(learner) = spec.learner.as_mut() {
+            learner.learn = false;
+        }
+        spec
+    }
 }
 
 /// The replay server of a training run: `oac`'s capacity, the task's sizes, and the rate

@@ -4,8 +4,7 @@
 //! network faults.
 
 use capture_actor::{ActorConfig, ActorError};
-use capture_cluster::{Cluster, ClusterError, ClusterSpec, LearnerRole, ReplayRole, shutdown};
-use capture_learner::LearnerConfig;
+use capture_cluster::{Cluster, ClusterError, ClusterSpec, shutdown};
 use capture_planner::PlannerKind;
 use capture_replay::config::{AuthConfig, ReplayConfig};
 use capture_sim::task::{ACT_DIM, OBS_DIM};
@@ -24,18 +23,7 @@ async fn an_actor_whose_replay_token_is_refused_stops_with_an_error() {
         ..ReplayConfig::default()
     };
     // The servers in one cluster, each actor in a cluster of its own, as separate roles run.
-    let servers = ClusterSpec {
-        replay: Some(ReplayRole {
-            config: replay,
-            listen: "127.0.0.1:0".into(),
-        }),
-        learner: Some(LearnerRole {
-            config: LearnerConfig::default(),
-            listen: "127.0.0.1:0".into(),
-            learn: false,
-        }),
-        actors: Vec::new(),
-    };
+    let servers = ClusterSpec::without_learning(replay, Vec::new());
     let (stop, shutdown) = shutdown::channel();
     let servers = Cluster::start(servers, &shutdown).await.expect("servers");
 

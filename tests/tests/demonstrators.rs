@@ -1,11 +1,12 @@
 //! An actor with a demonstrator environment (`ActorConfig::demonstrators`), streaming to a real
 //! replay server on 127.0.0.1:0: the scripted controller captures the Fig. 11 satellite in its
 //! environment while the other acts randomly, every transition of both reaches the replay, and
-//! the demonstrator's episodes are counted apart from the policy's.
+//! the demonstrator's episodes are counted apart from the policy's. With labels, the rows'
+//! label weights follow `ActorConfig::label_rows`.
 
+use capture_actor::config::LabelRows;
 use capture_actor::{ActorConfig, ActorError, ActorStatus};
-use capture_cluster::{Cluster, ClusterSpec, LearnerRole, ReplayRole, shutdown};
-use capture_learner::LearnerConfig;
+use capture_cluster::{Cluster, ClusterSpec, shutdown};
 use capture_planner::PlannerKind;
 use capture_replay::config::ReplayConfig;
 use capture_sim::task::{ACT_DIM, OBS_DIM};
@@ -29,20 +30,7 @@ async fn a_demonstrator_environment_captures_and_streams_beside_the_policy() {
         max_env_steps: Some(2 * steps_per_env),
         ..ActorConfig::default()
     };
-    // A parameters server with no weights (no learner): the policy environment acts randomly
-    // throughout.
-    let spec = ClusterSpec {
-        replay: Some(ReplayRole {
-            config: replay,
-            listen: "127.0.0.1:0".into(),
-        }),
-        learner: Some(LearnerRole {
-            config: LearnerConfig::default(),
-            listen: "127.0.0.1:0".into(),
-            learn: false,
-        }),
-        actors: vec![config.clone()],
-    };
+    let spec = ClusterSpec::without_learning(replay, vec![config.clone()]);
     let (stop, shutdown) = shutdown::channel();
     let mut cluster = Cluster::start(spec, &shutdown).await.expect("cluster");
     cluster.actors_finished().await.expect("actor");
@@ -107,4 +95,126 @@ async fn a_demonstrator_environment_captures_and_streams_beside_the_policy() {
 
     stop.fire();
     cluster.join().await.expect("the cluster stops cleanly");
+}
+
+/// Streams `steps_per_env` decisions of one demonstrator and one randomly acting environment
+/// with the scripted controller's labels, and returns every row in the replay as (action,
+/// label, weights).
+async fn labelled_rows(
+    label_rows: LabelRows,
+    steps_per_env: u64,
+) -> Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> {
+    let dims = capture_agent::Dims {
+        obs_dim: OBS_DIM,
+        act_dim: ACT_DIM,
+    };
+    let mut replay = ReplayConfig {
+        obs_dim: OBS_DIM as u32,
+        act_dim: ACT_DIM as u32,
+        extras_dim: capture_agent::expert_extras_dim(dims) as u32,
+        capacity: 10_000,
+        ..ReplayConfig::default()
+    };
+    // Sampling starts once the actor is done (it holds 2 · steps_per_env rows).
+    replay.rate_limiter.min_size_to_sample = 1;
+    let config = ActorConfig {
+        envs: 2,
+        threads: 1,
+        demonstrators: 1,
+        expert_labels: true,
+        label_rows,
+        scenario: "fig11".into(),
+        planner: PlannerKind::Analytic,
+        max_env_steps: Some(2 * steps_per_env),
+        ..ActorConfig::default()
+    };
+    let spec = ClusterSpec::without_learning(replay.clone(), vec![config]);
+    let (stop, shutdown) = shutdown::channel();
+    let mut cluster = Cluster::start(spec, &shutdown).await.expect("cluster");
+    cluster.actors_finished().await.expect("actor");
+    let mut client = capture_replay::client::ReplayClient::connect(
+        capture_replay::client::ClientConfig::new(cluster.replay_address().expect("replay")),
+    )
+    .await
+    .expect("connect");
+    // Uniform draws with replacement: 4,000 of 400 rows see nearly all of them.
+    let mut rows = Vec::new();
+    for _ in 0..4 {
+        let response = client
+            .sample(1_000, std::time::Duration::ZERO)
+            .await
+            .expect("sample");
+        let batch = capture_replay::batch::Transitions::from_proto(
+            response.batch.as_ref().expect("batch"),
+            &capture_replay::batch::BatchLimits::with_extras(
+                replay.obs_dim,
+                replay.act_dim,
+                replay.extras_dim,
+                1_000,
+            ),
+        )
+        .expect("decode");
+        let extras = batch.extras_dim;
+        for i in 0..response.indices.len() {
+            let row = &batch.extras[i * extras..(i + 1) * extras];
+            rows.push((
+                batch.action[i * ACT_DIM..(i + 1) * ACT_DIM].to_vec(),
+                row[..ACT_DIM].to_vec(),
+                row[ACT_DIM..].to_vec(),
+            ));
+        }
+    }
+    stop.fire();
+    cluster.join().await.expect("the cluster stops cleanly");
+    rows
+}
+
+/// `label_rows = expert`: the demonstrator's rows (its action is its label) keep their label
+/// weights, and the randomly acting environment's rows weigh 0; `all` weighs both.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn expert_label_rows_weigh_only_what_the_scripted_controller_did() {
+    let steps_per_env = 200;
+    for label_rows in [LabelRows::Expert, LabelRows::All] {
+        let rows = labelled_rows(label_rows, steps_per_env).await;
+        let (mut expert, mut policy) = (0, 0);
+        for (action, label, weights) in &rows {
+            let weighed = weights.iter().any(|&w| w > 0.0);
+            if action == label {
+                expert += 1;
+                assert!(weighed, "{label_rows:?}: a demonstrator row without weight");
+            } else {
+                policy += 1;
+                assert_eq!(
+                    weighed,
+                    label_rows == LabelRows::All,
+                    "{label_rows:?}: a policy row's weights {weights:?}"
+                );
+            }
+        }
+        assert!(
+            expert > 1_000 && policy > 1_000,
+            "{label_rows:?}: both kinds drawn ({expert} expert, {policy} policy rows)"
+        );
+    }
+}
+
+/// `label_rows = expert` without labels is a config error before anything runs.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn expert_label_rows_need_labels() {
+    let (status_tx, _status) = watch::channel(ActorStatus::default());
+    let error = capture_actor::run(
+        ActorConfig {
+            label_rows: LabelRows::Expert,
+            expert_labels: false,
+            ..ActorConfig::default()
+        },
+        status_tx,
+        std::future::pending::<()>(),
+    )
+    .await
+    .expect_err("expert rows without labels");
+    assert!(
+        matches!(&error, ActorError::Config(message) if message.contains("expert_labels")),
+        "{error}"
+    );
 }
