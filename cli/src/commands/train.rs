@@ -43,6 +43,14 @@ pub struct TrainArgs {
     /// Overrides the preset's discount γ (0.99 in both presets).
     #[arg(long)]
     pub gamma: Option<f64>,
+    /// Overrides the preset's policy learning rate (Adam; 3·10⁻⁴ in `oac-reference`, 0.003 in
+    /// `paper`).
+    #[arg(long)]
+    pub policy_lr: Option<f64>,
+    /// Overrides the preset's learning rate of the two critics (Adam; 3·10⁻⁴ in `oac-reference`, 0.003
+    /// in `paper`).
+    #[arg(long)]
+    pub critic_lr: Option<f64>,
     /// Target entropy of the temperature loss. Overrides the recipe.
     #[arg(long, allow_hyphen_values = true)]
     pub target_entropy: Option<f64>,
@@ -94,6 +102,12 @@ pub struct TrainArgs {
     /// `--residual-scale 0`. Overrides the recipe.
     #[arg(long)]
     pub expert_labels: Option<bool>,
+    /// Which labelled transitions count in the behaviour-cloning term
+    /// (`ActorConfig::label_rows`): `all`, the controller's command in the policy's own states
+    /// too (DAgger), or `expert`, only the transitions the controller acted in (demonstrators,
+    /// roll-ins). Overrides the recipe.
+    #[arg(long)]
+    pub label_rows: Option<capture_actor::config::LabelRows>,
     /// λ_BC, weight of the behaviour-cloning term λ_BC · q̄ · Σ w (tanh μ − â)² / B in the
     /// policy loss, q̄ = max(1, mean |Q_LB|) (`OacConfig::bc_weight`); 0 turns it off.
     /// Overrides the recipe.
@@ -193,6 +207,7 @@ impl TrainArgs {
             action_penalty: self.action_penalty.unwrap_or(base.action_penalty),
             demonstrators: self.demonstrators.unwrap_or(base.demonstrators),
             expert_labels: self.expert_labels.unwrap_or(base.expert_labels),
+            label_rows: self.label_rows.unwrap_or(base.label_rows),
             bc_weight: self.bc_weight.unwrap_or(base.bc_weight),
             roll_in_steps: self.roll_in_steps.unwrap_or(base.roll_in_steps),
             roll_in_fraction: self.roll_in_fraction.unwrap_or(base.roll_in_fraction),
@@ -294,6 +309,8 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     }
     oac.target_entropy = Some(recipe.target_entropy);
     oac.gamma = args.gamma.unwrap_or(oac.gamma);
+    oac.policy_lr = args.policy_lr.unwrap_or(oac.policy_lr);
+    oac.critic_lr = args.critic_lr.unwrap_or(oac.critic_lr);
     oac.initial_log_std = recipe.initial_log_std;
     oac.critic_burn_in_updates = recipe.critic_burn_in_updates;
     oac.action_penalty = recipe.action_penalty;
@@ -393,6 +410,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         backend: args.actor_backend,
         demonstrators: recipe.demonstrators,
         expert_labels: recipe.expert_labels,
+        label_rows: recipe.label_rows,
         roll_in_steps: recipe.roll_in_steps,
         roll_in_fraction: recipe.roll_in_fraction,
         roll_in_curriculum: recipe.roll_in_curriculum,
