@@ -5,7 +5,7 @@
 use capture_sim::TargetKind;
 use capture_sim::pose::Pose;
 use capture_sim::scene::SceneOptions;
-use capture_sim::task::detour::{ClearanceField, DetourOptions, route_free, smooth_detour};
+use capture_sim::task::detour::{ClearanceField, DetourOptions, smooth_detour};
 use capture_sim::task::joint_path::{ArmAngles, PathChecker};
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -102,7 +102,10 @@ fn blocked_segments_bend_free_and_neighbouring_poses_bend_alike() {
             continue;
         }
         blocked += 1;
-        if route_free(&mut checker, &a, &detour.waypoints) {
+        let route: Vec<ArmAngles> = std::iter::once(a)
+            .chain(detour.waypoints.iter().copied())
+            .collect();
+        if checker.path_free(&route) {
             assert!(detour.bend > 0.0 && detour.cost < detour.straight_cost);
             bent_free += 1;
             solved.get_or_insert((a, b, detour.waypoints));

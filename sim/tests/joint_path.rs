@@ -106,6 +106,14 @@ fn rrt_connect_goes_around_the_target_deterministically_and_smoothing_only_short
         "the straight segment is blocked, so the path has corners"
     );
     assert_free_path(&mut checker, &path, &start, &goal);
+    // The path check agrees: the planned path is free, the straight one and any path that
+    // ends on the blocked segment are not.
+    assert!(checker.path_free(&path));
+    assert!(!checker.path_free(&[start, goal]));
+    let mut and_back = path.clone();
+    and_back.push(start);
+    assert!(!checker.path_free(&and_back));
+    assert!(checker.path_free(&[start]));
     let again = rrt_connect(&mut checker, &start, &goal, &options).expect("a path");
     assert_eq!(path, again, "the same seed plans the same path");
 
@@ -136,6 +144,10 @@ fn blocked_ends_and_free_straight_segments_are_answered_without_searching() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let goal: ArmAngles = std::array::from_fn(|_| rng.random_range(-0.1..0.1));
     assert!(rrt_connect(&mut checker, &ready_arm(), &goal, &options).is_none());
+    assert!(
+        !checker.path_free(&[ready_arm()]),
+        "a one-point path is its point"
+    );
     // Far from the target the straight segment is the path.
     let far = Pose::new(nalgebra::Vector3::new(50.0, 50.0, 50.0), Default::default());
     let mut away = PathChecker::new(&SceneOptions::new(TargetKind::Satellite, far), &far, 0.03)

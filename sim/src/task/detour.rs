@@ -15,7 +15,7 @@
 //! the unrelated paths RRT-Connect samples for neighbouring poses. A policy that copies the
 //! route can then learn it as a function of the pose.
 
-use super::joint_path::{ArmAngles, PathChecker};
+use super::joint_path::{ArmAngles, distance};
 use crate::physics::{N_ARM, Physics};
 use crate::pose::Pose;
 use crate::scene::SceneOptions;
@@ -121,10 +121,7 @@ impl Curve {
     /// The s of the curve's point nearest `q` (joint-space distance): the nearest of
     /// [`CLOSEST_SAMPLES`] samples, refined by ternary search on the pieces beside it.
     pub fn closest(&self, q: &ArmAngles) -> f64 {
-        let gap = |s: f64| {
-            let p = self.at(s);
-            (0..N_ARM).map(|k| (p[k] - q[k]).powi(2)).sum::<f64>()
-        };
+        let gap = |s: f64| distance(&self.at(s), q);
         let n = CLOSEST_SAMPLES;
         let best = (0..=n)
             .map(|i| i as f64 / n as f64)
@@ -156,10 +153,7 @@ impl Curve {
         while s < 1.0 && covered < lookahead {
             let next_s = (s + step).min(1.0);
             let next = self.at(next_s);
-            covered += (0..N_ARM)
-                .map(|k| (next[k] - here[k]).powi(2))
-                .sum::<f64>()
-                .sqrt();
+            covered += distance(&next, &here);
             s = next_s;
             here = next;
         }
@@ -251,17 +245,6 @@ pub fn smooth_detour(
         cost,
         bend: b.iter().flatten().fold(0.0f64, |a, x| a.max(x.abs())),
     }
-}
-
-/// Whether the piecewise straight route from `start` through `waypoints` keeps the checker's
-/// clearance.
-pub fn route_free(checker: &mut PathChecker, start: &ArmAngles, waypoints: &[ArmAngles]) -> bool {
-    let mut from = *start;
-    waypoints.iter().all(|to| {
-        let free = checker.segment_free(&from, to);
-        from = *to;
-        free
-    })
 }
 
 #[cfg(test)]

@@ -60,13 +60,24 @@ impl PathChecker {
             self.is_free(&lerp(from, to, s))
         })
     }
+
+    /// Whether the piecewise straight path through `path`'s points, in order, is free (each
+    /// segment as [`PathChecker::segment_free`], stopping at the first blocked one; a path of
+    /// one point is that point).
+    pub fn path_free(&mut self, path: &[ArmAngles]) -> bool {
+        match path {
+            [only] => self.is_free(only),
+            _ => path.windows(2).all(|w| self.segment_free(&w[0], &w[1])),
+        }
+    }
 }
 
 fn lerp(from: &ArmAngles, to: &ArmAngles, s: f64) -> ArmAngles {
     std::array::from_fn(|k| from[k] + s * (to[k] - from[k]))
 }
 
-fn distance(a: &ArmAngles, b: &ArmAngles) -> f64 {
+/// The joint-space (Euclidean) distance between two arm configurations, rad.
+pub(crate) fn distance(a: &ArmAngles, b: &ArmAngles) -> f64 {
     (0..N_ARM)
         .map(|k| (a[k] - b[k]).powi(2))
         .sum::<f64>()

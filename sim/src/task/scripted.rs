@@ -7,7 +7,7 @@
 //! success rate per target is reported by `capture env rollout`/`capture evaluate`.
 
 use super::action;
-use super::detour::{ClearanceField, Curve, Detour, DetourOptions, route_free, smooth_detour};
+use super::detour::{ClearanceField, Curve, Detour, DetourOptions, smooth_detour};
 use super::env::{CaptureEnv, Stage};
 use super::joint_path::{PathChecker, RrtOptions, duration, rrt_connect, smooth};
 use super::observation::ACT_DIM;
@@ -65,7 +65,8 @@ impl Default for ScriptedConfig {
 }
 
 impl ScriptedConfig {
-    /// Refuses a clearance that is negative, not finite or wider than the arm's reach.
+    /// Refuses a clearance that is negative, not finite or wider than the arm's reach, and a
+    /// detour influence outside (0, 1] m.
     pub fn validate(&self) -> crate::Result<()> {
         if !(self.clearance.is_finite() && (0.0..=0.5).contains(&self.clearance)) {
             return Err(crate::SimError::Config(format!(
@@ -399,8 +400,8 @@ fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
     }
 }
 
-/// [`Route::Detour`]'s route: the first bent route to the nearest [`DETOUR_BRANCHES`] of
-/// `solutions` that keeps the checker's clearance.
+/// [`Route::Detour`]'s route: the first bent route that keeps the checker's clearance, to one
+/// of the first [`DETOUR_BRANCHES`] distinct branches of `solutions` in `detour_order`.
 fn plan_detour(
     options: &crate::scene::SceneOptions,
     target: &Pose,
@@ -416,15 +417,15 @@ fn plan_detour(
     };
     let mut field = ClearanceField::new(options, target, settings.influence).ok()?;
     let speed = ScriptedController::default().max_joint_speed;
-    let mut nearest: Vec<&[f64; N_ARM]> = solutions.iter().collect();
+    let mut ordered: Vec<&[f64; N_ARM]> = solutions.iter().collect();
     if order == DetourOrder::Nearest {
-        nearest.sort_by(|a, b| {
+        ordered.sort_by(|a, b| {
             duration(&[*start, **a], speed).total_cmp(&duration(&[*start, **b], speed))
         });
     }
     // Seeds that converge on one branch give near-equal solutions: each branch once.
     let mut branches: Vec<&[f64; N_ARM]> = Vec::new();
-    for pre in nearest {
+    for pre in ordered {
         if branches
             .iter()
             .all(|b| (0..N_ARM).any(|k| (b[k] - pre[k]).abs() > 0.05))
@@ -434,9 +435,9 @@ fn plan_detour(
     }
     for (branch, pre) in branches.into_iter().take(DETOUR_BRANCHES).enumerate() {
         let detour = smooth_detour(&mut field, start, pre, &settings);
-        if route_free(checker, start, &detour.waypoints) {
-            let mut path = vec![*start];
-            path.extend_from_slice(&detour.waypoints);
+        let mut path = vec![*start];
+        path.extend_from_slice(&detour.waypoints);
+        if checker.path_free(&path) {
             tracing::debug!(
                 path = "detour",
                 branch,
@@ -469,10 +470,8 @@ fn raised_route(
 ) -> Option<Vec<[f64; N_ARM]>> {
     let up_here: [f64; N_ARM] = [start[0], 0.0, 0.0, 0.0, 0.0, 0.0];
     let up_there: [f64; N_ARM] = [pre[0], 0.0, 0.0, 0.0, 0.0, 0.0];
-    (checker.segment_free(start, &up_here)
-        && checker.segment_free(&up_here, &up_there)
-        && checker.segment_free(&up_there, pre))
-    .then(|| vec![*start, up_here, up_there, *pre])
+    let path = vec![*start, up_here, up_there, *pre];
+    checker.path_free(&path).then_some(path)
 }
 
 /// The RRT-Connect sampler's seed for a plan from `start`, so that a replayed episode plans
@@ -563,8 +562,9 @@ fn plan_consistent(
         let Some(via) = solve_from(solver, &seed, &GraspRegion::backed_off(goal, distance)) else {
             continue;
         };
-        if checker.segment_free(start, &via) && checker.segment_free(&via, &pre) {
-            return Some(chosen("via", vec![*start, via, pre], checker.checks));
+        let path = vec![*start, via, pre];
+        if checker.path_free(&path) {
+            return Some(chosen("via", path, checker.checks));
         }
     }
     let options = RrtOptions {
