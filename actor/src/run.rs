@@ -266,20 +266,27 @@ pub async fn run(
                         .collect(),
                 };
                 for (i, state) in expert_states.iter_mut().enumerate() {
+                    let expert_acts = i < config.demonstrators || roll_in[i] > 0;
+                    let labelled = config.expert_labels
+                        && (expert_acts || config.label_rows == LabelRows::All);
+                    // With `label_rows = expert` the controller is not run where the policy
+                    // acts: a roll-in only begins an episode, so its memory is not needed
+                    // again before the next reset.
+                    if !(expert_acts || labelled) {
+                        if config.expert_labels {
+                            extras[i * extras_dim..(i + 1) * extras_dim].fill(0.0);
+                        }
+                        continue;
+                    }
                     let action = demonstrator.act(&env.envs()[i], state);
-                    if i < config.demonstrators || roll_in[i] > 0 {
+                    if expert_acts {
                         expert_env_steps += 1;
                         actions[i * ACT_DIM..(i + 1) * ACT_DIM].copy_from_slice(&action);
                     }
-                    if config.expert_labels {
-                        let expert_acted = i < config.demonstrators || roll_in[i] > 0;
+                    if labelled {
                         let row = &mut extras[i * extras_dim..(i + 1) * extras_dim];
                         row[..ACT_DIM].copy_from_slice(&action);
-                        if expert_acted || config.label_rows == LabelRows::All {
-                            row[ACT_DIM..].copy_from_slice(&label_weights(&env.envs()[i]));
-                        } else {
-                            row[ACT_DIM..].fill(0.0);
-                        }
+                        row[ACT_DIM..].copy_from_slice(&label_weights(&env.envs()[i]));
                     }
                 }
                 let step = env.step(&actions)?;
