@@ -576,6 +576,14 @@ mod tests {
         (obs, labels, weights)
     }
 
+    /// Labels `label(o)` of every 4-entry row of `obs` for the [`small`] networks, all
+    /// weighted 1.
+    fn labels_of(obs: &[f32], label: impl Fn(&[f32]) -> [f32; 2]) -> (Vec<f32>, Vec<f32>) {
+        let labels: Vec<f32> = obs.chunks_exact(4).flat_map(label).collect();
+        let weights = vec![1.0f32; labels.len()];
+        (labels, weights)
+    }
+
     /// ‖x‖ of a tensor, in f64.
     fn norm(tensor: &Tensor) -> f64 {
         tensor
@@ -715,16 +723,12 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let n = 2048;
         let obs: Vec<f32> = (0..n * 4).map(|_| rng.random_range(-1.0f32..1.0)).collect();
-        let labels: Vec<f32> = (0..n)
-            .flat_map(|r| {
-                let x = &obs[r * 4..(r + 1) * 4];
-                [
-                    (0.8 * (x[0] - 0.5 * x[1])).tanh(),
-                    (0.6 * x[2] * x[3]).tanh(),
-                ]
-            })
-            .collect();
-        let weights = vec![1.0f32; n * 2];
+        let (labels, weights) = labels_of(&obs, |x| {
+            [
+                (0.8 * (x[0] - 0.5 * x[1])).tanh(),
+                (0.6 * x[2] * x[3]).tanh(),
+            ]
+        });
         let rows = LabelledBatch {
             obs: &obs,
             labels: &labels,
@@ -840,16 +844,12 @@ mod tests {
                 [50.0 + 30.0 * x, 0.01 * x, 2.0 + x, 0.003 * x][k % 4]
             })
             .collect();
-        let labels: Vec<f32> = (0..n)
-            .flat_map(|r| {
-                let x = &obs[r * 4..(r + 1) * 4];
-                [
-                    (60.0 * x[1]).tanh(),
-                    (200.0 * x[3] - 0.3 * (x[2] - 2.0)).tanh(),
-                ]
-            })
-            .collect();
-        let weights = vec![1.0f32; n * 2];
+        let (labels, weights) = labels_of(&obs, |x| {
+            [
+                (60.0 * x[1]).tanh(),
+                (200.0 * x[3] - 0.3 * (x[2] - 2.0)).tanh(),
+            ]
+        });
         let rows = LabelledBatch {
             obs: &obs,
             labels: &labels,
