@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ActorError;
 use crate::hand_over::RollInCurriculum;
+use crate::policy::BasePolicyConfig;
 use crate::weights::WeightsSource;
 
 /// Which labelled transitions (`ActorConfig::expert_labels`) count in the behaviour-cloning
@@ -96,7 +97,9 @@ pub struct ActorConfig {
     /// controller commands in the transition's state, computed beside the policy in each
     /// environment (DAgger, Ross et al. 2011), and the action itself in a demonstrator's.
     /// The replay must store `act_dim + 1` extras. The label never enters the observation.
-    /// Needs an action space that is not a residual. Default false.
+    /// Needs an action space that is not a residual on the scripted controller. With
+    /// `base_policy` the label is 0 instead, the base's own action, and no scripted
+    /// controller runs. Default false.
     pub expert_labels: bool,
     /// Which of the labelled transitions count in the behaviour-cloning term
     /// ([`LabelRows`]). Default `all`.
@@ -116,6 +119,13 @@ pub struct ActorConfig {
     /// (`crate::hand_over`): h is then drawn from a band below the present horizon, which
     /// starts at `roll_in_steps`. Default none: h uniform in `0..=roll_in_steps`.
     pub roll_in_curriculum: Option<RollInCurriculum>,
+    /// A frozen network the policy's action is a residual on ([`BasePolicyConfig`]): the
+    /// environments apply clamp(base + k·a, −1, 1) and the replay stores a. Default none:
+    /// the policy's action is applied as it is. Needs no demonstrators or roll-ins (their
+    /// actions are not residuals), `label_rows = all` and an action space that is not a
+    /// residual on the scripted controller; with `expert_labels` every row's label is a
+    /// residual of 0, the base's own action.
+    pub base_policy: Option<BasePolicyConfig>,
 }
 
 impl Default for ActorConfig {
@@ -146,6 +156,7 @@ impl Default for ActorConfig {
             roll_in_steps: 0,
             roll_in_fraction: 0.5,
             roll_in_curriculum: None,
+            base_policy: None,
         }
     }
 }

@@ -3,7 +3,7 @@
 //! --watch` and `capture imitate`'s held-out checks all score through [`score_weights`].
 
 use crate::error::ActorError;
-use crate::policy::DeterministicPolicy;
+use crate::policy::{BasePolicy, BasePolicyConfig, DeterministicPolicy};
 use capture_agent::{Dims, OacConfig};
 use capture_sim::CapturePlanner;
 use capture_sim::task::evaluate::{self, EvaluationReport};
@@ -32,10 +32,12 @@ impl HeldOut {
 }
 
 /// Scores published weights (a safetensors blob holding the policy) with the deterministic
-/// policy on `held_out`. Blocking: run it off an async runtime.
+/// policy on `held_out`, as a residual on `base` where the policy was trained on one.
+/// Blocking: run it off an async runtime.
 pub fn score_weights(
     blob: Vec<u8>,
     oac: &OacConfig,
+    base: Option<&BasePolicyConfig>,
     label: &str,
     task: &TaskConfig,
     planner: Arc<dyn CapturePlanner>,
@@ -46,6 +48,9 @@ pub fn score_weights(
         act_dim: ACT_DIM,
     };
     let mut policy = DeterministicPolicy::from_bytes(blob, oac, dims)?;
+    if let Some(base) = base {
+        policy = policy.on_base(BasePolicy::load(base)?);
+    }
     Ok(evaluate::evaluate_scenarios(
         &mut policy,
         label,

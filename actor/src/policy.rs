@@ -1,10 +1,15 @@
 //! The agent's policies as the actor service and the evaluator run them: the exploring
-//! policy of an actor on its configured backend, and the deterministic policy tanh(μ_T) as a
-//! controller for evaluation.
+//! policy of an actor on its configured backend, the deterministic policy tanh(μ_T) as a
+//! controller for evaluation, and the frozen network a policy may be a residual on.
+
+use std::path::PathBuf;
 
 use capture_agent::{Actor, Backend, Dims, FusedActor, OacConfig};
-use capture_sim::task::CaptureEnv;
 use capture_sim::task::evaluate::Controller;
+use capture_sim::task::{ACT_DIM, CaptureEnv, OBS_DIM};
+use serde::{Deserialize, Serialize};
+
+use crate::ActorError;
 
 /// An actor's exploring policy (OAC's optimistic actions, or SAC's where β_UB = δ = 0) on the
 /// backend of `ActorConfig::backend`. Both backends draw the same noise stream from `seed`.
@@ -46,10 +51,91 @@ impl ExploringPolicy {
     }
 }
 
-/// Deterministic evaluation policy from a weights blob (policy + both critics).
+/// A frozen policy network the trained policy's action is a residual on (residual RL on a
+/// learned base, as in Policy Decorator, Yuan et al. 2024): the environment applies
+/// clamp(tanh μ_base(s) + k·a, −1, 1), where a is the trained policy's action, the one the
+/// replay stores and the critics judge. The base is a learner checkpoint (a behaviour
+/// clone of `capture imitate`); no scripted controller runs. Both networks read the same
+/// observation, so the pair is one policy of the paper's state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BasePolicyConfig {
+    /// The base's learner checkpoint (safetensors with `policy.*`). Each process that acts
+    /// (actors, evaluators) reads it from this path.
+    pub weights: PathBuf,
+    /// Widths of the base's two hidden layers (its run's `oac.hidden_sizes`).
+    pub hidden_sizes: [usize; 2],
+    /// k, the weight of the trained policy's action, in (0, 2].
+    pub scale: f64,
+}
+
+/// The loaded [`BasePolicyConfig`].
+#[derive(Debug)]
+pub struct BasePolicy {
+    actor: Actor,
+    scale: f32,
+}
+
+impl BasePolicy {
+    /// Reads the base's weights; errors if the file is missing or not a policy of these sizes,
+    /// or if the scale is outside (0, 2].
+    pub fn load(config: &BasePolicyConfig) -> Result<Self, ActorError> {
+        if !(config.scale.is_finite() && config.scale > 0.0 && config.scale <= 2.0) {
+            return Err(ActorError::Config(format!(
+                "base policy scale {} must be in (0, 2]",
+                config.scale
+            )));
+        }
+        let bytes = std::fs::read(&config.weights).map_err(|e| {
+            ActorError::Config(format!(
+                "cannot read the base policy {}: {e}",
+                config.weights.display()
+            ))
+        })?;
+        let oac = OacConfig {
+            hidden_sizes: config.hidden_sizes,
+            ..OacConfig::oac_reference()
+        };
+        let dims = Dims {
+            obs_dim: OBS_DIM,
+            act_dim: ACT_DIM,
+        };
+        let actor = Actor::from_bytes(bytes, &oac, dims, &candle_device(), 0).map_err(|e| {
+            ActorError::Config(format!(
+                "{} is not a usable base policy: {e}",
+                config.weights.display()
+            ))
+        })?;
+        Ok(Self {
+            actor,
+            scale: config.scale as f32,
+        })
+    }
+
+    /// The actions the environments apply for B observations and the trained policy's B
+    /// actions: clamp(tanh μ_base + k·a, −1, 1), row-major B × act_dim.
+    pub fn compose(&self, obs: &[f32], residual: &[f32]) -> Result<Vec<f32>, ActorError> {
+        let mut action = self.actor.deterministic(obs)?;
+        if action.len() != residual.len() {
+            return Err(ActorError::Config(format!(
+                "{} residual entries for {} base actions",
+                residual.len(),
+                action.len()
+            )));
+        }
+        for (a, r) in action.iter_mut().zip(residual) {
+            *a = (*a + self.scale * r).clamp(-1.0, 1.0);
+        }
+        Ok(action)
+    }
+}
+
+/// Deterministic evaluation policy from a weights blob (policy + both critics), on a frozen
+/// base network where the policy was trained as a residual on one.
 #[derive(Debug)]
 pub struct DeterministicPolicy {
     actor: Actor,
+    base: Option<BasePolicy>,
 }
 
 impl DeterministicPolicy {
@@ -59,7 +145,22 @@ impl DeterministicPolicy {
         dims: Dims,
     ) -> Result<Self, capture_agent::error::AgentError> {
         let actor = Actor::from_bytes(bytes, oac, dims, &candle_device(), 0)?;
-        Ok(Self { actor })
+        Ok(Self { actor, base: None })
+    }
+
+    /// The policy acting as a residual on `base`: clamp(tanh μ_base + k·tanh μ_T, −1, 1).
+    pub fn on_base(mut self, base: BasePolicy) -> Self {
+        self.base = Some(base);
+        self
+    }
+
+    /// The actions for B observations.
+    pub fn act(&self, observation: &[f32]) -> Result<Vec<f32>, ActorError> {
+        let action = self.actor.deterministic(observation)?;
+        match &self.base {
+            Some(base) => base.compose(observation, &action),
+            None => Ok(action),
+        }
     }
 }
 
@@ -70,8 +171,7 @@ fn candle_device() -> candle_core::Device {
 impl Controller for DeterministicPolicy {
     fn reset(&mut self) {}
     fn act(&mut self, _env: &CaptureEnv, observation: &[f32]) -> capture_sim::Result<Vec<f32>> {
-        self.actor
-            .deterministic(observation)
+        DeterministicPolicy::act(self, observation)
             .map_err(|e| capture_sim::SimError::Config(format!("policy inference failed: {e}")))
     }
 }

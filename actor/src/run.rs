@@ -5,7 +5,7 @@
 
 use crate::config::LabelRows;
 use crate::hand_over::{GuidedEnd, HandOver};
-use crate::policy::ExploringPolicy;
+use crate::policy::{BasePolicy, ExploringPolicy};
 use crate::{ActorConfig, ActorError};
 use capture_agent::Dims;
 use capture_replay::batch::{Transition, Transitions};
@@ -139,7 +139,8 @@ pub async fn run(
     }
     if config.label_rows == LabelRows::Expert && !config.expert_labels {
         return Err(ActorError::Config(
-            "label_rows = expert weighs the labels of the scripted controller's own              transitions, so it needs expert_labels"
+            "label_rows = expert weighs the labels of the scripted controller's own \
+             transitions, so it needs expert_labels"
                 .into(),
         ));
     }
@@ -156,6 +157,24 @@ pub async fn run(
             "roll_in_curriculum needs step > 0, window > 0 and threshold in [0, 1], not {c:?}"
         )));
     }
+    if config.base_policy.is_some()
+        && (config.demonstrators > 0
+            || config.roll_in_steps > 0
+            || config.label_rows == LabelRows::Expert
+            || config.task.action.residual())
+    {
+        return Err(ActorError::Config(
+            "base_policy makes the policy's action a residual on a network, so it needs no \
+             demonstrators or roll_in_steps, label_rows = all and residual_scale 0"
+                .into(),
+        ));
+    }
+    // Loaded here so that a bad file fails before any environment steps.
+    let base = config
+        .base_policy
+        .as_ref()
+        .map(BasePolicy::load)
+        .transpose()?;
     let spec = scenario::find(&config.scenario, &[])?;
     let planner = capture_planner::build(config.planner, config.planner_weights.as_deref())?;
     let mut env = VecEnv::with_planner(
@@ -266,6 +285,14 @@ pub async fn run(
                         .collect(),
                 };
                 for (i, state) in expert_states.iter_mut().enumerate() {
+                    if base.is_some() {
+                        // On a base network the label is the base's own action, a residual
+                        // of 0: the behaviour-cloning term holds the pair near its base.
+                        let row = &mut extras[i * extras_dim..(i + 1) * extras_dim];
+                        row[..ACT_DIM].fill(0.0);
+                        row[ACT_DIM..].copy_from_slice(&label_weights(&env.envs()[i]));
+                        continue;
+                    }
                     let expert_acts = i < config.demonstrators || roll_in[i] > 0;
                     let labelled = config.expert_labels
                         && (expert_acts || config.label_rows == LabelRows::All);
@@ -289,7 +316,10 @@ pub async fn run(
                         row[ACT_DIM..].copy_from_slice(&label_weights(&env.envs()[i]));
                     }
                 }
-                let step = env.step(&actions)?;
+                let step = match &base {
+                    Some(base) => env.step(&base.compose(&observations, &actions)?)?,
+                    None => env.step(&actions)?,
+                };
                 for (i, result) in step.results.iter().enumerate() {
                     let obs = &observations[i * OBS_DIM..(i + 1) * OBS_DIM];
                     pending

@@ -15,6 +15,7 @@ use crate::record::Record;
 use crate::shutdown;
 use crate::{Cluster, ClusterSpec};
 use capture_actor::evaluation::{HeldOut, score_weights};
+use capture_actor::policy::BasePolicyConfig;
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::OacConfig;
 use capture_learner::{LearnerConfig, LearnerStatus, ParameterStore};
@@ -44,6 +45,9 @@ pub struct PeriodicEvaluation {
     /// The task the evaluations score (the run's own, with its end on success).
     pub task: TaskConfig,
     pub oac: OacConfig,
+    /// The frozen network the policy is a residual on, where it is trained as one (the
+    /// actor's `base_policy`).
+    pub base: Option<BasePolicyConfig>,
     pub planner: Arc<dyn capture_sim::CapturePlanner>,
 }
 
@@ -299,6 +303,7 @@ impl PendingEvaluation {
             Ok(score_weights(
                 blob,
                 &evaluation.oac,
+                evaluation.base.as_ref(),
                 &evaluation.label,
                 &evaluation.task,
                 evaluation.planner,

@@ -63,6 +63,7 @@ fn training(out: &Path, resume: bool, env_steps: u64) -> Training {
             label: "oac".into(),
             task,
             oac,
+            base: None,
             planner: Arc::new(AnalyticPlanner),
         }),
     }

@@ -1,6 +1,6 @@
 //! Cross-crate tests live in `tests/tests/`; this library holds what several of them share:
-//! the `capture` binary of the test's profile, its processes, and readings of their memory
-//! and CPU from `/proc`.
+//! the `capture` binary of the test's profile, its processes, readings of their memory and
+//! CPU from `/proc`, and draws of rows from a replay server.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -165,4 +165,28 @@ impl Process {
     pub fn alive(&mut self) -> bool {
         matches!(self.0.try_wait(), Ok(None))
     }
+}
+
+/// Draws `rows` transitions from the replay server behind `client` (uniformly, with
+/// replacement) and decodes them with `replay`'s dimensions: the rows an actor streamed, as
+/// the learner would see them.
+pub async fn sample_transitions(
+    client: &mut capture_replay::client::ReplayClient,
+    replay: &capture_replay::config::ReplayConfig,
+    rows: u32,
+) -> capture_replay::batch::Transitions {
+    let response = client
+        .sample(rows, std::time::Duration::ZERO)
+        .await
+        .expect("sample");
+    capture_replay::batch::Transitions::from_proto(
+        response.batch.as_ref().expect("batch"),
+        &capture_replay::batch::BatchLimits::with_extras(
+            replay.obs_dim,
+            replay.act_dim,
+            replay.extras_dim,
+            rows,
+        ),
+    )
+    .expect("decode")
 }

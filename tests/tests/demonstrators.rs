@@ -140,22 +140,9 @@ async fn labelled_rows(
     // Uniform draws with replacement: 4,000 of 400 rows see nearly all of them.
     let mut rows = Vec::new();
     for _ in 0..4 {
-        let response = client
-            .sample(1_000, std::time::Duration::ZERO)
-            .await
-            .expect("sample");
-        let batch = capture_replay::batch::Transitions::from_proto(
-            response.batch.as_ref().expect("batch"),
-            &capture_replay::batch::BatchLimits::with_extras(
-                replay.obs_dim,
-                replay.act_dim,
-                replay.extras_dim,
-                1_000,
-            ),
-        )
-        .expect("decode");
+        let batch = capture_tests::sample_transitions(&mut client, &replay, 1_000).await;
         let extras = batch.extras_dim;
-        for i in 0..response.indices.len() {
+        for i in 0..batch.count() {
             let row = &batch.extras[i * extras..(i + 1) * extras];
             rows.push((
                 batch.action[i * ACT_DIM..(i + 1) * ACT_DIM].to_vec(),

@@ -69,7 +69,7 @@ pub fn watch(args: EvaluateArgs) -> anyhow::Result<()> {
             let blob = weights.blob.to_vec();
             let planner = planner.clone();
             let scoring = tokio::task::spawn_blocking(move || {
-                capture_actor::evaluation::score_weights(blob, &oac, &name, &task, planner, &held_out)
+                capture_actor::evaluation::score_weights(blob, &oac, None, &name, &task, planner, &held_out)
             });
             let mut report = tokio::select! {
                 _ = &mut stop => break,

@@ -261,6 +261,7 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         let evaluation = capture_actor::evaluation::score_weights(
             blob,
             &oac,
+            None,
             label,
             &task,
             planner.clone(),

@@ -28,7 +28,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Train on the embedded single-machine default (replay, learner, actors, evaluator).
-    Train(train::TrainArgs),
+    Train(Box<train::TrainArgs>),
     /// Behaviour cloning of the scripted controller in DAgger rounds: the policy alone, no RL
     /// term; writes a checkpoint that `capture evaluate` scores.
     Imitate(imitate::ImitateArgs),
@@ -76,7 +76,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
     }
     match cli.command {
-        Command::Train(args) => train::run(args),
+        Command::Train(args) => train::run(*args),
         Command::Imitate(args) => imitate::run(args),
         Command::Replay(args) => roles::replay(args),
         Command::Learner(args) => roles::learner(args),

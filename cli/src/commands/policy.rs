@@ -136,7 +136,28 @@ pub fn base_range_for(checkpoint: &Path) -> anyhow::Result<Option<f64>> {
     })
 }
 
-/// Loads the deterministic policy of a checkpoint file.
+/// The frozen network a checkpoint's policy was trained as a residual on: `base_policy` of
+/// the run's `config.json` above it (`capture train --base-policy`); `None` where it has none.
+pub fn base_policy_for(
+    checkpoint: &Path,
+) -> anyhow::Result<Option<capture_actor::policy::BasePolicyConfig>> {
+    // The run config that gives the agent's sizes (`oac_config_for`) says whether it has one.
+    let Some((path, run)) = run_config_section(checkpoint, |v| {
+        (v.get("oac").is_some() || v.get("agent").is_some()).then_some(v)
+    })?
+    else {
+        return Ok(None);
+    };
+    match run.get("base_policy") {
+        None | Some(serde_json::Value::Null) => Ok(None),
+        Some(base) => serde_json::from_value(base.clone())
+            .map(Some)
+            .with_context(|| format!("the base_policy of {} is invalid", path.display())),
+    }
+}
+
+/// Loads the deterministic policy of a checkpoint file (on its base network, where it was
+/// trained as a residual on one).
 pub fn checkpoint(path: &Path) -> anyhow::Result<Chosen> {
     let bytes = std::fs::read(path)
         .with_context(|| format!("cannot read checkpoint {}", path.display()))?;
@@ -145,8 +166,11 @@ pub fn checkpoint(path: &Path) -> anyhow::Result<Chosen> {
         obs_dim: OBS_DIM,
         act_dim: ACT_DIM,
     };
-    let policy = capture_actor::policy::DeterministicPolicy::from_bytes(bytes, &oac, dims)
+    let mut policy = capture_actor::policy::DeterministicPolicy::from_bytes(bytes, &oac, dims)
         .with_context(|| format!("{} is not a usable policy checkpoint", path.display()))?;
+    if let Some(base) = base_policy_for(path)? {
+        policy = policy.on_base(capture_actor::policy::BasePolicy::load(&base)?);
+    }
     Ok(Chosen {
         label: path.display().to_string(),
         controller: Box::new(policy),

@@ -5,6 +5,7 @@
 //! and the plots.
 
 use super::planner::PlannerArgs;
+use capture_actor::policy::BasePolicyConfig;
 use capture_actor::{ActorConfig, ActorStatus};
 use capture_agent::{OacConfig, Preset};
 use capture_cluster::{Observer, PeriodicEvaluation, Recipe, RecipeName, Record, Training};
@@ -82,6 +83,11 @@ pub struct TrainArgs {
     /// (`OacConfig::initial_log_std`). Overrides the recipe.
     #[arg(long, allow_hyphen_values = true)]
     pub initial_log_std: Option<InitialLogStd>,
+    /// The temperature α the run starts at (`OacConfig::initial_alpha`; 1 in both presets).
+    /// A policy that starts as a good controller (`--base-policy`) wants a small one, or the
+    /// entropy bonus outweighs the task's reward when the policy starts to learn.
+    #[arg(long)]
+    pub initial_alpha: Option<f64>,
     /// Updates at the start in which only the critics learn and the policy and α stay
     /// (`OacConfig::critic_burn_in_updates`). Overrides the recipe.
     #[arg(long)]
@@ -188,6 +194,19 @@ pub struct TrainArgs {
     /// With `--init-from`: the temperature α starts at this value instead of the loaded one.
     #[arg(long, requires = "init_from")]
     pub init_alpha: Option<f64>,
+    /// Makes the policy's action a residual on this frozen policy checkpoint (a clone of
+    /// `capture imitate`, its sizes read from its run's `config.json`): the environments apply
+    /// clamp(tanh μ_base + k·a, −1, 1) with k = `--base-scale`, and the replay and the critics
+    /// see a. No scripted controller runs; needs `--demonstrators 0`, `--roll-in-steps 0`,
+    /// `--label-rows all` and `--residual-scale 0`. With `--expert-labels true` every label
+    /// is a residual of 0, so `--bc-weight` holds the pair near its base (as TD3+BC holds a
+    /// policy near its data). Pair it with `--initial-log-std V`, so that the untrained
+    /// policy acts 0 and the pair starts as the base.
+    #[arg(long)]
+    pub base_policy: Option<PathBuf>,
+    /// k of `--base-policy`, in (0, 2].
+    #[arg(long, default_value_t = 0.2, requires = "base_policy")]
+    pub base_scale: f64,
 }
 
 impl TrainArgs {
@@ -273,6 +292,9 @@ struct RunConfig<'a> {
     /// `--init-log-std` and `--init-alpha`, applied to the `init_from` blob.
     init_log_std: Option<f64>,
     init_alpha: Option<f64>,
+    /// The frozen network the policy is a residual on (`--base-policy`), if any:
+    /// `capture evaluate --checkpoint` reads it from here.
+    base_policy: Option<&'a BasePolicyConfig>,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -312,6 +334,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     oac.policy_lr = args.policy_lr.unwrap_or(oac.policy_lr);
     oac.critic_lr = args.critic_lr.unwrap_or(oac.critic_lr);
     oac.initial_log_std = recipe.initial_log_std;
+    oac.initial_alpha = args.initial_alpha.unwrap_or(oac.initial_alpha);
     oac.critic_burn_in_updates = recipe.critic_burn_in_updates;
     oac.action_penalty = recipe.action_penalty;
     oac.bc_weight = recipe.bc_weight;
@@ -320,6 +343,14 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         !recipe.expert_labels || recipe.residual_scale == 0.0,
         "--expert-labels labels the policy's own action space, so it needs --residual-scale 0"
     );
+    let base_policy = match &args.base_policy {
+        Some(weights) => Some(BasePolicyConfig {
+            weights: weights.clone(),
+            hidden_sizes: super::policy::oac_config_for(weights)?.hidden_sizes,
+            scale: args.base_scale,
+        }),
+        None => None,
+    };
     let checkpoints = args.out.join("checkpoints");
     let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
     let mut task = capture_config.task.clone();
@@ -382,6 +413,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         init_from: args.init_from.as_deref(),
         init_log_std: args.init_log_std,
         init_alpha: args.init_alpha,
+        base_policy: base_policy.as_ref(),
     };
 
     // The replay server, the learner with its parameters server and the actor, in this
@@ -414,6 +446,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         roll_in_steps: recipe.roll_in_steps,
         roll_in_fraction: recipe.roll_in_fraction,
         roll_in_curriculum: recipe.roll_in_curriculum,
+        base_policy: base_policy.clone(),
         ..ActorConfig::default()
     };
     let label = if args.sac { "sac" } else { "oac" };
@@ -432,6 +465,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
             label: label.into(),
             task: task.clone(),
             oac: oac.clone(),
+            base: base_policy.clone(),
             planner,
         }),
     };
