@@ -10,7 +10,7 @@ each kind each evaluation captured. Every evaluation must hold those episodes (t
 `--scenarios` and `--seed`; a longer one is matched on its first episodes).
 
     scripts/detour-branches.py docs/results/evaluations/scripted-twist-detour-seeded-base270/evaluation.json \
-        policies/bc-twist-detour/evaluation.json
+        docs/training/retired/bc-twist-detour/evaluation.json
 
 With BRANCHES=FILE the plans are read from FILE when it exists and written to it otherwise.
 """

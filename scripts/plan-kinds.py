@@ -12,7 +12,7 @@ episodes ended: finger contacts by the hand's distance from g at the end, time l
 g, the median decision of the far contacts and the median attitude error when enclosing began.
 Every evaluation must hold the same episodes (the same `--scenarios`, `--episodes` and `--seed`).
 
-    scripts/plan-kinds.py policies/bc-teacher/evaluation.json [more evaluation.json ...]
+    scripts/plan-kinds.py docs/training/retired/bc-teacher/evaluation.json [more evaluation.json ...]
 
 With ROUTES=FILE the routes are read from FILE when it exists and written to it otherwise
 (a JSON list, one per episode), so that later calls on the same episodes skip the planning.
