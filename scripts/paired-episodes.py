@@ -1,0 +1,34 @@
+#!/usr/bin/env python3
+"""Compares held-out evaluations pose by pose: for each later `evaluation.json`, how many
+episodes it captured, and how many poses it captured that the first did not (gained) and
+the first captured that it did not (lost). The files must come from the same `capture
+evaluate --scenarios … --episodes … --seed …`, so that the poses pair up.
+
+    scripts/paired-episodes.py policies/bc-twist-dart/evaluation.json runs/eval-x/evaluation.json [...]
+"""
+import json
+import sys
+
+
+def outcomes(path):
+    episodes = json.load(open(path))["episodes"]
+    return {(e["scenario"], e["seed"]): e["success"] for e in episodes}
+
+
+def main(first, later):
+    base = outcomes(first)
+    print(f"{first}: captured {sum(base.values())} of {len(base)}")
+    for path in later:
+        other = outcomes(path)
+        if other.keys() != base.keys():
+            sys.exit(f"{path} holds other poses than {first}")
+        gained = sum(1 for k, won in other.items() if won and not base[k])
+        lost = sum(1 for k, won in base.items() if won and not other[k])
+        print(f"{path}: captured {sum(other.values())} of {len(other)}, "
+              f"gained {gained}, lost {lost}")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 3:
+        sys.exit(__doc__)
+    main(sys.argv[1], sys.argv[2:])
