@@ -2,7 +2,8 @@
 //! its first 800-step episode, then a resume goes on to 900 steps. The resumed records carry
 //! on every counter (episodes, episode ends, wall time, env steps, updates, weights version)
 //! instead of restarting them, `metrics.csv` has every count of `metrics.jsonl`, and a
-//! `--resume` of a directory without a run is refused.
+//! `--resume` of a directory without a run, or on a base policy the run was not trained on, is
+//! refused.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -62,6 +63,25 @@ fn a_resumed_run_carries_on_its_counters() {
     );
     let before = records(&out).pop().expect("a record");
     assert!(count(&before, "episodes") >= 1, "{before}");
+
+    // A resume on a base policy the run was not trained on is refused, and changes nothing.
+    let clone =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../policies/bc-twist-dart/learner.safetensors");
+    let other_base = Command::new(env!("CARGO_BIN_EXE_capture"))
+        .args(["train", "--out"])
+        .arg(&out)
+        .args(["--env-steps", "900", "--resume", "--base-policy"])
+        .arg(&clone)
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("run capture train");
+    assert!(!other_base.status.success());
+    let stderr = String::from_utf8_lossy(&other_base.stderr);
+    assert!(
+        stderr.contains("trained on the base policy None"),
+        "{stderr}"
+    );
+    assert_eq!(records(&out).pop().as_ref(), Some(&before));
 
     let resumed = train(&out, &["--env-steps", "900", "--resume"]);
     assert!(

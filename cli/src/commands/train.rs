@@ -377,6 +377,16 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
     replay.checkpoint.dir = Some(checkpoints.join("replay"));
     replay.checkpoint.interval_secs = 600;
     if args.resume {
+        // The checkpoint's policy is a residual on the base it was trained on, or on none.
+        let before = super::policy::base_policy_for(&args.out.join("config.json"))?;
+        anyhow::ensure!(
+            before == base_policy,
+            "{} was trained on the base policy {:?}; resume it with the same --base-policy and \
+             --base-scale, not {:?}",
+            args.out.display(),
+            before,
+            base_policy
+        );
         // The checkpoint's policy acts in the action space it was trained in.
         if let Some(before) = super::policy::action_config_for(&args.out.join("config.json"))? {
             anyhow::ensure!(
