@@ -67,6 +67,18 @@ pub struct BasePolicyConfig {
     pub hidden_sizes: [usize; 2],
     /// k, the weight of the trained policy's action, in (0, 2].
     pub scale: f64,
+    /// Control periods each residual is held for, 1 to [`MAX_ACTION_REPEAT`]: the trained
+    /// policy decides every `action_repeat` periods, the base at every one. One transition
+    /// spans a decision, with the discounted sum of its periods' rewards.
+    #[serde(default = "one")]
+    pub action_repeat: usize,
+}
+
+/// The longest hold of a residual, in control periods.
+pub const MAX_ACTION_REPEAT: usize = 100;
+
+fn one() -> usize {
+    1
 }
 
 /// The loaded [`BasePolicyConfig`].
@@ -74,6 +86,7 @@ pub struct BasePolicyConfig {
 pub struct BasePolicy {
     actor: Actor,
     scale: f32,
+    action_repeat: usize,
 }
 
 impl BasePolicy {
@@ -84,6 +97,12 @@ impl BasePolicy {
             return Err(ActorError::Config(format!(
                 "base policy scale {} must be in (0, 2]",
                 config.scale
+            )));
+        }
+        if !(1..=MAX_ACTION_REPEAT).contains(&config.action_repeat) {
+            return Err(ActorError::Config(format!(
+                "the residual's action_repeat {} must be in 1..={MAX_ACTION_REPEAT}",
+                config.action_repeat
             )));
         }
         let bytes = std::fs::read(&config.weights).map_err(|e| {
@@ -109,7 +128,13 @@ impl BasePolicy {
         Ok(Self {
             actor,
             scale: config.scale as f32,
+            action_repeat: config.action_repeat,
         })
+    }
+
+    /// Control periods each residual is held for.
+    pub fn action_repeat(&self) -> usize {
+        self.action_repeat
     }
 
     /// The actions the environments apply for B observations and the trained policy's B
@@ -136,6 +161,10 @@ impl BasePolicy {
 pub struct DeterministicPolicy {
     actor: Actor,
     base: Option<BasePolicy>,
+    /// As a [`Controller`] on a base with an action repeat: the residual held, and the
+    /// control periods since the episode began.
+    held: Vec<f32>,
+    age: usize,
 }
 
 impl DeterministicPolicy {
@@ -145,7 +174,12 @@ impl DeterministicPolicy {
         dims: Dims,
     ) -> Result<Self, capture_agent::error::AgentError> {
         let actor = Actor::from_bytes(bytes, oac, dims, &candle_device(), 0)?;
-        Ok(Self { actor, base: None })
+        Ok(Self {
+            actor,
+            base: None,
+            held: Vec::new(),
+            age: 0,
+        })
     }
 
     /// The policy acting as a residual on `base`: clamp(tanh μ_base + k·tanh μ_T, −1, 1).
@@ -154,7 +188,8 @@ impl DeterministicPolicy {
         self
     }
 
-    /// The actions for B observations.
+    /// The actions for B observations, each residual decided afresh (the [`Controller`] holds
+    /// one for the base's action repeat).
     pub fn act(&self, observation: &[f32]) -> Result<Vec<f32>, ActorError> {
         let action = self.actor.deterministic(observation)?;
         match &self.base {
@@ -169,9 +204,22 @@ fn candle_device() -> candle_core::Device {
 }
 
 impl Controller for DeterministicPolicy {
-    fn reset(&mut self) {}
+    fn reset(&mut self) {
+        self.age = 0;
+    }
     fn act(&mut self, _env: &CaptureEnv, observation: &[f32]) -> capture_sim::Result<Vec<f32>> {
-        DeterministicPolicy::act(self, observation)
-            .map_err(|e| capture_sim::SimError::Config(format!("policy inference failed: {e}")))
+        let failed =
+            |e: ActorError| capture_sim::SimError::Config(format!("policy inference failed: {e}"));
+        let Some(base) = self.base.as_ref().filter(|b| b.action_repeat() > 1) else {
+            return DeterministicPolicy::act(self, observation).map_err(failed);
+        };
+        if self.age.is_multiple_of(base.action_repeat()) {
+            self.held = self
+                .actor
+                .deterministic(observation)
+                .map_err(|e| failed(e.into()))?;
+        }
+        self.age += 1;
+        base.compose(observation, &self.held).map_err(failed)
     }
 }

@@ -261,6 +261,18 @@ pub async fn run(
             // Each environment's extras row: the label â, then the weight of each entry (the
             // finger entries count only where the fingers answer to the action).
             let mut extras = vec![0.0f32; n * extras_dim];
+            // On a base with an action repeat the policy decides every `repeat` control
+            // periods (in lockstep across the environments) and its residual is held between;
+            // the learner discounts a decision by gamma, so a period is discounted by its
+            // `repeat`-th root. `open[i]`: environment i's decision has not yet been stored.
+            let repeat = base.as_ref().map_or(1, BasePolicy::action_repeat);
+            let period_gamma = config.oac.gamma.powf(1.0 / repeat as f64);
+            let mut phase = 0usize;
+            let mut held = Vec::<f32>::new();
+            let mut decision_obs = vec![0.0f32; if repeat > 1 { n * OBS_DIM } else { 0 }];
+            let mut decision_reward = vec![0.0f64; n];
+            let mut decision_discount = vec![1.0f64; n];
+            let mut open = vec![false; n];
             while !thread_stop.load(Ordering::Relaxed)
                 && config.max_env_steps.is_none_or(|max| env_steps < max)
             {
@@ -278,12 +290,21 @@ pub async fn run(
                     policy = Some((latest.version, actor));
                 }
                 let warm = thread_size.load(Ordering::Relaxed) >= config.oac.warmup_steps as u64;
-                let mut actions: Vec<f32> = match (&mut policy, warm) {
-                    (Some((_, actor)), true) => actor.explore(&observations)?,
-                    _ => (0..n * ACT_DIM)
-                        .map(|_| rng.random_range(-1.0f32..1.0))
-                        .collect(),
-                };
+                if phase == 0 {
+                    held = match (&mut policy, warm) {
+                        (Some((_, actor)), true) => actor.explore(&observations)?,
+                        _ => (0..n * ACT_DIM)
+                            .map(|_| rng.random_range(-1.0f32..1.0))
+                            .collect(),
+                    };
+                    if repeat > 1 {
+                        decision_obs.copy_from_slice(&observations);
+                        decision_reward.fill(0.0);
+                        decision_discount.fill(1.0);
+                        open.fill(true);
+                    }
+                }
+                let mut actions = held.clone();
                 for (i, state) in expert_states.iter_mut().enumerate() {
                     if base.is_some() {
                         // On a base network the label is the base's own action, a residual
@@ -321,18 +342,45 @@ pub async fn run(
                     None => env.step(&actions)?,
                 };
                 for (i, result) in step.results.iter().enumerate() {
-                    let obs = &observations[i * OBS_DIM..(i + 1) * OBS_DIM];
-                    pending
-                        .push(Transition {
-                            obs,
-                            action: &actions[i * ACT_DIM..(i + 1) * ACT_DIM],
-                            reward: result.reward as f32,
-                            next_obs: &result.observation,
-                            terminated: result.terminated,
-                            truncated: result.truncated,
-                            extras: &extras[i * extras_dim..(i + 1) * extras_dim],
-                        })
-                        .map_err(ActorError::Replay)?;
+                    let ended = result.terminated || result.truncated;
+                    if repeat == 1 {
+                        let obs = &observations[i * OBS_DIM..(i + 1) * OBS_DIM];
+                        pending
+                            .push(Transition {
+                                obs,
+                                action: &actions[i * ACT_DIM..(i + 1) * ACT_DIM],
+                                reward: result.reward as f32,
+                                next_obs: &result.observation,
+                                terminated: result.terminated,
+                                truncated: result.truncated,
+                                extras: &extras[i * extras_dim..(i + 1) * extras_dim],
+                            })
+                            .map_err(ActorError::Replay)?;
+                    } else if open[i] {
+                        // One transition per decision: from the observation it was made in to
+                        // the one after its last period (or the episode's end), with the
+                        // periods' rewards discounted within it.
+                        decision_reward[i] += decision_discount[i] * result.reward;
+                        decision_discount[i] *= period_gamma;
+                        if ended || phase + 1 == repeat {
+                            pending
+                                .push(Transition {
+                                    obs: &decision_obs[i * OBS_DIM..(i + 1) * OBS_DIM],
+                                    action: &actions[i * ACT_DIM..(i + 1) * ACT_DIM],
+                                    reward: decision_reward[i] as f32,
+                                    next_obs: &result.observation,
+                                    terminated: result.terminated,
+                                    truncated: result.truncated,
+                                    extras: &extras[i * extras_dim..(i + 1) * extras_dim],
+                                })
+                                .map_err(ActorError::Replay)?;
+                            open[i] = false;
+                        }
+                        if ended {
+                            // The next episode runs on the base alone until the next decision.
+                            held[i * ACT_DIM..(i + 1) * ACT_DIM].fill(0.0);
+                        }
+                    }
                     if i < config.demonstrators {
                         if let Some(end) = result.info.end {
                             demonstration_ends.add(
@@ -424,6 +472,7 @@ pub async fn run(
                         .unwrap_or(&result.observation);
                     observations[i * OBS_DIM..(i + 1) * OBS_DIM].copy_from_slice(next);
                 }
+                phase = (phase + 1) % repeat;
                 env_steps += n as u64;
                 window.1 += n as u64;
                 metrics::counter!("capture_actor_env_steps_total").increment(n as u64);

@@ -167,6 +167,45 @@ impl Process {
     }
 }
 
+/// The replay server of a test whose actors stream the task's rows (`extras_dim` values of
+/// expert labels each) and whose draws begin at the first row: 10,000 rows, no rate limit.
+pub fn test_replay(extras_dim: usize) -> capture_replay::config::ReplayConfig {
+    let mut replay = capture_replay::config::ReplayConfig {
+        obs_dim: capture_sim::task::OBS_DIM as u32,
+        act_dim: capture_sim::task::ACT_DIM as u32,
+        extras_dim: extras_dim as u32,
+        capacity: 10_000,
+        ..capture_replay::config::ReplayConfig::default()
+    };
+    replay.rate_limiter.min_size_to_sample = 1;
+    replay
+}
+
+/// A replay server with `actors` streaming into it and no learner, run until every actor has
+/// taken its `max_env_steps`: the cluster (fire the trigger, then join it, to stop it) and a
+/// client of its replay server.
+pub async fn actors_into_replay(
+    replay: capture_replay::config::ReplayConfig,
+    actors: Vec<capture_actor::ActorConfig>,
+) -> (
+    capture_cluster::Cluster,
+    capture_cluster::shutdown::ShutdownTrigger,
+    capture_replay::client::ReplayClient,
+) {
+    let spec = capture_cluster::ClusterSpec::without_learning(replay, actors);
+    let (stop, shutdown) = capture_cluster::shutdown::channel();
+    let mut cluster = capture_cluster::Cluster::start(spec, &shutdown)
+        .await
+        .expect("cluster");
+    cluster.actors_finished().await.expect("actor");
+    let client = capture_replay::client::ReplayClient::connect(
+        capture_replay::client::ClientConfig::new(cluster.replay_address().expect("replay")),
+    )
+    .await
+    .expect("connect");
+    (cluster, stop, client)
+}
+
 /// Draws `rows` transitions from the replay server behind `client` (uniformly, with
 /// replacement) and decodes them with `replay`'s dimensions: the rows an actor streamed, as
 /// the learner would see them.

@@ -12,9 +12,7 @@ use capture_actor::evaluation::{HeldOut, score_weights};
 use capture_actor::policy::{BasePolicy, BasePolicyConfig, DeterministicPolicy};
 use capture_actor::{ActorConfig, ActorError, ActorStatus};
 use capture_agent::{Dims, Learner, OacConfig};
-use capture_cluster::{Cluster, ClusterSpec, shutdown};
 use capture_planner::PlannerKind;
-use capture_replay::config::ReplayConfig;
 use capture_sim::AnalyticPlanner;
 use capture_sim::task::{ACT_DIM, CaptureEnv, OBS_DIM, TaskConfig, scenario};
 use std::sync::Arc;
@@ -35,6 +33,7 @@ fn base_config(scale: f64) -> BasePolicyConfig {
         weights: clone_path(),
         hidden_sizes: [256, 256],
         scale,
+        action_repeat: 1,
     }
 }
 
@@ -220,14 +219,7 @@ async fn a_base_beside_the_scripted_controller_is_refused() {
 /// clamped sum the environment applied) and the label 0 with the arm entries weighed.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_actor_on_a_base_streams_residuals_labelled_zero() {
-    let mut replay = ReplayConfig {
-        obs_dim: OBS_DIM as u32,
-        act_dim: ACT_DIM as u32,
-        extras_dim: capture_agent::expert_extras_dim(DIMS) as u32,
-        capacity: 10_000,
-        ..ReplayConfig::default()
-    };
-    replay.rate_limiter.min_size_to_sample = 1;
+    let replay = capture_tests::test_replay(capture_agent::expert_extras_dim(DIMS));
     let steps = 300u64;
     let config = ActorConfig {
         envs: 2,
@@ -240,15 +232,8 @@ async fn an_actor_on_a_base_streams_residuals_labelled_zero() {
         max_env_steps: Some(steps),
         ..ActorConfig::default()
     };
-    let spec = ClusterSpec::without_learning(replay.clone(), vec![config]);
-    let (stop, shutdown) = shutdown::channel();
-    let mut cluster = Cluster::start(spec, &shutdown).await.expect("cluster");
-    cluster.actors_finished().await.expect("actor");
-    let mut client = capture_replay::client::ReplayClient::connect(
-        capture_replay::client::ClientConfig::new(cluster.replay_address().expect("replay")),
-    )
-    .await
-    .expect("connect");
+    let (cluster, stop, mut client) =
+        capture_tests::actors_into_replay(replay.clone(), vec![config]).await;
     assert_eq!(client.info().await.expect("info").size, steps);
     let batch = capture_tests::sample_transitions(&mut client, &replay, 1_000).await;
     let extras = batch.extras_dim;
@@ -282,6 +267,107 @@ async fn an_actor_on_a_base_streams_residuals_labelled_zero() {
         beyond_the_base > rows * ACT_DIM / 4,
         "{beyond_the_base} of {} entries beyond 0.25 of the base",
         rows * ACT_DIM
+    );
+    stop.fire();
+    cluster.join().await.expect("the cluster stops cleanly");
+}
+
+/// With an action repeat of 3 the evaluation policy decides its residual at periods 0 and 3
+/// of an episode and holds it, while the base acts on every period's observation; a reset
+/// starts a decision again.
+#[test]
+fn an_action_repeat_holds_the_residual_and_not_the_base() {
+    use capture_sim::task::evaluate::Controller;
+    let task = grasp_twist_task();
+    let config = BasePolicyConfig {
+        action_repeat: 3,
+        ..base_config(0.5)
+    };
+    let drawn = fresh_blob(false);
+    let residual_of = |obs: &[f32]| {
+        DeterministicPolicy::from_bytes(drawn.clone(), &OacConfig::oac_reference(), DIMS)
+            .expect("policy")
+            .act(obs)
+            .expect("residual")
+    };
+    let base = BasePolicy::load(&config).expect("base");
+    let mut pair =
+        DeterministicPolicy::from_bytes(drawn.clone(), &OacConfig::oac_reference(), DIMS)
+            .expect("policy")
+            .on_base(BasePolicy::load(&config).expect("base"));
+    let spec = scenario::find("random-plate", &[]).expect("scenario");
+    let mut env = CaptureEnv::with_planner(task, Arc::new(AnalyticPlanner)).expect("env");
+    for episode in 0..2u64 {
+        let mut obs = env.reset(5 + episode, &spec).expect("reset");
+        pair.reset();
+        let mut decided = Vec::new();
+        for period in 0..7 {
+            if period % 3 == 0 {
+                decided = residual_of(&obs);
+            }
+            let action = Controller::act(&mut pair, &env, &obs).expect("act");
+            assert_eq!(
+                action,
+                base.compose(&obs, &decided).expect("compose"),
+                "period {period}"
+            );
+            if period % 3 != 0 {
+                assert_ne!(
+                    action,
+                    base.compose(&obs, &residual_of(&obs)).expect("compose"),
+                    "period {period} decided afresh"
+                );
+            }
+            obs = env.step(&action).expect("step").observation;
+        }
+    }
+}
+
+/// An actor on the clone with an action repeat of 5 stores one transition per decision: two
+/// environments for 150 periods each make 60 rows, and each row's next observation is the
+/// observation of the same environment's next decision, so the rows chain (all but the last
+/// decision of each environment).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_actor_with_an_action_repeat_stores_one_row_per_decision() {
+    let replay = capture_tests::test_replay(0);
+    let config = ActorConfig {
+        envs: 2,
+        threads: 1,
+        base_policy: Some(BasePolicyConfig {
+            action_repeat: 5,
+            ..base_config(0.2)
+        }),
+        task: grasp_twist_task(),
+        scenario: "random".into(),
+        planner: PlannerKind::Analytic,
+        max_env_steps: Some(300),
+        ..ActorConfig::default()
+    };
+    let (cluster, stop, mut client) =
+        capture_tests::actors_into_replay(replay.clone(), vec![config]).await;
+    assert_eq!(client.info().await.expect("info").size, 60);
+    let batch = capture_tests::sample_transitions(&mut client, &replay, 2_000).await;
+    let rows: Vec<usize> = (0..batch.count()).collect();
+    let obs = |i: usize| &batch.obs[i * OBS_DIM..(i + 1) * OBS_DIM];
+    let next = |i: usize| &batch.next_obs[i * OBS_DIM..(i + 1) * OBS_DIM];
+    let mut distinct: Vec<usize> = Vec::new();
+    for &i in &rows {
+        if !distinct.iter().any(|&j| obs(j) == obs(i)) {
+            distinct.push(i);
+        }
+    }
+    assert_eq!(distinct.len(), 60, "the draws cover every row");
+    let chained = distinct
+        .iter()
+        .filter(|&&i| distinct.iter().any(|&j| obs(j) == next(i)))
+        .count();
+    let ended = distinct
+        .iter()
+        .filter(|&&i| batch.terminated[i] > 0.5 || batch.truncated[i] > 0.5)
+        .count();
+    assert!(
+        chained + ended >= 58,
+        "{chained} rows chain, {ended} end an episode"
     );
     stop.fire();
     cluster.join().await.expect("the cluster stops cleanly");

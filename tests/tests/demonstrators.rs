@@ -108,15 +108,8 @@ async fn labelled_rows(
         obs_dim: OBS_DIM,
         act_dim: ACT_DIM,
     };
-    let mut replay = ReplayConfig {
-        obs_dim: OBS_DIM as u32,
-        act_dim: ACT_DIM as u32,
-        extras_dim: capture_agent::expert_extras_dim(dims) as u32,
-        capacity: 10_000,
-        ..ReplayConfig::default()
-    };
     // Sampling starts once the actor is done (it holds 2 · steps_per_env rows).
-    replay.rate_limiter.min_size_to_sample = 1;
+    let replay = capture_tests::test_replay(capture_agent::expert_extras_dim(dims));
     let config = ActorConfig {
         envs: 2,
         threads: 1,
@@ -128,15 +121,8 @@ async fn labelled_rows(
         max_env_steps: Some(2 * steps_per_env),
         ..ActorConfig::default()
     };
-    let spec = ClusterSpec::without_learning(replay.clone(), vec![config]);
-    let (stop, shutdown) = shutdown::channel();
-    let mut cluster = Cluster::start(spec, &shutdown).await.expect("cluster");
-    cluster.actors_finished().await.expect("actor");
-    let mut client = capture_replay::client::ReplayClient::connect(
-        capture_replay::client::ClientConfig::new(cluster.replay_address().expect("replay")),
-    )
-    .await
-    .expect("connect");
+    let (cluster, stop, mut client) =
+        capture_tests::actors_into_replay(replay.clone(), vec![config]).await;
     // Uniform draws with replacement: 4,000 of 400 rows see nearly all of them.
     let mut rows = Vec::new();
     for _ in 0..4 {

@@ -155,9 +155,14 @@ pub struct TrainArgs {
     /// face towards the hand (`capture env scenarios`).
     #[arg(long, default_value = "random")]
     pub scenario: String,
-    /// Gradient steps per environment step (the replay's samples-per-insert ÷ batch size).
+    /// Gradient steps per environment step (the replay's samples-per-insert ÷ batch size,
+    /// ÷ `--action-repeat`).
     #[arg(long, default_value_t = 0.25)]
     pub updates_per_step: f64,
+    /// Transitions the replay holds before the policy acts and the learner samples (until
+    /// then the actors act uniformly at random). Default: the preset's.
+    #[arg(long)]
+    pub warmup_steps: Option<usize>,
     /// Evaluate the deterministic policy every this many seconds.
     #[arg(long, default_value_t = 300)]
     pub eval_every_s: u64,
@@ -207,6 +212,11 @@ pub struct TrainArgs {
     /// k of `--base-policy`, in (0, 2].
     #[arg(long, default_value_t = 0.2, requires = "base_policy")]
     pub base_scale: f64,
+    /// Control periods each residual of `--base-policy` is held for (the base acts at every
+    /// one): a transition spans one decision, and the learner discounts it by gamma to this
+    /// power (`--gamma` stays the discount of one period).
+    #[arg(long, default_value_t = 1, requires = "base_policy")]
+    pub action_repeat: usize,
 }
 
 impl TrainArgs {
@@ -330,12 +340,16 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         oac.delta = recipe.delta;
     }
     oac.target_entropy = Some(recipe.target_entropy);
-    oac.gamma = args.gamma.unwrap_or(oac.gamma);
+    oac.gamma = args.gamma.unwrap_or(oac.gamma).powi(
+        args.action_repeat
+            .clamp(1, capture_actor::policy::MAX_ACTION_REPEAT) as i32,
+    );
     oac.policy_lr = args.policy_lr.unwrap_or(oac.policy_lr);
     oac.critic_lr = args.critic_lr.unwrap_or(oac.critic_lr);
     oac.initial_log_std = recipe.initial_log_std;
     oac.initial_alpha = args.initial_alpha.unwrap_or(oac.initial_alpha);
     oac.critic_burn_in_updates = recipe.critic_burn_in_updates;
+    oac.warmup_steps = args.warmup_steps.unwrap_or(oac.warmup_steps);
     oac.action_penalty = recipe.action_penalty;
     oac.bc_weight = recipe.bc_weight;
     oac.validate()?;
@@ -348,6 +362,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
             weights: weights.clone(),
             hidden_sizes: super::policy::oac_config_for(weights)?.hidden_sizes,
             scale: args.base_scale,
+            action_repeat: args.action_repeat,
         }),
         None => None,
     };
@@ -370,7 +385,12 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         capture_config.planner,
         capture_config.planner_weights.clone(),
     )?;
-    let mut replay = capture_cluster::spec::training_replay(&oac, args.updates_per_step, args.seed);
+    // A transition spans `--action-repeat` environment steps.
+    let mut replay = capture_cluster::spec::training_replay(
+        &oac,
+        args.updates_per_step * args.action_repeat as f64,
+        args.seed,
+    );
     if recipe.expert_labels {
         replay.extras_dim = capture_agent::expert_extras_dim(capture_agent::CAPTURE_DIMS) as u32;
     }
