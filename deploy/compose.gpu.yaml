@@ -2,19 +2,17 @@
 #
 #   docker compose -f compose.yaml -f compose.gpu.yaml up
 #
-# Every service runs the image of Dockerfile.cuda (one binary: actors and the evaluator stay
-# on the CPU); the learner runs `backend = "candle"` (config/learner.cuda.toml) and reserves
-# one GPU through the NVIDIA container toolkit, which must be installed on the host.
-x-cuda-image: &cuda-image ${CAPTURE_IMAGE:-capture:cuda}
-
+# The learner runs the image of Dockerfile.cuda with `backend = "candle"`
+# (config/learner.cuda.toml) and reserves one GPU through the NVIDIA container toolkit, which
+# must be installed on the host. The other services keep the CPU image of Dockerfile: the CUDA
+# binary links the driver's libcuda.so.1, which the toolkit mounts only into a container that
+# reserves a GPU, so on the CUDA image they would not start.
 services:
-  replay:
-    image: *cuda-image
+  learner:
+    image: ${CAPTURE_CUDA_IMAGE:-capture:cuda}
     build:
       context: ..
       dockerfile: deploy/Dockerfile.cuda
-  learner:
-    image: *cuda-image
     deploy:
       resources:
         reservations:
@@ -22,10 +20,6 @@ services:
             - driver: nvidia
               count: 1
               capabilities: [gpu]
-  actor:
-    image: *cuda-image
-  evaluator:
-    image: *cuda-image
 
 configs:
   learner:

@@ -3,14 +3,12 @@
 # build and cudarc with dynamic-linking) compiles and links on a machine with no GPU and no CUDA
 # toolkit installed.
 #
-# Everything comes from PyPI into third_party/cuda (gitignored): the CUDA 13.0 wheels, pinned by
-# sha256. The CUDA 12 nvcc wheels (nvidia-cuda-nvcc-cu12) hold only ptxas, no nvcc, so they cannot
-# build candle-kernels; the CUDA 13 wheels unpack into one toolkit tree, nvidia/cu13, with nvcc.
-# The driver library libcuda.so is not on PyPI: the script writes a link-time stub of it
-# (lib/stubs/libcuda.so, soname libcuda.so.1) exporting every cu* symbol of cudarc's driver
-# bindings, each returning CUDA_ERROR_UNKNOWN. No rpath to it is baked in, so a binary built here
-# finds the real driver's libcuda.so.1 on a GPU machine. cuBLAS, cuRAND, NVRTC and cudart are the
-# real libraries.
+# Everything comes from PyPI into third_party/cuda (gitignored): scripts/fetch-cuda.sh fetches the
+# CUDA 13.0 wheels, pinned by sha256, and unpacks them into one toolkit tree, nvidia/cu13, with
+# nvcc (the CUDA 12 nvcc wheels hold only ptxas, so they cannot build candle-kernels), and writes a
+# link-time stub of the driver library libcuda.so.1, which is not on PyPI. No rpath to the stub is
+# baked in, so a binary built here finds the real driver's libcuda.so.1 on a GPU machine. cuBLAS,
+# cuRAND, NVRTC and cudart are the real libraries.
 #
 # It runs, with a target dir of its own (target/cuda-check, so the CPU builds are not rebuilt):
 #   cargo check -p capture-agent --features cuda
@@ -26,9 +24,7 @@ set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cuda_dir="$root/third_party/cuda"
-wheels_dir="$cuda_dir/wheels"
 tree_dir="$cuda_dir/root"
-cuda_home="$tree_dir/nvidia/cu13"
 cuda_release="13.0"
 
 force=0
@@ -40,69 +36,18 @@ esac
 
 say() { printf '\n== %s\n' "$*"; }
 
-# PyPI wheels of CUDA 13.0 (the versions the cuda-toolkit==13.0.2 meta-package pins).
-requirements=$(cat <<'EOF'
-nvidia-cuda-nvcc==13.0.88 --hash=sha256:56fe502eb77625a12f25172caa3cdddb4e4c8ba2c8c17dba44b164761b380f03
-nvidia-cuda-crt==13.0.88 --hash=sha256:2c8043c7c9e02492716426e9919fc78d2c5b3b2a7a768a88e952676b08aa55a4
-nvidia-nvvm==13.0.88 --hash=sha256:c5f41ffeb6466944a026dfa5317d7d85355c119bbec279205d22f1869d1054e0
-nvidia-cuda-runtime==13.0.96 --hash=sha256:7f82250d7782aa23b6cfe765ecc7db554bd3c2870c43f3d1821f1d18aebf0548
-nvidia-cuda-cccl==13.0.85 --hash=sha256:e0da7ad981f3a8aff08241b5bfc1af868742a63e2762f53a5171c492ef242649
-nvidia-cuda-nvrtc==13.0.88 --hash=sha256:ad9b6d2ead2435f11cbb6868809d2adeeee302e9bb94bcf0539c7a40d80e8575
-nvidia-curand==10.4.0.35 --hash=sha256:1aee33a5da6e1db083fe2b90082def8915f30f3248d5896bcec36a579d941bfc
-nvidia-cublas==13.1.0.3 --hash=sha256:ee8722c1f0145ab246bccb9e452153b5e0515fd094c3678df50b2a0888b8b171
-EOF
-)
-stamp_text="$requirements"$'\n'"stub: cudarc driver bindings v1"
-
 cd "$root"
 
-# 1. The crates (cudarc's bindings are read for the stub's symbol list).
+# 1. The crates (cudarc's driver bindings list the symbols of the driver stub).
 say "cargo fetch (crates of Cargo.lock)"
 nice -n 10 cargo fetch --locked
+
+# 2. The toolkit tree from the pinned wheels (scripts/fetch-cuda.sh; kept once built).
+say "the CUDA $cuda_release toolkit (scripts/fetch-cuda.sh)"
+fetch_args=(--wheels "$cuda_dir/wheels" --into "$tree_dir")
+[[ $force == 1 ]] && fetch_args+=(--force)
+cuda_home=$("$root/scripts/fetch-cuda.sh" "${fetch_args[@]}")
 cudarc_version=$(awk '/^name = "cudarc"$/ { getline; gsub(/"/, "", $3); print $3; exit }' Cargo.lock)
-[[ -n "$cudarc_version" ]] || { echo "cudarc is not in Cargo.lock" >&2; exit 1; }
-cudarc_src=$(ls -d "${CARGO_HOME:-$HOME/.cargo}"/registry/src/*/"cudarc-$cudarc_version" 2>/dev/null | head -n 1)
-[[ -f "$cudarc_src/src/driver/sys/mod.rs" ]] || { echo "cudarc $cudarc_version source not found" >&2; exit 1; }
-
-# 2. The toolkit tree, built once (a stamp records what it was built from).
-if [[ $force == 1 || ! -f "$tree_dir/COMPLETE" || "$(cat "$tree_dir/COMPLETE")" != "$stamp_text" ]]; then
-  say "fetching the CUDA $cuda_release wheels from PyPI into ${wheels_dir#"$root"/}"
-  mkdir -p "$wheels_dir"
-  req_file="$cuda_dir/requirements.txt"
-  printf '%s\n' "$requirements" >"$req_file"
-  python3 -m pip download --quiet --disable-pip-version-check --no-deps --only-binary=:all: \
-    --require-hashes -r "$req_file" -d "$wheels_dir"
-
-  say "unpacking into ${tree_dir#"$root"/}"
-  rm -rf "$tree_dir"
-  mkdir -p "$tree_dir"
-  while read -r spec _; do
-    name=${spec%%==*}; version=${spec#*==}
-    wheel=$(ls "$wheels_dir/${name//-/_}-$version-"*.whl)
-    python3 -m zipfile -e "$wheel" "$tree_dir"
-  done <<<"$requirements"
-  chmod +x "$cuda_home"/bin/* "$cuda_home"/nvvm/bin/*
-
-  # Unversioned names for the linker (the wheels ship only libX.so.N).
-  for lib in "$cuda_home"/lib/lib*.so.*; do
-    base=$(basename "$lib")
-    ln -sfn "$base" "$cuda_home/lib/${base%%.so.*}.so"
-  done
-  ln -sfn lib "$cuda_home/lib64"
-
-  # Link-time stub of the driver library, from the symbols cudarc links against.
-  mkdir -p "$cuda_home/lib/stubs"
-  grep -oE '^pub unsafe fn cu[A-Za-z0-9_]+' "$cudarc_src/src/driver/sys/mod.rs" \
-    | awk '{ print $4 }' | sort -u \
-    | awk 'BEGIN { print "/* Link-time stub of libcuda.so.1: every entry point fails with CUDA_ERROR_UNKNOWN. */" }
-           { printf "int %s(void) { return 999; }\n", $1 }' >"$cuda_home/lib/stubs/libcuda_stub.c"
-  gcc -shared -fPIC -O0 -Wl,-soname,libcuda.so.1 \
-    -o "$cuda_home/lib/stubs/libcuda.so" "$cuda_home/lib/stubs/libcuda_stub.c"
-
-  printf '%s' "$stamp_text" >"$tree_dir/COMPLETE"
-else
-  say "CUDA $cuda_release toolkit already unpacked in ${tree_dir#"$root"/} (--force to redo)"
-fi
 
 # 3. The environment, for this script only.
 export CUDA_HOME="$cuda_home"

@@ -102,20 +102,26 @@ insert_rate() {
 docker info >/dev/null 2>&1 || fail "no Docker engine answers (docker info)"
 find_compose
 log "compose: $("${compose[@]}" version | sed -n 1p)"
-# The GPU override renders: every service on the CUDA image, the learner reading
-# learner.cuda.toml (backend candle, which cli's tests parse) and reserving an NVIDIA GPU. The
-# CUDA image itself is not built here (docs/deployment.md, "The GPU image").
+# The GPU override renders: the learner on the CUDA image, reading learner.cuda.toml (backend
+# candle, which cli's tests parse) and reserving an NVIDIA GPU, the other services on the CPU
+# image. The CUDA image itself is not built here (deploy/ci/source-image.sh --cuda builds it;
+# docs/deployment.md, "The GPU image").
 gpu=$("${compose[@]}" --project-directory "$deploy" -f "$deploy/compose.yaml" \
   -f "$deploy/compose.gpu.yaml" config --format json) || fail "compose.gpu.yaml does not render"
 python3 - "$gpu" <<'EOF_GPU' || fail "compose.gpu.yaml does not give the learner a GPU"
 import json, sys
 config = json.loads(sys.argv[1])
 services = config["services"]
-assert all(s["image"] == "capture:cuda" for s in services.values()), "the CUDA image everywhere"
+assert services["learner"]["image"] == "capture:cuda", services["learner"]["image"]
+assert services["learner"]["build"]["dockerfile"].endswith("Dockerfile.cuda")
+for name, service in services.items():
+    if name != "learner":
+        assert service["image"] == "capture:latest", (name, service["image"])
+        assert "devices" not in json.dumps(service.get("deploy", {})), name
 devices = services["learner"]["deploy"]["resources"]["reservations"]["devices"]
 assert devices == [{"capabilities": ["gpu"], "count": 1, "driver": "nvidia"}], devices
 assert config["configs"]["learner"]["file"].endswith("/config/learner.cuda.toml")
-assert services["replay"]["build"]["dockerfile"].endswith("Dockerfile.cuda")
+assert services["replay"]["build"]["dockerfile"].endswith("deploy/Dockerfile")
 EOF_GPU
 log "compose.gpu.yaml: the learner reserves one NVIDIA GPU and runs learner.cuda.toml"
 "$deploy/ci/base-image.sh"

@@ -1,22 +1,27 @@
 #!/usr/bin/env bash
 # Makes the builder base deploy/Dockerfile names (`rust:1.95-bookworm`) on a Docker engine that
 # cannot pull: Debian bookworm by debootstrap, with the packages the official image's builder
-# needs here (gcc, libc6-dev, make, binutils for objcopy, and the python3 and curl the
-# Dockerfile would otherwise install), plus this host's Rust 1.95 toolchain (rustc, cargo,
-# the standard library; no docs) under /usr/local/rust, laid out as the official image's
-# environment is (CARGO_HOME=/usr/local/cargo, cargo and rustc on PATH). An image already
-# present under that tag is reused.
+# needs here (gcc, g++ for nvcc in deploy/Dockerfile.cuda, libc6-dev, make, binutils for
+# objcopy, and the python3 and curl the Dockerfile would otherwise install), plus this host's
+# Rust 1.95 toolchain (rustc, cargo, the standard library; no docs) under /usr/local/rust, laid
+# out as the official image's environment is (CARGO_HOME=/usr/local/cargo, cargo and rustc on
+# PATH). An image already present under that tag is reused if it has g++ (earlier stand-ins
+# lacked it), else made again.
 #
 #   deploy/ci/rust-image.sh        # needs root (debootstrap) and a rustup toolchain 1.95
 set -euo pipefail
 
 RUST_VERSION=1.95
 TAG=rust:$RUST_VERSION-bookworm
-PACKAGES=ca-certificates,curl,python3,gcc,libc6-dev,make,binutils,pkg-config
+PACKAGES=ca-certificates,curl,python3,gcc,g++,libc6-dev,make,binutils,pkg-config
 
 if docker image inspect "$TAG" >/dev/null 2>&1; then
-  echo "rust image: $TAG is present, reused"
-  exit 0
+  if docker run --rm --network=none --entrypoint sh "$TAG" -c 'command -v g++' >/dev/null 2>&1; then
+    echo "rust image: $TAG is present, reused"
+    exit 0
+  fi
+  echo "rust image: $TAG lacks g++; made again"
+  docker image rm "$TAG" >/dev/null
 fi
 # The active toolchain where it is 1.95, else rustup's 1.95.x.
 toolchain=""
