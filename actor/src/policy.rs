@@ -69,7 +69,10 @@ pub struct BasePolicyConfig {
     pub scale: f64,
     /// Control periods each residual is held for, 1 to [`MAX_ACTION_REPEAT`]: the trained
     /// policy decides every `action_repeat` periods, the base at every one. One transition
-    /// spans a decision, with the discounted sum of its periods' rewards.
+    /// spans a decision, with its periods' rewards summed at `oac.gamma^(1/action_repeat)`
+    /// per period: `oac.gamma`, the same in the actors' and the learner's configs, is the
+    /// discount of one decision (`capture train --action-repeat` sets it to γ per period to
+    /// this power).
     #[serde(default = "one")]
     pub action_repeat: usize,
 }
