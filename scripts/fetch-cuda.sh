@@ -3,15 +3,17 @@
 # `cuda` feature (candle-kernels' nvcc build, cudarc linked dynamically) with no CUDA install
 # and no GPU. scripts/check-cuda-build.sh and deploy/Dockerfile.cuda both use it.
 #
-#   scripts/fetch-cuda.sh [--wheels DIR] [--into DIR] [--cudarc-src DIR] [--force]
+#   scripts/fetch-cuda.sh [--wheels DIR] [--into DIR] [--vendor DIR] [--cudarc-src DIR] [--force]
 #
 #   --wheels DIR      where the wheels are kept: a wheel already there is used once its hash
 #                     checks out, and only missing ones are downloaded (pip) (default
 #                     third_party/cuda/wheels)
 #   --into DIR        where the tree is unpacked; the toolkit is DIR/nvidia/cu13, the CUDA_HOME
 #                     to build with (default third_party/cuda/root)
+#   --vendor DIR      crates vendored by `cargo vendor --versioned-dirs`, searched for cudarc
+#                     before the cargo registry (default vendor/)
 #   --cudarc-src DIR  cudarc's crate source, whose driver bindings list the symbols of the
-#                     driver stub (default: found in the cargo registry or in vendor/, at the
+#                     driver stub (default: found in --vendor or the cargo registry, at the
 #                     version Cargo.lock pins; run `cargo fetch --locked` first)
 #   --force           unpack again even where the tree's stamp says it is complete
 #
@@ -25,15 +27,17 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 wheels_dir="$root/third_party/cuda/wheels"
 tree_dir="$root/third_party/cuda/root"
+vendor_dir="$root/vendor"
 cudarc_src=""
 force=0
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --wheels) wheels_dir=$2; shift 2 ;;
     --into) tree_dir=$2; shift 2 ;;
+    --vendor) vendor_dir=$2; shift 2 ;;
     --cudarc-src) cudarc_src=$2; shift 2 ;;
     --force) force=1; shift ;;
-    *) echo "usage: $0 [--wheels DIR] [--into DIR] [--cudarc-src DIR] [--force]" >&2; exit 2 ;;
+    *) echo "usage: $0 [--wheels DIR] [--into DIR] [--vendor DIR] [--cudarc-src DIR] [--force]" >&2; exit 2 ;;
   esac
 done
 cuda_home="$tree_dir/nvidia/cu13"
@@ -83,8 +87,8 @@ done <<<"$wheels"
 if [[ -z "$cudarc_src" ]]; then
   cudarc_version=$(awk '/^name = "cudarc"$/ { getline; gsub(/"/, "", $3); print $3; exit }' "$root/Cargo.lock")
   [[ -n "$cudarc_version" ]] || { say "cudarc is not in Cargo.lock"; exit 1; }
-  for candidate in "${CARGO_HOME:-$HOME/.cargo}"/registry/src/*/"cudarc-$cudarc_version" \
-    "$root/vendor/cudarc-$cudarc_version"; do
+  for candidate in "$vendor_dir/cudarc-$cudarc_version" \
+    "${CARGO_HOME:-$HOME/.cargo}"/registry/src/*/"cudarc-$cudarc_version"; do
     [[ -f "$candidate/src/driver/sys/mod.rs" ]] && cudarc_src=$candidate && break
   done
   [[ -n "$cudarc_src" ]] || { say "cudarc $cudarc_version's source not found (cargo fetch --locked)"; exit 1; }

@@ -70,7 +70,7 @@ if [[ ! -f "$ci/vendor.lock" ]] || ! cmp -s "$ci/vendor.lock" "$repo/Cargo.lock"
 fi
 
 if $cuda; then
-  cuda_home=$("$repo/scripts/fetch-cuda.sh" --cudarc-src "$(ls -d "$ci"/vendor/cudarc-* | head -n 1)")
+  cuda_home=$("$repo/scripts/fetch-cuda.sh" --vendor "$ci/vendor")
 fi
 
 if $inputs_only; then
