@@ -3,7 +3,7 @@
 //! optimiser keeps them private, so a checkpoint of the candle [`crate::Learner`] could not
 //! carry them, and [`crate::FusedLearner::from_learner`] had to start Adam afresh.
 //!
-//! The moments are named as in the fused learner's checkpoint (`crate::fused`):
+//! The moments are named as in every learner checkpoint (`crate::checkpoint_state`):
 //! `adam.<parameter>.m` and `adam.<parameter>.v`, each the parameter's shape.
 
 use candle_core::backprop::GradStore;
@@ -135,7 +135,7 @@ impl Adam {
                 };
                 let (m, v) = (get(FIRST)?, get(SECOND)?);
                 let flat = |t: &Tensor| t.flatten_all()?.to_vec1::<f32>();
-                crate::fused::state::check_moments(
+                crate::checkpoint_state::check_moments(
                     &format!("{PREFIX}.{}", slot.name),
                     &[flat(&m)?, flat(&v)?],
                 )?;

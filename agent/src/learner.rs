@@ -226,17 +226,17 @@ impl Learner {
         weights::assign(&self.varmap, &tensors, &weights::learner_tensor_names())
     }
 
-    /// A checkpoint blob in the fused learner's format (`crate::fused`): the learner blob's
+    /// A checkpoint blob in the format of `crate::checkpoint_state`: the learner blob's
     /// 31 tensors, the Adam moments (`adam.<parameter>.m|v`), and in the header `metadata`
     /// plus the record of the Adam step counts, the update count and the noise RNG under
-    /// [`crate::fused::AGENT_STATE_KEY`] (which `metadata` must not hold). Either learner
+    /// [`crate::checkpoint_state::AGENT_STATE_KEY`] (which `metadata` must not hold). Either learner
     /// restores it exactly.
     pub fn checkpoint_bytes(
         &self,
         mut metadata: std::collections::HashMap<String, String>,
     ) -> Result<Vec<u8>> {
         let critic_steps = self.critic_opt.steps();
-        let state = crate::fused::state::TrainingState {
+        let state = crate::checkpoint_state::TrainingState {
             updates: self.updates,
             adam_steps: [
                 self.policy_opt.steps(),
@@ -246,7 +246,7 @@ impl Learner {
             ],
             rng: self.rng.clone(),
         };
-        crate::fused::state::insert_state(&mut metadata, &state)?;
+        crate::checkpoint_state::insert_state(&mut metadata, &state)?;
         let mut tensors = weights::collect(&self.varmap, &weights::learner_tensor_names())?;
         for opt in [&self.policy_opt, &self.critic_opt, &self.alpha_opt] {
             tensors.extend(opt.moments());
@@ -264,8 +264,8 @@ impl Learner {
         &mut self,
         bytes: &[u8],
     ) -> Result<std::collections::HashMap<String, String>> {
-        let metadata = crate::fused::checkpoint_metadata(bytes)?;
-        let state = crate::fused::state::read_state(&metadata)?;
+        let metadata = crate::checkpoint_state::checkpoint_metadata(bytes)?;
+        let state = crate::checkpoint_state::read_state(&metadata)?;
         let [policy_step, q1_step, q2_step, alpha_step] = state.adam_steps;
         if q1_step != q2_step {
             return Err(AgentError::Weights(format!(

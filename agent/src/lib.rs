@@ -15,7 +15,8 @@
 //!   expert-labelled rows (pre-training, DAgger).
 //! - [`actor`]: [`Actor`], what an environment worker holds (policy + both critics).
 //! - [`backend`]: [`Backend`], fused or candle, wherever a caller can choose.
-//! - [`weights`]: names, seeded init, safetensors blobs (actor and learner).
+//! - [`weights`]: names, seeded init, safetensors blobs (actor and learner);
+//!   [`checkpoint_state`]: the Adam and RNG record a learner checkpoint carries (either learner).
 //! - [`noise`], [`device`], [`error`]; [`bench`](mod@bench): learner and actor throughput;
 //!   [`cloning_bench`]: behaviour cloning's steps/s, candle against fused.
 //!
@@ -27,6 +28,7 @@ mod adam;
 pub mod backend;
 pub mod batch;
 pub mod bench;
+pub mod checkpoint_state;
 pub mod cloning;
 pub mod cloning_bench;
 pub mod config;

@@ -15,8 +15,9 @@
 
 use crate::LearnerError;
 use crate::engine::Engine;
+use capture_agent::FusedLearner;
 use capture_agent::Learner;
-use capture_agent::fused::{AGENT_STATE_KEY, FusedLearner, checkpoint_metadata};
+use capture_agent::checkpoint_state::{AGENT_STATE_KEY, checkpoint_metadata};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::io::Write;

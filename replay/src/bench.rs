@@ -280,8 +280,8 @@ pub async fn run(config: &BenchConfig) -> Result<BenchReport, ReplayError> {
     // The durable mode, on a fresh table whose log is removed afterwards.
     let log_dir = std::env::temp_dir().join(format!("capture-bench-log-{}", std::process::id()));
     let mut durable_config = table_config;
-    durable_config.durability = crate::insert_log::DurabilityConfig {
-        mode: crate::insert_log::Durability::Log,
+    durable_config.durability = crate::config::DurabilityConfig {
+        mode: crate::config::Durability::Log,
         dir: Some(log_dir.clone()),
         ..Default::default()
     };

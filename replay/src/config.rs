@@ -10,9 +10,12 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ReplayError;
-pub use crate::insert_log::{Durability, DurabilityConfig};
 pub use crate::listener::ConnectionLimits;
 use crate::tls::ServerTls;
+
+/// Largest weights version accepted by default, either way: 256 MiB. The actor
+/// blob of the reference networks is under 2 MB.
+pub const DEFAULT_MAX_WEIGHTS_BYTES: u64 = 256 << 20;
 
 /// Environment variable that overrides [`AuthConfig::write_token`].
 pub const WRITE_TOKEN_ENV: &str = "CAPTURE_REPLAY_WRITE_TOKEN";
@@ -138,7 +141,7 @@ impl Default for ReplayConfig {
             extras_dim: 0,
             max_batch: 4096,
             max_message_bytes: 8 << 20,
-            max_weights_bytes: crate::parameters::DEFAULT_MAX_WEIGHTS_BYTES,
+            max_weights_bytes: DEFAULT_MAX_WEIGHTS_BYTES,
             seed: 0,
             rate_limiter: RateLimiterConfig::default(),
             checkpoint: CheckpointConfig::default(),
@@ -307,6 +310,57 @@ impl AuthConfig {
 
 fn toml_from_str(text: &str) -> Result<ReplayConfig, toml::de::Error> {
     toml::from_str(text)
+}
+
+/// What an acknowledged insert promises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Durability {
+    /// Acknowledged once the rows are in memory (the default).
+    #[default]
+    Memory,
+    /// Acknowledged once the batch is synced to the insert log.
+    Log,
+}
+
+/// `[durability]` of the replay's config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DurabilityConfig {
+    /// `memory` (default) or `log`.
+    pub mode: Durability,
+    /// Directory of the log's segments; required with `mode = "log"`.
+    pub dir: Option<PathBuf>,
+    /// A segment past this many bytes is closed and the next one opened. Default 64 MiB.
+    pub segment_bytes: u64,
+}
+
+impl Default for DurabilityConfig {
+    fn default() -> Self {
+        Self {
+            mode: Durability::Memory,
+            dir: None,
+            segment_bytes: 64 << 20,
+        }
+    }
+}
+
+impl DurabilityConfig {
+    /// Checks that the log mode has a directory and a sane segment size.
+    pub fn validate(&self) -> Result<(), ReplayError> {
+        if self.mode == Durability::Log && self.dir.is_none() {
+            return Err(ReplayError::Config(
+                "durability.mode = \"log\" needs durability.dir".into(),
+            ));
+        }
+        if self.segment_bytes < 1 << 20 {
+            return Err(ReplayError::Config(format!(
+                "durability.segment_bytes must be at least 1 MiB, is {}",
+                self.segment_bytes
+            )));
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

@@ -36,10 +36,10 @@ use std::sync::mpsc;
 
 use capture_proto::replay::v1::TransitionBatch;
 use prost::Message;
-use serde::{Deserialize, Serialize};
 use tokio::sync::oneshot;
 use tracing::{info, warn};
 
+pub use crate::config::{Durability, DurabilityConfig};
 use crate::error::ReplayError;
 use crate::table::Table;
 
@@ -49,57 +49,6 @@ const MAGIC: &[u8; 4] = b"CRIL";
 const HEADER_BYTES: usize = 24;
 /// Most bytes written before one sync.
 const MAX_GROUP_BYTES: usize = 64 << 20;
-
-/// What an acknowledged insert promises.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Durability {
-    /// Acknowledged once the rows are in memory (the default).
-    #[default]
-    Memory,
-    /// Acknowledged once the batch is synced to the insert log.
-    Log,
-}
-
-/// `[durability]` of the replay's config.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DurabilityConfig {
-    /// `memory` (default) or `log`.
-    pub mode: Durability,
-    /// Directory of the log's segments; required with `mode = "log"`.
-    pub dir: Option<PathBuf>,
-    /// A segment past this many bytes is closed and the next one opened. Default 64 MiB.
-    pub segment_bytes: u64,
-}
-
-impl Default for DurabilityConfig {
-    fn default() -> Self {
-        Self {
-            mode: Durability::Memory,
-            dir: None,
-            segment_bytes: 64 << 20,
-        }
-    }
-}
-
-impl DurabilityConfig {
-    /// Checks that the log mode has a directory and a sane segment size.
-    pub fn validate(&self) -> Result<(), ReplayError> {
-        if self.mode == Durability::Log && self.dir.is_none() {
-            return Err(ReplayError::Config(
-                "durability.mode = \"log\" needs durability.dir".into(),
-            ));
-        }
-        if self.segment_bytes < 1 << 20 {
-            return Err(ReplayError::Config(format!(
-                "durability.segment_bytes must be at least 1 MiB, is {}",
-                self.segment_bytes
-            )));
-        }
-        Ok(())
-    }
-}
 
 /// One batch waiting for the writer.
 struct Append {

@@ -32,9 +32,7 @@ pub const PARAMETERS_MAX_MESSAGE_BYTES: usize = capture_proto::MAX_WEIGHTS_CHUNK
 /// Chunks buffered per outgoing stream.
 const CHUNK_BUFFER: usize = 8;
 
-/// Largest weights version accepted by default, either way: 256 MiB. The actor
-/// blob of the reference networks is under 2 MB.
-pub const DEFAULT_MAX_WEIGHTS_BYTES: u64 = 256 << 20;
+pub use crate::config::DEFAULT_MAX_WEIGHTS_BYTES;
 
 /// Whether a [`ParameterService`] takes weights over the wire (`PublishWeights`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -10,10 +10,7 @@ use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
 use nalgebra::{DMatrix, DVector, Vector3};
 use std::sync::Arc;
 
-/// Number of robot joints (6 arm + 8 finger) and actuators.
-pub const NJ: usize = 14;
-/// Number of arm joints.
-pub const N_ARM: usize = 6;
+pub use crate::robot::{N_ARM, NJ};
 
 /// MuJoCo warning names, indexed like `mjtWarning`.
 const WARNING_NAMES: [&str; 8] = [

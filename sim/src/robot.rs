@@ -26,6 +26,11 @@
 //! that axis along the link. Link 5's moments sit on the triangle inequality's edge
 //! (0.088 + 0.007 = 0.095), which MuJoCo accepts.
 
+/// Number of robot joints (6 arm + 8 finger) and actuators.
+pub const NJ: usize = 14;
+/// Number of arm joints.
+pub const N_ARM: usize = 6;
+
 /// One arm link: its joint and its Table 1 parameters.
 #[derive(Debug, Clone, Copy)]
 pub struct LinkSpec {

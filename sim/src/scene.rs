@@ -37,9 +37,9 @@ pub struct ModelScales {
     /// The friction of the target's geoms.
     pub target_friction: f64,
     /// Each arm link's mass and inertia (links 1…6).
-    pub arm_mass: [f64; crate::physics::N_ARM],
+    pub arm_mass: [f64; crate::robot::N_ARM],
     /// Each robot joint's damping (actuator order).
-    pub joint_damping: [f64; crate::physics::NJ],
+    pub joint_damping: [f64; crate::robot::NJ],
 }
 
 impl Default for ModelScales {
@@ -47,8 +47,8 @@ impl Default for ModelScales {
         Self {
             target_mass: 1.0,
             target_friction: 1.0,
-            arm_mass: [1.0; crate::physics::N_ARM],
-            joint_damping: [1.0; crate::physics::NJ],
+            arm_mass: [1.0; crate::robot::N_ARM],
+            joint_damping: [1.0; crate::robot::NJ],
         }
     }
 }
@@ -98,7 +98,7 @@ impl SceneOptions {
     }
 
     /// The arm joints' ranges in this scene, rad.
-    pub fn arm_ranges(&self) -> [[f64; 2]; crate::physics::N_ARM] {
+    pub fn arm_ranges(&self) -> [[f64; 2]; crate::robot::N_ARM] {
         crate::robot::arm_ranges_deg(self.base_range_deg)
             .map(|[lo, hi]| [lo.to_radians(), hi.to_radians()])
     }

@@ -13,9 +13,9 @@ mod flops;
 pub(crate) mod state;
 mod step;
 
+pub use crate::checkpoint_state::{AGENT_STATE_KEY, checkpoint_metadata};
 pub use actor::FusedActor;
 pub use flops::{peak_matmul_gflops, update_matmul_flops};
-pub use state::{AGENT_STATE_KEY, checkpoint_metadata};
 
 use candle_core::{Device, Tensor};
 use rand_chacha::ChaCha8Rng;

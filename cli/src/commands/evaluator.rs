@@ -5,9 +5,8 @@
 //! by version (`evaluation-v000000636.json`); versions published while an evaluation runs are
 //! skipped and the newest is scored next.
 
-use super::roles::{
-    EvaluateArgs, describe_evaluator_metrics, evaluation_setup, install_metrics, runtime,
-};
+use super::evaluate::{EvaluateArgs, evaluation_setup};
+use super::roles::{describe_evaluator_metrics, install_metrics, runtime};
 use anyhow::Context;
 use capture_cluster::shutdown::terminated;
 use capture_replay::parameters::WeightsVersion;

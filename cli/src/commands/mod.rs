@@ -2,6 +2,7 @@
 
 mod bench;
 mod env;
+mod evaluate;
 mod evaluator;
 mod experiment;
 mod health;
@@ -39,7 +40,7 @@ enum Command {
     /// Run an actor: K environments streaming transitions to the replay server.
     Actor(roles::ActorArgs),
     /// Score a policy (checkpoint file, learner weights, or the scripted baseline) on held-out scenarios.
-    Evaluate(roles::EvaluateArgs),
+    Evaluate(evaluate::EvaluateArgs),
     /// Ask a server's gRPC health service (container healthchecks); exits 0 when SERVING.
     Health(health::HealthArgs),
     /// Print the replay server's counters and the learner's weights version as JSON.
@@ -81,7 +82,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Replay(args) => roles::replay(args),
         Command::Learner(args) => roles::learner(args),
         Command::Actor(args) => roles::actor(args),
-        Command::Evaluate(args) => roles::evaluate(args),
+        Command::Evaluate(args) if args.watch => evaluator::watch(args),
+        Command::Evaluate(args) => evaluate::evaluate(args),
         Command::Health(args) => health::run(args),
         Command::Status(args) => status::run(args),
         Command::Model(command) => model::run(command),

@@ -213,7 +213,7 @@ pub struct TaskConfig {
     pub perturbations: super::perturbation::Perturbations,
     /// How the scripted controller (the baseline, the residual base and the imitation
     /// teacher) picks its route to the pre-grasp pose.
-    pub scripted: super::scripted::ScriptedConfig,
+    pub scripted: super::scripted_config::ScriptedConfig,
     /// Range of the robot's base joint, ±degrees (default 180, the arm as built; see
     /// `SceneOptions::base_range_deg`). Every simulation of the task, the controllers' model
     /// and the scenario draws' reach checks have it.

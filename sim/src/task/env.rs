@@ -41,7 +41,7 @@ use super::observation::{self, ACT_DIM, OBS_DIM, ObservationParts};
 use super::perturbation::{self, Draw, Measurement};
 use super::reward::{self, RewardInputs, RewardTerms};
 use super::scenario::{Scenario, ScenarioSpec, simulation_with};
-use super::scripted::{ScriptedController, ScriptedState};
+use super::scripted::{ControllerView, ScriptedController, ScriptedState};
 use crate::physics::{N_ARM, NJ, Physics, TargetContacts};
 use crate::planner::{AnalyticPlanner, CapturePlanner};
 use crate::pose::Pose;
@@ -53,13 +53,7 @@ use serde::Serialize;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
-/// The two stages of §4.1.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Stage {
-    Approach,
-    Enclose,
-}
+pub use super::stage::Stage;
 
 /// Why an episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
@@ -725,5 +719,21 @@ fn open_hand_hold(physics: &crate::physics::Physics, limits: &[f64], tau: &mut [
     let hold = physics.mass_matrix() * qacc + physics.bias_forces() - physics.passive_forces();
     for k in N_ARM..tau.len() {
         tau[k] = hold[k].clamp(-limits[k], limits[k]);
+    }
+}
+
+/// What the scripted controller reads of the environment.
+impl ControllerView for CaptureEnv {
+    fn config(&self) -> &TaskConfig {
+        CaptureEnv::config(self)
+    }
+    fn belief(&self) -> Option<&Physics> {
+        CaptureEnv::belief(self)
+    }
+    fn planned_pose_seen(&self) -> Option<Pose> {
+        CaptureEnv::planned_pose_seen(self)
+    }
+    fn stage(&self) -> Option<Stage> {
+        CaptureEnv::stage(self)
     }
 }

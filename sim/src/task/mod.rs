@@ -9,9 +9,10 @@
 //! - [`reward`]: r = k_t r_t + k_p r_p + k_g r_g as a pure function;
 //! - [`env`]: `reset(seed, scenario)` and `step(action)`, two stages, termination vs truncation;
 //! - [`vec_env`]: N environments stepped together on worker threads;
+//! - [`stage`]: the two stages of §4.1;
 //! - [`scripted`]: a classical controller that solves the task without learning, with
 //!   [`joint_path`] planning its way around the target and [`detour`] bending a straight
-//!   route away from it;
+//!   route away from it, and its settings in [`scripted_config`];
 //! - [`labelled`]: episodes labelled by the scripted controller, whoever acts (behaviour
 //!   cloning, DAgger);
 //! - [`evaluate`]: held-out scoring per scenario and target type ([`distribution`] holds the
@@ -32,6 +33,8 @@ pub mod perturbation;
 pub mod reward;
 pub mod scenario;
 pub mod scripted;
+pub mod scripted_config;
+pub mod stage;
 pub mod strategy;
 pub mod trajectory;
 pub mod vec_env;

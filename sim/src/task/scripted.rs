@@ -7,102 +7,33 @@
 //! success rate per target is reported by `capture env rollout`/`capture evaluate`.
 
 use super::action;
+use super::config::TaskConfig;
 use super::detour::{ClearanceField, Curve, Detour, DetourOptions, smooth_detour};
-use super::env::{CaptureEnv, Stage};
 use super::joint_path::{PathChecker, RrtOptions, duration, rrt_connect, smooth};
 use super::observation::ACT_DIM;
-use crate::physics::{N_ARM, NJ};
+pub use super::scripted_config::{
+    DETOUR_BRANCHES, DetourOrder, FinalApproach, PATH_CLEARANCE, Route, ScriptedConfig,
+};
+use super::stage::Stage;
+use crate::physics::{N_ARM, NJ, Physics};
 use crate::pose::Pose;
 use crate::robot;
 use crate::targets::{GraspRegion, PRE_GRASP_DISTANCE};
 use nalgebra::{DVector, Vector3};
-use serde::{Deserialize, Serialize};
 
-/// The scripted controller's settings in the task config (`[task.scripted]`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ScriptedConfig {
-    /// How the route to the pre-grasp pose is picked.
-    pub route: Route,
-    /// How the hand goes from the end of that route to g.
-    pub final_approach: FinalApproach,
-    /// How far every part of the robot keeps from the target on a planned route, m
-    /// (default [`PATH_CLEARANCE`]). A wider margin leaves room for a policy that copies the
-    /// route with an error; where no route keeps it, the planner falls back as it does when
-    /// every route is blocked.
-    pub clearance: f64,
-    /// In which order [`Route::Detour`] tries the IK branches.
-    pub detour_order: DetourOrder,
-    /// ρ of [`Route::Detour`]: robot–target pairs nearer than this push the route away, m.
-    pub detour_influence: f64,
-}
-
-/// The order in which [`Route::Detour`] tries the IK branches.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DetourOrder {
-    /// Nearest first: by the duration of the straight segment to each. Which branch is the
-    /// nearest changes from pose to pose; cloned (training seed 0), 136 of 400 held out
-    /// against 188 for `Seeded` (docs/training/README.md, "Session 26").
-    Nearest,
-    /// In the order of the IK seeds: the solution from the arm's start configuration first
-    /// (it moves continuously with the pose as long as the solver converges), then from the
-    /// ready configuration, then from the base turned in steps.
-    #[default]
-    Seeded,
-}
-
-impl Default for ScriptedConfig {
-    fn default() -> Self {
-        Self {
-            route: Route::default(),
-            final_approach: FinalApproach::default(),
-            clearance: PATH_CLEARANCE,
-            detour_order: DetourOrder::default(),
-            detour_influence: DetourOptions::default().influence,
-        }
-    }
-}
-
-impl ScriptedConfig {
-    /// Refuses a clearance that is negative, not finite or wider than the arm's reach, and a
-    /// detour influence outside (0, 1] m.
-    pub fn validate(&self) -> crate::Result<()> {
-        if !(self.clearance.is_finite() && (0.0..=0.5).contains(&self.clearance)) {
-            return Err(crate::SimError::Config(format!(
-                "task.scripted.clearance {} is not a distance in [0, 0.5] m",
-                self.clearance
-            )));
-        }
-        if !(self.detour_influence.is_finite()
-            && self.detour_influence > 0.0
-            && self.detour_influence <= 1.0)
-        {
-            return Err(crate::SimError::Config(format!(
-                "task.scripted.detour_influence {} is not a distance in (0, 1] m",
-                self.detour_influence
-            )));
-        }
-        Ok(())
-    }
-}
-
-/// How the scripted controller moves the hand onto g at the end of its route.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FinalApproach {
-    /// To the pre-grasp point on the approach axis, then, once it has come within
-    /// 5 cm of it (a latch the state does not show), along the axis to P.
-    #[default]
-    Latch,
-    /// Within [`FUNNEL_RADIUS`] of P, a memoryless funnel: the hand heads for the point
-    /// G = P − u·min(c·l, stand-off) on the approach axis u, l being its distance from the
-    /// axis and c = [`FUNNEL_SLOPE`] (the reward's approach corridor), so that it comes onto
-    /// the axis before it moves in. The command is a continuous function of the state
-    /// there, where under `Latch` two commands (back to the pre-grasp point, on to P) meet at
-    /// nearby states. Cloned in the twist space it scored as `Latch` did (28 of 400 held out;
-    /// docs/training/README.md, "Session 21").
-    Funnel,
+/// What the controller reads of an environment: the task, the physics as it is sensed (the
+/// belief, which a perturbed model or noisy sensing makes differ from the simulation), g as
+/// last seen and the stage. [`CaptureEnv`](super::env::CaptureEnv) is one; the controller
+/// reads nothing else of it.
+pub trait ControllerView {
+    /// The task's settings.
+    fn config(&self) -> &TaskConfig;
+    /// The physics as sensed (`None` before the first reset).
+    fn belief(&self) -> Option<&Physics>;
+    /// g as last seen (`None` before the first reset).
+    fn planned_pose_seen(&self) -> Option<Pose>;
+    /// The stage (`None` before the first reset).
+    fn stage(&self) -> Option<Stage>;
 }
 
 /// Distance from P within which [`FinalApproach::Funnel`] replaces the route, m.
@@ -117,41 +48,6 @@ pub fn funnel_goal(goal: &Pose, x: &Vector3<f64>, standoff: f64) -> Vector3<f64>
     let u = goal.rotation * Vector3::z();
     super::reward::corridor_goal(x, &goal.position, &u, FUNNEL_SLOPE, standoff).0
 }
-
-/// How the scripted controller picks its route to the pre-grasp angles.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Route {
-    /// The quickest free route over every inverse-kinematics branch found (fourteen IK
-    /// starting points) and three kinds of route: straight, through the raised arm, and a
-    /// shortcut RRT-Connect path. Which branch wins can change between neighbouring poses.
-    #[default]
-    Quickest,
-    /// One IK branch, solved from the ready configuration with its base turned towards P,
-    /// reached by the first free route of: straight; through the raised arm; through a via
-    /// point out on the approach axis. RRT-Connect to that branch only where all three are
-    /// blocked, and the quickest search only where that fails too. Meant as a teacher whose
-    /// route changes less between neighbouring poses; on held-out poses RRT-Connect still
-    /// plans as many routes as under `Quickest` (docs/training/README.md, "Session 20").
-    Consistent,
-    /// No joint-space plan: the resolved-rate law from the start, heading for the funnel's
-    /// goal (see [`FinalApproach::Funnel`]) at every distance, so off the approach axis for
-    /// the pre-grasp point [`PRE_GRASP_DISTANCE`] out and then in along the axis. The command
-    /// is a function of the state alone, a teacher a network can copy. It goes straight in
-    /// the hand's space and avoids nothing, so it suits targets whose grasp opens towards the
-    /// hand (the `facing` scenarios).
-    Cartesian,
-    /// The IK branches of `Quickest`, in the order `detour_order` says; to each of the first
-    /// [`DETOUR_BRANCHES`] the straight segment bent away from the target by gradient descent
-    /// on its nearness ([`super::detour`]); the first bent route that keeps the clearance wins.
-    /// Where the straight segment keeps its distance the route is that segment, and elsewhere
-    /// it bends by an amount that varies smoothly with the pose. Where no bent route is free,
-    /// the search of `Quickest`.
-    Detour,
-}
-
-/// IK branches [`Route::Detour`] bends a route to before it falls back on the quickest search.
-pub const DETOUR_BRANCHES: usize = 3;
 
 /// Gains and limits of the controller.
 #[derive(Debug, Clone, Copy)]
@@ -237,10 +133,6 @@ pub struct ScriptedState {
 const REPLAN_DISTANCE: f64 = 0.05;
 const REPLAN_ANGLE: f64 = 0.05;
 
-/// How far every part of the robot keeps from the target on a planned path, m: room for the
-/// tracking error of the computed-torque law between the checked samples.
-pub const PATH_CLEARANCE: f64 = 0.03;
-
 /// Random shortcuts tried on each path the sampler finds.
 const SMOOTHING_ATTEMPTS: usize = 200;
 
@@ -252,7 +144,7 @@ const PRE_GRASP_FALLBACKS: [f64; 4] = [PRE_GRASP_DISTANCE, 0.2, 0.12, 0.06];
 /// starting points: directly, through the arm raised straight up (turning the base there), or
 /// along a shortcut RRT-Connect path; failing all three, the straight path to the first
 /// solution.
-fn plan_pre_grasp(env: &CaptureEnv, goal: &Pose) -> Plan {
+fn plan_pre_grasp<E: ControllerView + ?Sized>(env: &E, goal: &Pose) -> Plan {
     let Some(physics) = env.belief() else {
         return Plan::default();
     };
@@ -710,7 +602,11 @@ impl ScriptedController {
     /// The action for the environment's present state. Where the environment's action space is
     /// a residual on this controller (`ActionConfig::residual_scale`), the environment adds
     /// this controller's command itself, so the action is zero.
-    pub fn act(&self, env: &CaptureEnv, state: &mut ScriptedState) -> [f32; ACT_DIM] {
+    pub fn act<E: ControllerView + ?Sized>(
+        &self,
+        env: &E,
+        state: &mut ScriptedState,
+    ) -> [f32; ACT_DIM] {
         if env.config().action.residual() {
             return [0.0; ACT_DIM];
         }
@@ -719,7 +615,11 @@ impl ScriptedController {
 
     /// What the controller commands in the environment's action space (the base of a
     /// residual action space).
-    pub fn command(&self, env: &CaptureEnv, state: &mut ScriptedState) -> [f32; ACT_DIM] {
+    pub fn command<E: ControllerView + ?Sized>(
+        &self,
+        env: &E,
+        state: &mut ScriptedState,
+    ) -> [f32; ACT_DIM] {
         let mut action = [0.0f32; ACT_DIM];
         let (Some(physics), Some(goal), Some(stage)) =
             (env.belief(), env.planned_pose_seen(), env.stage())
