@@ -164,7 +164,7 @@ fn held_actions_and_the_progress_term_are_refused_where_they_mean_nothing() {
     }
     for (task, envs, message) in [
         ("reacher", "2", "no scripted expert"),
-        ("approach", "1", "must be fewer than --envs"),
+        ("approach", "1", "must be fewer than envs"),
     ] {
         let output = learn(
             out.path(),

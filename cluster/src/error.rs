@@ -31,6 +31,12 @@ pub enum ClusterError {
     /// A training run's directory, its files or its roles (`crate::training`).
     #[error("{0}")]
     Run(String),
+    /// An environment of an experiment ([`crate::experiment`]), as the simulation says it.
+    #[error(transparent)]
+    Sim(#[from] capture_sim::SimError),
+    /// An experiment's networks ([`crate::experiment`]), as the agent says it.
+    #[error(transparent)]
+    Agent(#[from] capture_agent::AgentError),
     /// A role's task panicked or was cancelled.
     #[error("the {role} task stopped abnormally: {message}")]
     Task { role: &'static str, message: String },

@@ -14,11 +14,13 @@
 //! On it, the one training loop of a run in this process ([`training`]: `capture train`
 //! runs through it). Beside the builder: the named training recipes ([`recipe`]), the metrics
 //! record of a training run ([`record`]) with its JSONL and CSV files ([`metrics_files`]), and
-//! the benchmark of a cluster in one process ([`bench`]).
+//! the benchmark of a cluster in one process ([`bench`]); and the learning-curve experiments
+//! of one process, environment steps and updates in turn ([`experiment`]).
 
 pub mod bench;
 mod cluster;
 pub mod error;
+pub mod experiment;
 pub mod metrics_files;
 pub mod recipe;
 pub mod record;
