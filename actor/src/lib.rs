@@ -13,7 +13,8 @@
 //! - the [`weights`] module fetches and watches weight versions over gRPC;
 //! - the [`policy`] module wraps the agent's policy as a
 //!   [`capture_sim::task::evaluate::Controller`];
-//! - the [`dagger`] module clones the scripted controller in DAgger rounds (no RL term);
+//! - the [`dagger`] module clones the scripted controller in DAgger rounds (no RL term), and
+//!   [`imitation`] runs such a run with its checks and writes its directory;
 //! - the [`hand_over`] module says where a guided roll-in hands over to the policy;
 //! - [`run`] is the actor loop.
 
@@ -22,6 +23,7 @@ pub mod dagger;
 mod error;
 pub mod evaluation;
 pub mod hand_over;
+pub mod imitation;
 pub mod metrics;
 pub mod policy;
 mod run;

@@ -22,7 +22,7 @@ fn bad_noise_and_hand_over_settings_are_clear_errors() {
         ("--expert-noise-quiet=NaN", "quiet"),
         ("--hand-over=-1", "hand-over"),
         ("--hidden-sizes=16", "two widths"),
-        ("--final-lr=-1", "final-lr"),
+        ("--final-lr=-1", "final_lr"),
         ("--backend=cuda", "fused or candle"),
     ] {
         let output = capture(&[
@@ -208,7 +208,7 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
     ]);
     let stderr = String::from_utf8_lossy(&nothing.stderr);
     assert!(
-        !nothing.status.success() && stderr.contains("--rows-from"),
+        !nothing.status.success() && stderr.contains("rows_from"),
         "{stderr}"
     );
 }

@@ -1,18 +1,14 @@
-//! `capture imitate`: behaviour cloning of the scripted controller in DAgger rounds
-//! (`capture_actor::dagger`), with a held-out check after each round. Its run directory
-//! holds what `capture evaluate --checkpoint <out>/learner.safetensors` needs.
+//! `capture imitate`: behaviour cloning of the scripted controller in DAgger rounds, with a
+//! held-out check after each round (`capture_actor::imitation` runs it and writes the run
+//! directory; this file holds the flags and the progress bar).
 
-use anyhow::Context;
-use capture_actor::dagger::{Dagger, DaggerConfig, RoundReport};
+use capture_actor::dagger::DaggerConfig;
+use capture_actor::evaluation::HeldOut;
+use capture_actor::imitation::{Imitation, Progress};
 use capture_agent::Preset;
-use capture_sim::task::TaskConfig;
 use capture_sim::task::labelled::{ExpertNoise, LabelledOptions};
 use clap::Args;
-use serde::Serialize;
-use std::io::Write;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::time::Instant;
 
 use super::planner::PlannerArgs;
 
@@ -137,25 +133,6 @@ pub enum Expert {
 
 /// What `config.json` records: the sections `capture evaluate` reads (`oac`, `train_task`),
 /// the whole DAgger setup and the command line.
-#[derive(Serialize)]
-struct RunConfig<'a> {
-    command: String,
-    oac: &'a capture_agent::OacConfig,
-    train_task: &'a TaskConfig,
-    dagger: &'a DaggerConfig,
-    rounds: usize,
-}
-
-/// One line of `rounds.jsonl`.
-#[derive(Serialize)]
-struct RoundLine<'a> {
-    #[serde(flatten)]
-    report: &'a RoundReport,
-    wall_s: f64,
-    /// The held-out check after the round: captures per target, of `check_episodes` each.
-    check: Option<Vec<(String, usize, usize)>>,
-}
-
 pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
     let preset: Preset = args.preset.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut oac = preset.config();
@@ -166,32 +143,6 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         };
         oac.hidden_sizes = [first, second];
     }
-    oac.validate()?;
-    let episodes = LabelledOptions {
-        expert_noise: ExpertNoise {
-            sigma: args.expert_noise,
-            rho: args.expert_noise_rho,
-            quiet_m: args.expert_noise_quiet,
-        },
-        hand_over_m: args.hand_over,
-    };
-    episodes.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
-    anyhow::ensure!(
-        args.rounds > 0 || args.rows_from.is_some(),
-        "--rounds 0 needs --rows-from: there would be no rows to fit"
-    );
-    anyhow::ensure!(
-        args.final_lr.is_finite() && args.final_lr >= 0.0,
-        "--final-lr {} is not a learning rate (finite and >= 0)",
-        args.final_lr
-    );
-    anyhow::ensure!(
-        !args.out.join("rounds.jsonl").exists(),
-        "{} already holds a run; choose another --out",
-        args.out.display()
-    );
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
     let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
     let mut task = capture_config.task.clone();
     task.action.arm = args.arm_action;
@@ -204,39 +155,42 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         capture_config.planner,
         capture_config.planner_weights.clone(),
     )?;
-    let config = DaggerConfig {
-        task: task.clone(),
-        scenario: args.scenario.clone(),
-        planner: planner_kind,
-        planner_weights,
-        oac: oac.clone(),
-        episodes_per_round: args.episodes,
-        beta: args.beta,
-        updates_per_round: args.updates,
-        lr: args.lr,
-        batch_size: args.batch_size,
-        teacher: args.expert == Expert::Teacher,
-        episodes,
-        threads: args.threads,
-        backend: args.backend,
-        standardize_inputs: args.standardize_inputs,
-        seed: args.seed,
+    let imitation = Imitation {
+        config: DaggerConfig {
+            task,
+            scenario: args.scenario.clone(),
+            planner: planner_kind,
+            planner_weights,
+            oac,
+            episodes_per_round: args.episodes,
+            beta: args.beta,
+            updates_per_round: args.updates,
+            lr: args.lr,
+            batch_size: args.batch_size,
+            teacher: args.expert == Expert::Teacher,
+            episodes: LabelledOptions {
+                expert_noise: ExpertNoise {
+                    sigma: args.expert_noise,
+                    rho: args.expert_noise_rho,
+                    quiet_m: args.expert_noise_quiet,
+                },
+                hand_over_m: args.hand_over,
+            },
+            threads: args.threads,
+            backend: args.backend,
+            standardize_inputs: args.standardize_inputs,
+            seed: args.seed,
+        },
+        rounds: args.rounds,
+        rows_from: args.rows_from.clone(),
+        save_rows: args.save_rows,
+        final_updates: args.final_updates,
+        final_lr: args.final_lr,
+        check: HeldOut::of_set(&args.check_scenarios, args.check_episodes, args.check_seed)?,
+        out: args.out.clone(),
+        command: super::invocation(),
     };
-    std::fs::write(
-        args.out.join("config.json"),
-        serde_json::to_vec_pretty(&RunConfig {
-            command: super::invocation(),
-            oac: &oac,
-            train_task: &task,
-            dagger: &config,
-            rounds: args.rounds,
-        })?,
-    )?;
-    let mut dagger = Dagger::new(config, planner.clone())?;
-    if let Some(path) = &args.rows_from {
-        let rows = dagger.load_rows(path)?;
-        tracing::info!(rows, from = %path.display(), "labelled rows loaded");
-    }
+    imitation.validate()?;
     let bar = indicatif::ProgressBar::new((args.rounds * args.episodes) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -245,71 +199,28 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let _logs_above_the_bar = crate::terminal::logs_above(&bar);
-    let mut lines = std::fs::File::create(args.out.join("rounds.jsonl"))?;
-    let started = Instant::now();
-    let held_out = capture_actor::evaluation::HeldOut {
-        specs: capture_sim::task::evaluate::scenario_set(&args.check_scenarios, &[])?,
-        episodes: args.check_episodes,
-        seed: args.check_seed,
-    };
-    // The held-out check of the policy `blob`: written to `path`, and its captures per
-    // scenario returned.
-    let check = |blob: Vec<u8>,
-                 label: &str,
-                 path: &std::path::Path|
-     -> anyhow::Result<Vec<(String, usize, usize)>> {
-        let evaluation = capture_actor::evaluation::score_weights(
-            blob,
-            &oac,
-            None,
-            label,
-            &task,
-            planner.clone(),
-            &held_out,
-        )?;
-        std::fs::write(path, serde_json::to_vec_pretty(&evaluation)?)?;
-        Ok(evaluation
-            .targets
-            .iter()
-            .map(|t| (t.scenario.clone(), t.successes, t.episodes))
-            .collect())
-    };
-    for round in 0..args.rounds {
-        let (policy_episodes, policy_captured) = (AtomicUsize::new(0), AtomicUsize::new(0));
-        bar.set_message(format!("round {round}"));
-        let report = dagger.run_round(&|end| {
+    // The policy's own episodes of the present round: (ended, captured).
+    let round_episodes = std::sync::Mutex::new((usize::MAX, 0usize, 0usize));
+    let weights = imitation.run(planner, &|progress| match progress {
+        Progress::Episode { round, end } => {
+            let Ok(mut counts) = round_episodes.lock() else {
+                return;
+            };
+            if counts.0 != round {
+                *counts = (round, 0, 0);
+            }
             if !end.by_expert {
-                policy_episodes.fetch_add(1, Ordering::Relaxed);
-                policy_captured.fetch_add(usize::from(end.success), Ordering::Relaxed);
+                counts.1 += 1;
+                counts.2 += usize::from(end.success);
             }
             bar.inc(1);
             bar.set_message(format!(
                 "round {round}: the policy captured {}/{}",
-                policy_captured.load(Ordering::Relaxed),
-                policy_episodes.load(Ordering::Relaxed)
+                counts.2, counts.1
             ));
-        })?;
-        dagger
-            .learner()
-            .save(&args.out.join("learner.safetensors"))?;
-        let check = if args.check_episodes > 0 {
-            bar.set_message(format!("round {round}: held-out check"));
-            Some(check(
-                dagger.learner().actor_bytes()?,
-                &format!("imitate round {round}"),
-                &args.out.join(format!("check-round{round}.json")),
-            )?)
-        } else {
-            None
-        };
-        let line = RoundLine {
-            report: &report,
-            wall_s: started.elapsed().as_secs_f64(),
-            check: check.clone(),
-        };
-        writeln!(lines, "{}", serde_json::to_string(&line)?)?;
-        tracing::info!(
-            round,
+        }
+        Progress::Round { report, check } => tracing::info!(
+            round = report.round,
             policy = format!("{}/{}", report.policy_captured, report.policy_episodes),
             expert = format!("{}/{}", report.expert_captured, report.expert_episodes),
             error_on_new_expert_rows = ?report.error_on_new_expert_rows,
@@ -318,59 +229,18 @@ pub fn run(args: ImitateArgs) -> anyhow::Result<()> {
             rows = report.rows,
             check = ?check,
             "DAgger round"
-        );
-    }
-    if args.save_rows {
-        dagger.save_rows(&args.out.join("rows.safetensors"))?;
-    }
-    if args.final_updates > 0 {
-        bar.set_message(format!(
-            "final fit: {} updates, learning rate {} to {}",
-            args.final_updates, args.lr, args.final_lr
-        ));
-        let fit_started = std::time::Instant::now();
-        let fit_error = dagger.final_fit(args.final_updates, args.final_lr)?;
-        let fit_wall_s = fit_started.elapsed().as_secs_f64();
-        let error_after = dagger.error_on_rows()?;
-        dagger
-            .learner()
-            .save(&args.out.join("learner.safetensors"))?;
-        let check = if args.check_episodes > 0 {
-            bar.set_message("final fit: held-out check");
-            Some(check(
-                dagger.learner().actor_bytes()?,
-                "imitate final fit",
-                &args.out.join("check-final.json"),
-            )?)
-        } else {
-            None
-        };
-        let summary = serde_json::json!({
-            "updates": args.final_updates,
-            "lr": args.lr,
-            "final_lr": args.final_lr,
-            "fit_error": fit_error,
-            "error_on_rows_after": error_after,
-            "total_updates": dagger.updates(),
-            "rows": dagger.rows(),
-            "rows_from": args.rows_from,
-            "check": check,
-            "backend": args.backend.name(),
-            "standardize_inputs": args.standardize_inputs,
-            "fit_wall_s": fit_wall_s,
-            "wall_s": started.elapsed().as_secs_f64(),
-        });
-        std::fs::write(
-            args.out.join("final-fit.json"),
-            serde_json::to_vec_pretty(&summary)?,
-        )?;
-        tracing::info!(fit_error, error_after, check = ?check, "final fit");
-    }
+        ),
+        Progress::Stage(stage) => bar.set_message(stage),
+        Progress::FinalFit {
+            fit_error,
+            error_after,
+        } => tracing::info!(fit_error, error_after, "final fit"),
+    })?;
     bar.finish_and_clear();
     println!(
         "wrote {} (score it with: capture evaluate --checkpoint {} --scenarios {} --episodes 100 --seed 1)",
         args.out.display(),
-        args.out.join("learner.safetensors").display(),
+        weights.display(),
         args.check_scenarios
     );
     Ok(())
