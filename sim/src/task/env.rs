@@ -370,9 +370,13 @@ impl CaptureEnv {
             && self.episode.as_ref().is_some_and(|e| !e.done)
             && action.iter().all(|a| a.is_finite())
         {
-            let mut base_state = std::mem::take(&mut self.base);
-            let base = ScriptedController::default().command(self, &mut base_state);
-            self.base = base_state;
+            // The controller reads the environment through fields apart from its own memory.
+            let view = Sensed {
+                config: &self.config,
+                simulations: &self.simulations,
+                episode: self.episode.as_ref(),
+            };
+            let base = ScriptedController::default().command(&view, &mut self.base);
             residual = self.config.action.combine(&base, action);
             &residual[..]
         } else {
@@ -719,6 +723,29 @@ fn open_hand_hold(physics: &crate::physics::Physics, limits: &[f64], tau: &mut [
     let hold = physics.mass_matrix() * qacc + physics.bias_forces() - physics.passive_forces();
     for k in N_ARM..tau.len() {
         tau[k] = hold[k].clamp(-limits[k], limits[k]);
+    }
+}
+
+/// What the scripted controller reads of an environment, borrowed field by field: the residual
+/// base is commanded through it while the environment lends the controller its memory.
+struct Sensed<'a> {
+    config: &'a TaskConfig,
+    simulations: &'a BTreeMap<TargetKind, Physics>,
+    episode: Option<&'a Episode>,
+}
+
+impl ControllerView for Sensed<'_> {
+    fn config(&self) -> &TaskConfig {
+        self.config
+    }
+    fn belief(&self) -> Option<&Physics> {
+        self.simulations.get(&self.episode?.scenario.target)
+    }
+    fn planned_pose_seen(&self) -> Option<Pose> {
+        self.episode.map(|e| e.planned_seen)
+    }
+    fn stage(&self) -> Option<Stage> {
+        self.episode.map(|e| e.stage)
     }
 }
 
