@@ -136,20 +136,6 @@ pub struct ApproachOptions {
     pub finger_contact: FingerContact,
 }
 
-impl Default for ApproachOptions {
-    fn default() -> Self {
-        Self {
-            scenario: "fig11".into(),
-            time_limit_s: 20.0,
-            arm_action: ArmAction::Torque,
-            action_repeat: 1,
-            progress_reward: 0.0,
-            corridor: CorridorMeasure::Goal,
-            finger_contact: FingerContact::End,
-        }
-    }
-}
-
 /// One experiment: a task, an algorithm and its settings, run for each of `seeds`.
 #[derive(Debug, Clone)]
 pub struct Experiment {

@@ -10,6 +10,7 @@ use capture_learner::engine::Engine;
 use capture_replay::buffer::RingBuffer;
 use capture_replay::{Transition, Transitions};
 use capture_sim::control::{ApproachEnv, Environment, Reacher, ReacherConfig};
+use capture_sim::task::vec_env::episode_seed;
 use capture_sim::task::{TaskConfig, scenario};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -63,11 +64,6 @@ fn make_env(args: &Experiment) -> Result<Box<dyn Environment>> {
             )
         }
     })
-}
-
-/// Seed of training episode `episode` of environment `index` (evaluation uses its own range).
-fn episode_seed(seed: u64, index: usize, episode: u64) -> u64 {
-    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((index as u64) << 40) ^ episode
 }
 
 /// Writes one JSON object per line, flushed at once.
