@@ -37,6 +37,10 @@ pub enum ClusterError {
     /// An experiment's networks ([`crate::experiment`]), as the agent says it.
     #[error(transparent)]
     Agent(#[from] capture_agent::AgentError),
+    /// A run directory's `config.json` that is not what a training run writes
+    /// ([`crate::run_config`]).
+    #[error("{path}: {message}")]
+    RunConfig { path: String, message: String },
     /// A role's task panicked or was cancelled.
     #[error("the {role} task stopped abnormally: {message}")]
     Task { role: &'static str, message: String },

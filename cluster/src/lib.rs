@@ -12,8 +12,9 @@
 //! run one, with the others on other machines; the cross-crate tests build theirs the same way.
 //!
 //! On it, the one training loop of a run in this process ([`training`]: `capture train`
-//! runs through it). Beside the builder: the named training recipes ([`recipe`]), the metrics
-//! record of a training run ([`record`]) with its JSONL and CSV files ([`metrics_files`]), and
+//! runs through it), and the settings such a run is made from ([`train_settings`]). Beside the builder: the named training recipes ([`recipe`]), the metrics
+//! record of a training run ([`record`]), what a run directory's `config.json` says about its
+//! checkpoints ([`run_config`]) with its JSONL and CSV files ([`metrics_files`]), and
 //! the benchmark of a cluster in one process ([`bench`]); and the learning-curve experiments
 //! of one process, environment steps and updates in turn ([`experiment`]).
 
@@ -24,8 +25,10 @@ pub mod experiment;
 pub mod metrics_files;
 pub mod recipe;
 pub mod record;
+pub mod run_config;
 pub mod shutdown;
 pub mod spec;
+pub mod train_settings;
 pub mod training;
 
 pub use cluster::Cluster;

@@ -5,16 +5,12 @@
 //! and the plots.
 
 use super::planner::PlannerArgs;
-use capture_actor::policy::BasePolicyConfig;
-use capture_actor::{ActorConfig, ActorStatus};
-use capture_agent::{OacConfig, Preset};
-use capture_cluster::{Observer, PeriodicEvaluation, Recipe, RecipeName, Record, Training};
-use capture_learner::{Backend, LearnerConfig, LearnerStatus};
-use capture_planner::PlannerKind;
-use capture_replay::config::ReplayConfig;
-use capture_sim::task::{ACT_DIM, OBS_DIM, TaskConfig};
+use capture_actor::ActorStatus;
+use capture_agent::Preset;
+use capture_cluster::train_settings::TrainSettings;
+use capture_cluster::{Observer, Recipe, RecipeName, Record};
+use capture_learner::{Backend, LearnerStatus};
 use clap::Args;
-use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -268,45 +264,6 @@ impl std::str::FromStr for InitialLogStd {
     }
 }
 
-/// The resolved configuration, written to `config.json` in the run directory.
-#[derive(Debug, Serialize)]
-struct RunConfig<'a> {
-    preset: &'a str,
-    sac: bool,
-    /// The recipe named on the command line, and its choices after the flags' overrides.
-    recipe: RecipeName,
-    resolved_recipe: Recipe,
-    /// Environments acting with the scripted controller.
-    demonstrators: usize,
-    /// Whether every transition carries the scripted controller's action as a label.
-    expert_labels: bool,
-    env_steps: u64,
-    envs: usize,
-    scenario: &'a str,
-    /// The `--scenarios` set of the periodic evaluations.
-    eval_scenarios: &'a str,
-    updates_per_step: f64,
-    seed: u64,
-    oac: &'a OacConfig,
-    learner_backend: Backend,
-    actor_backend: Backend,
-    /// The task the evaluations score.
-    task: &'a TaskConfig,
-    /// The task the actor trains on.
-    train_task: &'a TaskConfig,
-    planner: PlannerKind,
-    planner_weights: Option<&'a std::path::Path>,
-    replay: &'a ReplayConfig,
-    /// The learner blob the run's weights started from (`--init-from`), if any.
-    init_from: Option<&'a std::path::Path>,
-    /// `--init-log-std` and `--init-alpha`, applied to the `init_from` blob.
-    init_log_std: Option<f64>,
-    init_alpha: Option<f64>,
-    /// The frozen network the policy is a residual on (`--base-policy`), if any:
-    /// `capture evaluate --checkpoint` reads it from here.
-    base_policy: Option<&'a BasePolicyConfig>,
-}
-
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -329,53 +286,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         ],
     )?;
     let preset: Preset = args.preset.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut oac = preset.config();
-    oac.seed = args.seed;
-    let recipe = args.resolve_recipe();
-    if args.sac {
-        oac.beta_ub = 0.0;
-        oac.delta = 0.0;
-    } else {
-        oac.beta_ub = args.beta_ub.unwrap_or(oac.beta_ub);
-        oac.delta = recipe.delta;
-    }
-    oac.target_entropy = Some(recipe.target_entropy);
-    oac.gamma = args.gamma.unwrap_or(oac.gamma).powi(
-        args.action_repeat
-            .clamp(1, capture_actor::policy::MAX_ACTION_REPEAT) as i32,
-    );
-    oac.policy_lr = args.policy_lr.unwrap_or(oac.policy_lr);
-    oac.critic_lr = args.critic_lr.unwrap_or(oac.critic_lr);
-    oac.initial_log_std = recipe.initial_log_std;
-    oac.initial_alpha = args.initial_alpha.unwrap_or(oac.initial_alpha);
-    oac.critic_burn_in_updates = recipe.critic_burn_in_updates;
-    oac.warmup_steps = args.warmup_steps.unwrap_or(oac.warmup_steps);
-    oac.action_penalty = recipe.action_penalty;
-    oac.bc_weight = recipe.bc_weight;
-    oac.validate()?;
-    anyhow::ensure!(
-        !recipe.expert_labels || recipe.residual_scale == 0.0,
-        "--expert-labels labels the policy's own action space, so it needs --residual-scale 0"
-    );
-    let base_policy = match &args.base_policy {
-        Some(weights) => Some(BasePolicyConfig {
-            weights: weights.clone(),
-            hidden_sizes: super::policy::oac_config_for(weights)?.hidden_sizes,
-            scale: args.base_scale,
-            action_repeat: args.action_repeat,
-        }),
-        None => None,
-    };
-    let checkpoints = args.out.join("checkpoints");
     let capture_config = crate::config::CaptureConfig::load(args.config.as_deref())?;
-    let mut task = capture_config.task.clone();
-    task.action.arm = recipe.arm_action;
-    task.action.residual_scale = recipe.residual_scale;
-    task.action.residual_bound = recipe.residual_bound;
-    let train_task = TaskConfig {
-        end_on_success: false,
-        ..task.clone()
-    };
     let (planner_kind, planner_weights) = args.planner.resolve(
         capture_config.planner,
         capture_config.planner_weights.clone(),
@@ -385,121 +296,42 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
         capture_config.planner,
         capture_config.planner_weights.clone(),
     )?;
-    // A transition spans `--action-repeat` environment steps.
-    let mut replay = capture_cluster::spec::training_replay(
-        &oac,
-        args.updates_per_step * args.action_repeat as f64,
-        args.seed,
-    );
-    if recipe.expert_labels {
-        replay.extras_dim = capture_agent::expert_extras_dim(capture_agent::CAPTURE_DIMS) as u32;
-    }
-    replay.checkpoint.dir = Some(checkpoints.join("replay"));
-    replay.checkpoint.interval_secs = 600;
-    if args.resume {
-        // The checkpoint's policy is a residual on the base it was trained on, or on none.
-        let before = super::policy::base_policy_for(&args.out.join("config.json"))?;
-        anyhow::ensure!(
-            before == base_policy,
-            "{} was trained on the base policy {:?}; resume it with the same --base-policy and \
-             --base-scale, not {:?}",
-            args.out.display(),
-            before,
-            base_policy
-        );
-        // The checkpoint's policy acts in the action space it was trained in.
-        if let Some(before) = super::policy::action_config_for(&args.out.join("config.json"))? {
-            anyhow::ensure!(
-                before == train_task.action,
-                "{} was trained with the action space {:?}; resume it with the same (--arm-action \
-                 or [task.action]), not {:?}",
-                args.out.display(),
-                before,
-                train_task.action
-            );
-        }
-    }
-    let run_config = RunConfig {
-        preset: preset.name(),
-        sac: args.sac,
-        recipe: args.recipe,
-        resolved_recipe: recipe,
-        demonstrators: recipe.demonstrators,
-        expert_labels: recipe.expert_labels,
-        env_steps: args.env_steps,
-        envs: args.envs,
-        scenario: &args.scenario,
-        eval_scenarios: &args.eval_scenarios,
-        updates_per_step: args.updates_per_step,
-        seed: args.seed,
-        oac: &oac,
-        learner_backend: args.learner_backend,
-        actor_backend: args.actor_backend,
-        task: &task,
-        train_task: &train_task,
-        planner: planner_kind,
-        planner_weights: planner_weights.as_deref(),
-        replay: &replay,
-        init_from: args.init_from.as_deref(),
-        init_log_std: args.init_log_std,
-        init_alpha: args.init_alpha,
-        base_policy: base_policy.as_ref(),
-    };
-
-    // The replay server, the learner with its parameters server and the actor, in this
-    // process (plaintext, no tokens).
-    let learner_config = LearnerConfig {
-        oac: oac.clone(),
-        obs_dim: OBS_DIM,
-        act_dim: ACT_DIM,
-        checkpoint_dir: Some(checkpoints.join("learner")),
-        backend: args.learner_backend,
-        expert_labels: recipe.expert_labels,
-        initial_weights: args.init_from.clone(),
-        warm_start_log_std: args.init_log_std,
-        warm_start_alpha: args.init_alpha,
-        ..LearnerConfig::default()
-    };
-    let actor_config = ActorConfig {
-        envs: args.envs,
-        threads: 2,
-        seed: args.seed,
-        scenario: args.scenario.clone(),
-        task: train_task.clone(),
-        planner: planner_kind,
-        planner_weights: planner_weights.clone(),
-        oac: oac.clone(),
-        backend: args.actor_backend,
-        demonstrators: recipe.demonstrators,
-        expert_labels: recipe.expert_labels,
-        label_rows: recipe.label_rows,
-        roll_in_steps: recipe.roll_in_steps,
-        roll_in_fraction: recipe.roll_in_fraction,
-        roll_in_curriculum: recipe.roll_in_curriculum,
-        base_policy: base_policy.clone(),
-        ..ActorConfig::default()
-    };
-    let label = if args.sac { "sac" } else { "oac" };
-    let training = Training {
+    let recipe = args.resolve_recipe();
+    let settings = TrainSettings {
         out: args.out.clone(),
         resume: args.resume,
         env_steps: args.env_steps,
-        replay: replay.clone(),
-        learner: learner_config,
-        actor: actor_config,
-        evaluation: Some(PeriodicEvaluation {
-            every: Duration::from_secs(args.eval_every_s),
-            scenarios: args.eval_scenarios.clone(),
-            episodes: args.eval_episodes,
-            seed: args.seed,
-            label: label.into(),
-            task: task.clone(),
-            oac: oac.clone(),
-            base: base_policy.clone(),
-            planner,
-        }),
+        preset,
+        sac: args.sac,
+        beta_ub: args.beta_ub,
+        gamma: args.gamma,
+        policy_lr: args.policy_lr,
+        critic_lr: args.critic_lr,
+        initial_alpha: args.initial_alpha,
+        warmup_steps: args.warmup_steps,
+        recipe_name: args.recipe,
+        recipe,
+        envs: args.envs,
+        learner_backend: args.learner_backend,
+        actor_backend: args.actor_backend,
+        scenario: args.scenario.clone(),
+        updates_per_step: args.updates_per_step,
+        eval_every: Duration::from_secs(args.eval_every_s),
+        eval_scenarios: args.eval_scenarios.clone(),
+        eval_episodes: args.eval_episodes,
+        seed: args.seed,
+        task: capture_config.task,
+        planner_kind,
+        planner_weights,
+        init_from: args.init_from.clone(),
+        init_log_std: args.init_log_std,
+        init_alpha: args.init_alpha,
+        base_policy: args.base_policy.clone(),
+        base_scale: args.base_scale,
+        action_repeat: args.action_repeat,
     };
-    training.prepare(&run_config)?;
+    let training = settings.prepare(planner)?;
+    let label = settings.label();
 
     let progress = indicatif::ProgressBar::new(args.env_steps);
     progress.set_style(
