@@ -1,6 +1,7 @@
 //! The agent's policies as the actor service and the evaluator run them: the exploring
 //! policy of an actor on its configured backend, the deterministic policy tanh(μ_T) as a
-//! controller for evaluation, and the frozen network a policy may be a residual on.
+//! controller for evaluation, an ensemble of such policies, and the frozen network a policy
+//! may be a residual on.
 
 use std::path::PathBuf;
 
@@ -202,6 +203,71 @@ impl DeterministicPolicy {
     }
 }
 
+/// Several deterministic policies acting as one: at each control period every member decides
+/// from the same observation and the environment applies the mean of their actions (an
+/// ensemble of behaviour clones trained from different seeds, whose errors are partly
+/// independent). Every member must act in the same action space; the caller checks that.
+#[derive(Debug)]
+pub struct EnsemblePolicy {
+    members: Vec<DeterministicPolicy>,
+}
+
+impl EnsemblePolicy {
+    /// An ensemble of at least one member.
+    pub fn new(members: Vec<DeterministicPolicy>) -> Result<Self, ActorError> {
+        if members.is_empty() {
+            return Err(ActorError::Config(
+                "an ensemble needs at least one policy".into(),
+            ));
+        }
+        Ok(Self { members })
+    }
+
+    /// How many policies act.
+    pub fn len(&self) -> usize {
+        self.members.len()
+    }
+
+    /// Never true: [`EnsemblePolicy::new`] refuses an empty ensemble.
+    pub fn is_empty(&self) -> bool {
+        self.members.is_empty()
+    }
+}
+
+/// The entry-wise mean of the members' action vectors; an error where their lengths differ.
+fn mean_action(actions: &[Vec<f32>]) -> Result<Vec<f32>, ActorError> {
+    let mut mean = vec![0.0f32; actions[0].len()];
+    for action in actions {
+        if action.len() != mean.len() {
+            return Err(ActorError::Config(format!(
+                "ensemble members gave actions of {} and {} entries",
+                mean.len(),
+                action.len()
+            )));
+        }
+        for (m, a) in mean.iter_mut().zip(action) {
+            *m += a;
+        }
+    }
+    let n = actions.len() as f32;
+    mean.iter_mut().for_each(|m| *m /= n);
+    Ok(mean)
+}
+
+impl Controller for EnsemblePolicy {
+    fn reset(&mut self) {
+        self.members.iter_mut().for_each(Controller::reset);
+    }
+    fn act(&mut self, env: &CaptureEnv, observation: &[f32]) -> capture_sim::Result<Vec<f32>> {
+        let actions = self
+            .members
+            .iter_mut()
+            .map(|member| Controller::act(member, env, observation))
+            .collect::<capture_sim::Result<Vec<_>>>()?;
+        mean_action(&actions).map_err(|e| capture_sim::SimError::Config(e.to_string()))
+    }
+}
+
 fn candle_device() -> candle_core::Device {
     candle_core::Device::Cpu
 }
@@ -224,5 +290,19 @@ impl Controller for DeterministicPolicy {
         }
         self.age += 1;
         base.compose(observation, &self.held).map_err(failed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_mean_action_is_entry_wise_and_refuses_ragged_members() {
+        let mean = mean_action(&[vec![1.0, -1.0, 0.5], vec![0.0, 1.0, 0.25]]).expect("same sizes");
+        assert_eq!(mean, vec![0.5, 0.0, 0.375]);
+        let error = mean_action(&[vec![1.0, 0.0], vec![1.0]]).expect_err("ragged");
+        assert!(error.to_string().contains("2 and 1 entries"), "{error}");
+        assert!(EnsemblePolicy::new(Vec::new()).is_err());
     }
 }

@@ -19,9 +19,11 @@ pub struct EvaluateArgs {
     /// reference OAC sizes, the default task and plaintext.
     #[arg(long, env = "CAPTURE_EVALUATOR_CONFIG")]
     pub config: Option<PathBuf>,
-    /// A weights file (learner or actor safetensors); or use --parameters.
+    /// A weights file (learner or actor safetensors); or use --parameters. Given more than
+    /// once, the checkpoints act as an ensemble: each decides from the same observation and
+    /// the mean of their actions is applied.
     #[arg(long)]
-    pub checkpoint: Option<PathBuf>,
+    pub checkpoint: Vec<PathBuf>,
     /// Fetch weights from a learner, host:port.
     #[arg(long, env = "CAPTURE_PARAMETERS")]
     pub parameters: Option<String>,
@@ -121,7 +123,7 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
     let specs = evaluate::scenario_set(&args.scenarios, &[])?;
     let mut chosen = match (
         &args.parameters,
-        args.checkpoint.is_some() || args.policy.is_some(),
+        !args.checkpoint.is_empty() || args.policy.is_some(),
     ) {
         (Some(_), true) => {
             anyhow::bail!("give one of --checkpoint, --parameters and --policy scripted")
@@ -145,7 +147,7 @@ pub fn evaluate(args: EvaluateArgs) -> anyhow::Result<()> {
                 base_range_deg: None,
             }
         }
-        (None, _) => super::policy::choose(args.policy.as_deref(), args.checkpoint.as_ref())?,
+        (None, _) => super::policy::choose(args.policy.as_deref(), &args.checkpoint)?,
     };
     let planner = args.planner.build(PlannerKind::default(), None)?;
     let task = chosen.task_for(task);

@@ -74,7 +74,7 @@ pub struct Pictures {
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let config = crate::config::CaptureConfig::load(args.config.as_deref())?;
     let spec = scenario::find(&args.scenario, &config.scenarios)?;
-    let mut chosen = policy::choose(args.policy.as_deref(), args.checkpoint.as_ref())?;
+    let mut chosen = policy::choose(args.policy.as_deref(), args.checkpoint.as_slice())?;
     let task = chosen.task_for(&config.task);
     // g from the same planner `capture evaluate` scores with (the network by default).
     let planner = args

@@ -98,7 +98,7 @@ fn find_checkpoint(run_dir: &Path) -> Option<PathBuf> {
 fn choose_policy(args: &ReportArgs) -> anyhow::Result<(Chosen, Option<String>)> {
     if args.policy.is_some() || args.checkpoint.is_some() {
         return Ok((
-            policy::choose(args.policy.as_deref(), args.checkpoint.as_ref())?,
+            policy::choose(args.policy.as_deref(), args.checkpoint.as_slice())?,
             None,
         ));
     }
