@@ -8,7 +8,8 @@
 //! - [`learning`] and [`learning_plot`]: the evaluation-return curves of
 //!   `capture experiment learn` runs and their plot;
 //! - [`table`]: the evaluation tables of `capture evaluate` (text and Markdown);
-//! - [`page`]: the results page of `capture report`.
+//! - [`page`]: the results page of `capture report`;
+//! - [`pictures`]: the filmstrip and GIF of one capture (Fig. 14) from rendered frames.
 //!
 //! Nothing here runs a simulation or a policy: `capture report` records the episodes and
 //! hands them over.
@@ -19,6 +20,7 @@ pub mod figures;
 pub mod learning;
 pub mod learning_plot;
 pub mod page;
+pub mod pictures;
 pub mod plot;
 pub mod table;
 

@@ -1,17 +1,18 @@
 //! `capture render`: pictures of one capture (the paper's Fig. 14) drawn by MuJoCo's own
 //! renderer, headless on the CPU (EGL with Mesa's llvmpipe): a PNG filmstrip of evenly spaced
-//! moments with their times, an animated GIF, and the trajectory as CSV.
+//! moments with their times and an animated GIF (both written by `capture_report::pictures`),
+//! and the trajectory as CSV.
 //! Without libEGL the command says so and names `scripts/install-render-deps.sh`.
 
 use super::planner::PlannerArgs;
 use super::policy::{self, Chosen};
 use anyhow::Context;
+use capture_report::pictures::{self, Still};
 use capture_sim::CapturePlanner;
 use capture_sim::render::{Frame, FrameRenderer, View};
 use capture_sim::task::trajectory::{self, Trajectory};
 use capture_sim::task::{CaptureEnv, ScenarioSpec, TaskConfig, scenario};
 use clap::Args;
-use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -165,111 +166,30 @@ pub fn capture_pictures(
     }
     let name = &spec.name;
     let filmstrip = out.join(format!("{name}-filmstrip.png"));
-    let chosen_frames = evenly_spaced(frames.len(), options.frames);
-    let strip: Vec<&(f64, Frame)> = chosen_frames.iter().map(|&k| &frames[k]).collect();
-    write_filmstrip(&filmstrip, &strip)?;
+    let stills: Vec<Still<'_>> = frames
+        .iter()
+        .map(|(time_s, frame)| Still {
+            time_s: *time_s,
+            width: frame.width,
+            height: frame.height,
+            rgb: &frame.rgb,
+        })
+        .collect();
+    let strip: Vec<Still<'_>> = pictures::evenly_spaced(stills.len(), options.frames)
+        .into_iter()
+        .map(|k| stills[k])
+        .collect();
+    pictures::write_filmstrip(&filmstrip, &strip)?;
     let gif = out.join(format!("{name}.gif"));
-    write_gif(
+    pictures::write_gif(
         &gif,
-        &frames,
+        &stills,
         options.gif_every as f64 * task.control_period_s,
     )?;
     Ok(Pictures {
         filmstrip,
         gif,
-        filmstrip_times_s: strip.iter().map(|(t, _)| *t).collect(),
+        filmstrip_times_s: strip.iter().map(|s| s.time_s).collect(),
         trajectory,
     })
-}
-
-/// `count` indices spread evenly over `0..len`, first and last included.
-fn evenly_spaced(len: usize, count: usize) -> Vec<usize> {
-    if len == 0 {
-        return Vec::new();
-    }
-    if count <= 1 || len == 1 {
-        return vec![len - 1];
-    }
-    let mut indices: Vec<usize> = (0..count)
-        .map(|k| ((k * (len - 1)) as f64 / (count - 1) as f64).round() as usize)
-        .collect();
-    indices.dedup();
-    indices
-}
-
-/// Tiles the frames in rows of four, each captioned with its simulated time when a font is
-/// registered (the plots' DejaVu Sans), into one PNG.
-fn write_filmstrip(path: &Path, frames: &[&(f64, Frame)]) -> anyhow::Result<()> {
-    let Some((_, first)) = frames.first() else {
-        anyhow::bail!("no frames to put in {}", path.display());
-    };
-    let (w, h) = (first.width, first.height);
-    let columns = frames.len().min(4) as u32;
-    let rows = frames.len().div_ceil(4) as u32;
-    let caption = 24;
-    let root = BitMapBackend::new(path, (columns * w, rows * (h + caption))).into_drawing_area();
-    let plot_error = |e: String| anyhow::anyhow!("drawing {}: {e}", path.display());
-    root.fill(&WHITE).map_err(|e| plot_error(e.to_string()))?;
-    let captions = capture_report::plot::font_ready();
-    for (k, (time, frame)) in frames.iter().enumerate() {
-        let (x, y) = ((k as u32 % 4) * w, (k as u32 / 4) * (h + caption));
-        let element = BitMapElement::with_owned_buffer(
-            (x as i32, y as i32),
-            (frame.width, frame.height),
-            frame.rgb.clone(),
-        )
-        .ok_or_else(|| plot_error("a frame's buffer does not match its size".into()))?;
-        root.draw(&element).map_err(|e| plot_error(e.to_string()))?;
-        if captions {
-            root.draw_text(
-                &format!("t = {time:.1} s"),
-                &("sans-serif", 16).into_text_style(&root),
-                (x as i32 + 6, (y + h) as i32 + 4),
-            )
-            .map_err(|e| plot_error(e.to_string()))?;
-        }
-    }
-    root.present().map_err(|e| plot_error(e.to_string()))?;
-    Ok(())
-}
-
-/// An animated GIF of all frames, `interval_s` of simulated time apart, played at 4× speed.
-fn write_gif(path: &Path, frames: &[(f64, Frame)], interval_s: f64) -> anyhow::Result<()> {
-    let Some((_, first)) = frames.first() else {
-        anyhow::bail!("no frames for {}", path.display());
-    };
-    let file =
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut encoder = gif::Encoder::new(
-        std::io::BufWriter::new(file),
-        first.width as u16,
-        first.height as u16,
-        &[],
-    )
-    .with_context(|| format!("cannot write {}", path.display()))?;
-    encoder.set_repeat(gif::Repeat::Infinite)?;
-    // GIF delays are in hundredths of a second.
-    let delay = ((interval_s / 4.0) * 100.0).round().clamp(2.0, 500.0) as u16;
-    for (k, (_, frame)) in frames.iter().enumerate() {
-        let mut gif_frame =
-            gif::Frame::from_rgb_speed(frame.width as u16, frame.height as u16, &frame.rgb, 10);
-        gif_frame.delay = if k + 1 == frames.len() { 200 } else { delay };
-        encoder
-            .write_frame(&gif_frame)
-            .with_context(|| format!("cannot write {}", path.display()))?;
-    }
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::evenly_spaced;
-
-    #[test]
-    fn filmstrip_moments_include_both_ends() {
-        assert_eq!(evenly_spaced(10, 4), [0, 3, 6, 9]);
-        assert_eq!(evenly_spaced(3, 8), [0, 1, 2]);
-        assert_eq!(evenly_spaced(5, 1), [4]);
-        assert!(evenly_spaced(0, 4).is_empty());
-    }
 }
