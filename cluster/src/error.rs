@@ -41,6 +41,10 @@ pub enum ClusterError {
     /// ([`crate::run_config`]).
     #[error("{path}: {message}")]
     RunConfig { path: String, message: String },
+    /// A service `capture status` asked about could not be reached or did not answer
+    /// ([`crate::status`]).
+    #[error("{0}")]
+    Status(String),
     /// A role's task panicked or was cancelled.
     #[error("the {role} task stopped abnormally: {message}")]
     Task { role: &'static str, message: String },

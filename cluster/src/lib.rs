@@ -15,7 +15,8 @@
 //! runs through it), and the settings such a run is made from ([`train_settings`]). Beside the builder: the named training recipes ([`recipe`]), the metrics
 //! record of a training run ([`record`]), what a run directory's `config.json` says about its
 //! checkpoints ([`run_config`]) with its JSONL and CSV files ([`metrics_files`]), and
-//! the benchmark of a cluster in one process ([`bench`]); and the learning-curve experiments
+//! the benchmark of a cluster in one process ([`bench`]), what `capture status` reads from
+//! running services ([`status`]); and the learning-curve experiments
 //! of one process, environment steps and updates in turn ([`experiment`]).
 
 pub mod bench;
@@ -28,6 +29,7 @@ pub mod record;
 pub mod run_config;
 pub mod shutdown;
 pub mod spec;
+pub mod status;
 pub mod train_settings;
 pub mod training;
 
