@@ -3,10 +3,10 @@
 use super::planner::PlannerArgs;
 use crate::config::CaptureConfig;
 use capture_sim::task::evaluate::Controller;
+use capture_sim::task::rollout::{RolloutSummary, UniformRandom, roll_out};
 use capture_sim::task::scenario;
-use capture_sim::task::{ACT_DIM, CaptureEnv, EndReason, StepInfo};
+use capture_sim::task::{CaptureEnv, StepInfo};
 use clap::{Args, Subcommand};
-use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -136,17 +136,8 @@ struct Summary<'a> {
     target: &'a str,
     policy: &'a str,
     seed: u64,
-    steps: usize,
-    /// The step from which `--policy` acted (0 without `--hand-over`).
-    handed_over_at: Option<usize>,
-    episode_return: f64,
-    end: Option<EndReason>,
-    success: bool,
-    /// Seconds of simulated time.
-    duration_s: f64,
-    enclose_start_error: Option<[f64; 2]>,
-    max_arm_joint_speed_rad_per_s: f64,
-    max_contact_force_n: f64,
+    #[serde(flatten)]
+    rollout: RolloutSummary,
 }
 
 #[derive(Debug, Serialize)]
@@ -159,117 +150,76 @@ struct StepRecord<'a> {
     info: &'a StepInfo,
 }
 
-enum Policy {
-    Random(Box<rand_chacha::ChaCha8Rng>),
-    /// The scripted baseline or a checkpoint's deterministic policy (`super::policy`).
-    Controller(Box<dyn Controller>),
-}
-
 fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
-    if !(args.hand_over.is_finite() && args.hand_over >= 0.0) {
-        anyhow::bail!(
-            "--hand-over must be a distance >= 0, got {}",
-            args.hand_over
-        );
-    }
     let config = CaptureConfig::load(args.config.as_deref())?;
     let spec = scenario::find(&args.scenario, &config.scenarios)?;
     let planner = args
         .planner
         .build(config.planner, config.planner_weights.clone())?;
-    let (mut policy, task) = match args.policy.as_str() {
-        "random" => (
-            Policy::Random(Box::new(rand_chacha::ChaCha8Rng::seed_from_u64(args.seed))),
-            config.task.clone(),
-        ),
+    let (mut controller, task): (Box<dyn Controller>, _) = match args.policy.as_str() {
+        "random" => (Box::new(UniformRandom::new(args.seed)), config.task.clone()),
         name => {
             let chosen = match name {
                 "scripted" => super::policy::scripted(),
                 path => super::policy::checkpoint(Path::new(path))?,
             };
             let task = chosen.task_for(&config.task);
-            (Policy::Controller(chosen.controller), task)
+            (chosen.controller, task)
         }
     };
     let mut env = CaptureEnv::with_planner(task, planner)?;
-    let mut observation = env.reset(args.seed, &spec)?;
-    if let Policy::Controller(controller) = &mut policy {
-        controller.reset();
-    }
     // Until the hand-over, the scripted controller acts in the policy's action space.
     let mut lead = (args.hand_over > 0.0).then(|| super::policy::scripted().controller);
-    let mut handed_over_at = None;
     let mut out = std::io::stdout().lock();
-    let target = env.scenario().map(|s| s.target.name()).unwrap_or("unknown");
-    let mut episode_return = 0.0;
-    let mut max_speed: f64 = 0.0;
-    let mut max_force: f64 = 0.0;
-    let mut steps = 0;
-    let last = loop {
-        if handed_over_at.is_none()
-            && capture_sim::task::labelled::hands_over(
-                capture_sim::task::observation::distance_to_p(&observation),
-                args.hand_over,
-            )
-        {
-            handed_over_at = Some(steps);
-            lead = None;
-        }
-        let action: Vec<f32> = match (&mut lead, &mut policy) {
-            (Some(scripted), _) => scripted.act(&env, &observation)?,
-            (None, Policy::Random(rng)) => (0..ACT_DIM)
-                .map(|_| rng.random_range(-1.0f32..1.0))
-                .collect(),
-            (None, Policy::Controller(controller)) => controller.act(&env, &observation)?,
-        };
-        let result = env.step(&action)?;
-        steps += 1;
-        episode_return += result.reward;
-        max_speed = result.info.joint_velocities[..6]
-            .iter()
-            .fold(max_speed, |m, v| m.max(v.abs()));
-        max_force = max_force.max(result.info.contacts.max_normal_force);
-        if args.json {
-            let record = StepRecord {
-                record: "step",
-                reward: result.reward,
-                terminated: result.terminated,
-                truncated: result.truncated,
-                info: &result.info,
+    let mut steps = 0usize;
+    let rollout = roll_out(
+        &mut env,
+        &spec,
+        args.seed,
+        controller.as_mut(),
+        lead.as_deref_mut(),
+        args.hand_over,
+        |result| {
+            steps += 1;
+            let written = if args.json {
+                let record = StepRecord {
+                    record: "step",
+                    reward: result.reward,
+                    terminated: result.terminated,
+                    truncated: result.truncated,
+                    info: &result.info,
+                };
+                serde_json::to_string(&record)
+                    .map_err(std::io::Error::other)
+                    .and_then(|line| writeln!(out, "{line}"))
+            } else if steps.is_multiple_of(20) || result.terminated || result.truncated {
+                writeln!(
+                    out,
+                    "t={:>6.2}s stage={:<8} d_p={:.3} m o_p={:.3} rad fingers={} reward={:.3}",
+                    result.info.time,
+                    format!("{:?}", result.info.stage),
+                    result.info.d_p,
+                    result.info.o_p,
+                    result.info.contacts.fingers_touching(),
+                    result.reward
+                )
+            } else {
+                Ok(())
             };
-            writeln!(out, "{}", serde_json::to_string(&record)?)?;
-        } else if steps % 20 == 0 || result.terminated || result.truncated {
-            writeln!(
-                out,
-                "t={:>6.2}s stage={:<8} d_p={:.3} m o_p={:.3} rad fingers={} reward={:.3}",
-                result.info.time,
-                format!("{:?}", result.info.stage),
-                result.info.d_p,
-                result.info.o_p,
-                result.info.contacts.fingers_touching(),
-                result.reward
-            )?;
-        }
-        if result.terminated || result.truncated {
-            break result.info;
-        }
-        observation = result.observation;
-    };
+            written.map_err(|error| capture_sim::SimError::Io {
+                path: "stdout".into(),
+                error,
+            })
+        },
+    )?;
+    let target = env.scenario().map(|s| s.target.name()).unwrap_or("unknown");
     let summary = Summary {
         record: "summary",
         scenario: &args.scenario,
         target,
         policy: &args.policy,
         seed: args.seed,
-        steps,
-        handed_over_at,
-        episode_return,
-        end: last.end,
-        success: last.end == Some(EndReason::Success),
-        duration_s: last.time,
-        enclose_start_error: last.enclose_start_error,
-        max_arm_joint_speed_rad_per_s: max_speed,
-        max_contact_force_n: max_force,
+        rollout,
     };
     writeln!(out, "{}", serde_json::to_string(&summary)?)?;
     Ok(())

@@ -18,7 +18,9 @@
 //! - [`evaluate`]: held-out scoring per scenario and target type ([`distribution`] holds the
 //!   statistics);
 //! - [`trajectory`]: one episode recorded step by step (Figs. 9–13), and [`strategy`]: the
-//!   measured Table 3 read from it.
+//!   measured Table 3 read from it;
+//! - [`rollout`]: one episode of `capture env rollout`, with an optional scripted lead up to
+//!   a hand-over distance, and uniform random actions.
 
 pub mod action;
 pub mod config;
@@ -31,6 +33,7 @@ pub mod labelled;
 pub mod observation;
 pub mod perturbation;
 pub mod reward;
+pub mod rollout;
 pub mod scenario;
 pub mod scripted;
 pub mod scripted_config;
