@@ -6,7 +6,8 @@
 //! - `config.json`: the command, the network sizes (`oac`), the task the policy acts in
 //!   (`train_task`) and the rounds' settings (`dagger`);
 //! - `rounds.jsonl`: one [`RoundReport`] per round, with the wall time and the check;
-//! - `learner.safetensors`: the policy after the last round (after the final fit, if any);
+//! - `learner.safetensors`: the policy after the last round (after the final fit, if any),
+//!   with `config.json`'s content in its header (`capture_agent::checkpoint_state::RUN_CONFIG_KEY`);
 //! - `final-fit.json`: the final fit's errors and times; `check-round<k>.json`,
 //!   `check-final.json`: the held-out checks; `rows.safetensors` with `save_rows`.
 
@@ -133,16 +134,20 @@ impl Imitation {
         self.validate()?;
         std::fs::create_dir_all(&self.out).map_err(|e| file_error(&self.out, e))?;
         let config = &self.config;
-        write_json(
-            &self.out.join("config.json"),
-            &RunConfig {
-                command: &self.command,
-                oac: &config.oac,
-                train_task: &config.task,
-                dagger: config,
-                rounds: self.rounds,
-            },
-        )?;
+        let manifest = RunConfig {
+            command: &self.command,
+            oac: &config.oac,
+            train_task: &config.task,
+            dagger: config,
+            rounds: self.rounds,
+        };
+        let config_path = self.out.join("config.json");
+        write_json(&config_path, &manifest)?;
+        // The weights file carries the manifest too, so that it describes itself.
+        let metadata = std::collections::HashMap::from([(
+            capture_agent::checkpoint_state::RUN_CONFIG_KEY.to_owned(),
+            serde_json::to_string(&manifest).map_err(|e| file_error(&config_path, e))?,
+        )]);
         let mut dagger = Dagger::new(config.clone(), planner.clone())?;
         if let Some(path) = &self.rows_from {
             let rows = dagger.load_rows(path)?;
@@ -181,7 +186,9 @@ impl Imitation {
             };
         for round in 0..self.rounds {
             let report = dagger.run_round(&|end| progress(Progress::Episode { round, end }))?;
-            dagger.learner().save(&weights)?;
+            dagger
+                .learner()
+                .save_with_metadata(&weights, metadata.clone())?;
             let check = check(
                 &dagger,
                 &format!("imitate round {round}"),
@@ -211,7 +218,9 @@ impl Imitation {
             let fit_error = dagger.final_fit(self.final_updates, self.final_lr)?;
             let fit_wall_s = fit_started.elapsed().as_secs_f64();
             let error_after = dagger.error_on_rows()?;
-            dagger.learner().save(&weights)?;
+            dagger
+                .learner()
+                .save_with_metadata(&weights, metadata.clone())?;
             let check = check(&dagger, "imitate final fit", "check-final.json")?;
             let summary = serde_json::json!({
                 "updates": self.final_updates,

@@ -20,6 +20,10 @@ use crate::error::{AgentError, Result};
 
 /// The header key of the learner's optimiser and RNG state.
 pub const AGENT_STATE_KEY: &str = "capture.agent.state";
+/// The header key of the run manifest (the `config.json` of the run that wrote the file, as
+/// JSON): with it a checkpoint file says by itself which network sizes (`oac`), action space
+/// and robot (`train_task`) and base network (`base_policy`) its policy was trained with.
+pub const RUN_CONFIG_KEY: &str = "capture.run_config";
 /// Version of the record under [`AGENT_STATE_KEY`].
 const STATE_FORMAT: u32 = 1;
 /// Prefix of the Adam moment tensors.

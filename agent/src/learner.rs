@@ -294,6 +294,23 @@ impl Learner {
         self.updates = updates;
     }
 
+    /// Writes the learner blob to `path` with `metadata` in its safetensors header (for
+    /// example the run manifest under [`crate::checkpoint_state::RUN_CONFIG_KEY`]).
+    pub fn save_with_metadata(
+        &self,
+        path: &Path,
+        metadata: std::collections::HashMap<String, String>,
+    ) -> Result<()> {
+        let bytes = weights::to_safetensors_with_metadata(
+            &weights::collect(&self.varmap, &weights::learner_tensor_names())?,
+            Some(metadata),
+        )?;
+        std::fs::write(path, bytes).map_err(|source| AgentError::Io {
+            path: path.to_owned(),
+            source,
+        })
+    }
+
     /// Writes the learner blob to `path` with `VarMap::save`.
     pub fn save(&self, path: &Path) -> Result<()> {
         self.varmap

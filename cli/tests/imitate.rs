@@ -1,6 +1,14 @@
 //! `capture imitate` as a user runs it: a real process, the real MuJoCo task, real files.
 
+use std::path::Path;
 use std::process::{Command, Output};
+
+/// The run manifest in a checkpoint's own safetensors header (`capture.run_config`).
+fn header_manifest(checkpoint: &Path) -> serde_json::Value {
+    capture_cluster::run_config::header_manifest(checkpoint)
+        .expect("a readable header")
+        .expect("a capture.run_config record")
+}
 
 fn capture(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_capture"))
@@ -103,7 +111,9 @@ fn a_short_run_with_noise_and_a_hand_over_writes_its_rounds() {
             .expect("JSON");
     assert_eq!(config["dagger"]["episodes"]["hand_over_m"], 0.4);
     assert_eq!(config["dagger"]["episodes"]["expert_noise"]["sigma"], 0.1);
-    assert!(out.join("learner.safetensors").is_file());
+    let manifest = header_manifest(&out.join("learner.safetensors"));
+    assert_eq!(manifest["oac"], config["oac"]);
+    assert_eq!(manifest["train_task"], config["train_task"]);
     // The final annealed fit ran after the rounds' 2 × 5 steps.
     let final_fit: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("final-fit.json")).expect("final-fit.json"))

@@ -5,6 +5,13 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+/// The run manifest in a checkpoint's own safetensors header (`capture.run_config`).
+fn header_manifest(checkpoint: &Path) -> serde_json::Value {
+    capture_cluster::run_config::header_manifest(checkpoint)
+        .expect("a readable header")
+        .expect("a capture.run_config record")
+}
+
 fn train(out: &Path, extra: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_capture"))
         .args(["train", "--out"])
@@ -51,6 +58,10 @@ fn a_tiny_run_records_its_action_space_and_episode_ends_and_refuses_a_mismatched
     assert_eq!(config["expert_labels"], true);
     assert_eq!(config["resolved_recipe"]["roll_in_steps"], 0);
     assert_eq!(config["replay"]["extras_dim"], 28);
+    // The checkpoint carries the same manifest in its header, so a copy describes itself.
+    let manifest = header_manifest(&out.join("checkpoints/learner/learner.safetensors"));
+    assert_eq!(manifest["oac"], config["oac"]);
+    assert_eq!(manifest["train_task"], config["train_task"]);
 
     let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).expect("metrics");
     let last: serde_json::Value =

@@ -1,7 +1,11 @@
-//! What a checkpoint's run directory says about it: the `config.json` that `capture train`
-//! (or `capture experiment learn`) wrote in a directory above a checkpoint records the
-//! network sizes, the action space, the robot's base range and any frozen base network the
-//! policy was trained with. Evaluation, rendering and residual training read them here.
+//! What a checkpoint says about itself, or its run directory says about it: the run manifest
+//! records the network sizes, the action space, the robot's base range and any frozen base
+//! network the policy was trained with. `capture train` and `capture imitate` write it into
+//! the checkpoint's own safetensors header (under
+//! [`capture_agent::checkpoint_state::RUN_CONFIG_KEY`]), so a file copied anywhere keeps it;
+//! the `config.json` a run wrote in a directory above the checkpoint (`capture experiment
+//! learn`'s, and every run's from before the header carried it) is read where the header has
+//! none. Evaluation, rendering and residual training read them here.
 
 use std::path::{Path, PathBuf};
 
@@ -20,12 +24,61 @@ fn invalid(path: &Path, message: String) -> ClusterError {
     }
 }
 
-/// The nearest `config.json` that `capture train` wrote in a directory above `checkpoint` and
-/// that has the section `pick` chooses: its path and that section.
+/// The largest safetensors header read for its run manifest, bytes (a learner checkpoint's is
+/// a few kB; anything far larger is not one of ours).
+const MAX_HEADER_BYTES: u64 = 16 << 20;
+
+/// The run manifest in `checkpoint`'s safetensors header, if the file is readable safetensors
+/// and has one: `None` for a missing or foreign file (its loader says what is wrong with it),
+/// an error for a manifest that is not JSON.
+pub fn header_manifest(checkpoint: &Path) -> Result<Option<serde_json::Value>> {
+    use std::io::Read;
+    let Ok(mut file) = std::fs::File::open(checkpoint) else {
+        return Ok(None);
+    };
+    let mut length = [0u8; 8];
+    if file.read_exact(&mut length).is_err() {
+        return Ok(None);
+    }
+    let length = u64::from_le_bytes(length);
+    if length > MAX_HEADER_BYTES {
+        return Ok(None);
+    }
+    let mut header = Vec::with_capacity(length as usize);
+    if file.take(length).read_to_end(&mut header).is_err() || header.len() as u64 != length {
+        return Ok(None);
+    }
+    let Ok(header) = serde_json::from_slice::<serde_json::Value>(&header) else {
+        return Ok(None);
+    };
+    let key = capture_agent::checkpoint_state::RUN_CONFIG_KEY;
+    let Some(text) = header
+        .get("__metadata__")
+        .and_then(|m| m.get(key))
+        .and_then(|v| v.as_str())
+    else {
+        return Ok(None);
+    };
+    serde_json::from_str(text).map(Some).map_err(|e| {
+        invalid(
+            checkpoint,
+            format!("the header's {key} record is not JSON: {e}"),
+        )
+    })
+}
+
+/// The section `pick` chooses of the run manifest in `checkpoint`'s own header, else of the
+/// nearest `config.json` in a directory above it that has it: where it was read, and that
+/// section.
 fn run_config_section(
     checkpoint: &Path,
     pick: impl Fn(&serde_json::Value) -> Option<&serde_json::Value>,
 ) -> Result<Option<(PathBuf, serde_json::Value)>> {
+    if let Some(manifest) = header_manifest(checkpoint)?
+        && let Some(section) = pick(&manifest)
+    {
+        return Ok(Some((checkpoint.to_owned(), section.clone())));
+    }
     for dir in checkpoint.ancestors().skip(1) {
         let path = dir.join("config.json");
         let Ok(text) = std::fs::read_to_string(&path) else {
@@ -158,6 +211,57 @@ mod tests {
         .expect("write");
         let error = action_config_for(&checkpoint).expect_err("an unknown arm action");
         assert!(format!("{error:#}").contains("arm_action"), "{error:#}");
+    }
+
+    /// A checkpoint file whose header carries the run manifest is read from it wherever it is
+    /// copied, ahead of any `config.json` above it; a manifest that is not JSON is an error
+    /// naming the file.
+    #[test]
+    fn the_manifest_in_the_checkpoint_header_comes_first() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let agent = OacConfig {
+            hidden_sizes: [64, 32],
+            ..OacConfig::oac_reference()
+        };
+        let manifest = serde_json::json!({
+            "oac": agent,
+            "train_task": {"action": {"arm": "grasp_twist"}, "base_range_deg": 270.0},
+            "base_policy": null,
+        });
+        let write = |record: &str| {
+            let header = serde_json::json!({"__metadata__": {
+                capture_agent::checkpoint_state::RUN_CONFIG_KEY: record,
+            }})
+            .to_string();
+            let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
+            bytes.extend_from_slice(header.as_bytes());
+            let path = dir.path().join("copied.safetensors");
+            std::fs::write(&path, bytes).expect("write");
+            path
+        };
+        // A config.json beside it that says otherwise is not read.
+        std::fs::write(
+            dir.path().join("config.json"),
+            serde_json::json!({"train_task": {"base_range_deg": 180.0}}).to_string(),
+        )
+        .expect("write");
+        let checkpoint = write(&manifest.to_string());
+        assert_eq!(oac_config_for(&checkpoint).expect("agent"), agent);
+        assert_eq!(
+            action_config_for(&checkpoint)
+                .expect("readable")
+                .map(|a| a.arm),
+            Some(ArmAction::GraspTwist)
+        );
+        assert_eq!(base_range_for(&checkpoint).expect("readable"), Some(270.0));
+        assert_eq!(base_policy_for(&checkpoint).expect("readable"), None);
+
+        let checkpoint = write("{not json");
+        let error = oac_config_for(&checkpoint).expect_err("a broken record");
+        assert!(
+            format!("{error:#}").contains("copied.safetensors"),
+            "{error:#}"
+        );
     }
 
     /// A checkpoint is evaluated on the robot its run trained on: the run's

@@ -229,7 +229,13 @@ impl TrainSettings {
             init_alpha: self.init_alpha,
             base_policy: base_policy.as_ref(),
         };
+        let manifest = serde_json::to_string(&run_config)
+            .map_err(|e| refuse(format!("cannot write the run manifest: {e}")))?;
         let learner = LearnerConfig {
+            checkpoint_metadata: std::collections::BTreeMap::from([(
+                capture_agent::checkpoint_state::RUN_CONFIG_KEY.to_owned(),
+                manifest,
+            )]),
             oac: oac.clone(),
             obs_dim: OBS_DIM,
             act_dim: ACT_DIM,

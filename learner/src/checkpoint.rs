@@ -19,7 +19,7 @@ use capture_agent::FusedLearner;
 use capture_agent::Learner;
 use capture_agent::checkpoint_state::{AGENT_STATE_KEY, checkpoint_metadata};
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use tracing::warn;
@@ -72,16 +72,32 @@ pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), LearnerE
 
 /// Writes the checkpoint of `learner` and `counters` into `dir`.
 pub fn save(dir: &Path, learner: &FusedLearner, counters: &Counters) -> Result<(), LearnerError> {
-    save_with(dir, counters, |metadata| learner.checkpoint_bytes(metadata))
+    save_with(dir, counters, &BTreeMap::new(), |metadata| {
+        learner.checkpoint_bytes(metadata)
+    })
 }
 
 /// Writes the checkpoint of whichever learner `engine` runs.
 pub fn save_engine(dir: &Path, engine: &Engine, counters: &Counters) -> Result<(), LearnerError> {
+    save_engine_with(dir, engine, counters, &BTreeMap::new())
+}
+
+/// Writes the checkpoint of whichever learner `engine` runs, with `extra` entries in its
+/// header (`LearnerConfig::checkpoint_metadata`); they may not use the keys the checkpoint's
+/// own records take.
+pub fn save_engine_with(
+    dir: &Path,
+    engine: &Engine,
+    counters: &Counters,
+    extra: &BTreeMap<String, String>,
+) -> Result<(), LearnerError> {
     match engine {
-        Engine::Fused(learner) => save(dir, learner, counters),
-        Engine::Candle(learner) => {
-            save_with(dir, counters, |metadata| learner.checkpoint_bytes(metadata))
-        }
+        Engine::Fused(learner) => save_with(dir, counters, extra, |metadata| {
+            learner.checkpoint_bytes(metadata)
+        }),
+        Engine::Candle(learner) => save_with(dir, counters, extra, |metadata| {
+            learner.checkpoint_bytes(metadata)
+        }),
     }
 }
 
@@ -89,11 +105,19 @@ pub fn save_engine(dir: &Path, engine: &Engine, counters: &Counters) -> Result<(
 fn save_with(
     dir: &Path,
     counters: &Counters,
+    extra: &BTreeMap<String, String>,
     bytes_of: impl FnOnce(HashMap<String, String>) -> capture_agent::Result<Vec<u8>>,
 ) -> Result<(), LearnerError> {
     std::fs::create_dir_all(dir).map_err(|e| error(dir, e))?;
+    if extra.contains_key(COUNTERS_KEY) || extra.contains_key(AGENT_STATE_KEY) {
+        return Err(error(
+            dir,
+            format!("checkpoint_metadata may not hold {COUNTERS_KEY} or {AGENT_STATE_KEY}"),
+        ));
+    }
     let json = serde_json::to_string(counters).map_err(|e| error(dir, e))?;
-    let metadata = HashMap::from([(COUNTERS_KEY.to_owned(), json)]);
+    let mut metadata: HashMap<String, String> = extra.clone().into_iter().collect();
+    metadata.insert(COUNTERS_KEY.to_owned(), json);
     let weights = weights_path(dir);
     let bytes = bytes_of(metadata).map_err(|e| error(&weights, e))?;
     write_atomically(&weights, &bytes)?;

@@ -71,6 +71,10 @@ pub struct LearnerConfig {
     /// With `initial_weights`: the temperature α starts at this value instead of the loaded
     /// one. None keeps the loaded α.
     pub warm_start_alpha: Option<f64>,
+    /// Entries added to every checkpoint's safetensors header (`__metadata__`): `capture
+    /// train` puts its run manifest there under `capture_agent::checkpoint_state::RUN_CONFIG_KEY`,
+    /// so that `learner.safetensors` says by itself what its policy acts in. Default empty.
+    pub checkpoint_metadata: std::collections::BTreeMap<String, String>,
 }
 
 impl Default for LearnerConfig {
@@ -96,6 +100,7 @@ impl Default for LearnerConfig {
             initial_weights: None,
             warm_start_log_std: None,
             warm_start_alpha: None,
+            checkpoint_metadata: std::collections::BTreeMap::new(),
         }
     }
 }

@@ -224,7 +224,12 @@ pub async fn run(
                         .updates
                         .is_multiple_of(thread_config.checkpoint_every.max(1))
                 {
-                    checkpoint::save_engine(dir, &learner, &counters)?;
+                    checkpoint::save_engine_with(
+                        dir,
+                        &learner,
+                        &counters,
+                        &thread_config.checkpoint_metadata,
+                    )?;
                 }
                 let elapsed = window_start.elapsed();
                 if elapsed >= Duration::from_secs(1) {
@@ -248,7 +253,12 @@ pub async fn run(
                 }
             }
             if let Some(dir) = &thread_config.checkpoint_dir {
-                checkpoint::save_engine(dir, &learner, &counters)?;
+                checkpoint::save_engine_with(
+                    dir,
+                    &learner,
+                    &counters,
+                    &thread_config.checkpoint_metadata,
+                )?;
                 info!(updates = counters.updates, "learner checkpoint written");
                 // Nothing is published after the final checkpoint.
                 versions.release_unused()?;
