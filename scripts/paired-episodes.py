@@ -1,13 +1,24 @@
 #!/usr/bin/env python3
 """Compares held-out evaluations pose by pose: for each later `evaluation.json`, how many
 episodes it captured, and how many poses it captured that the first did not (gained) and
-the first captured that it did not (lost). The files must come from the same `capture
-evaluate --scenarios … --episodes … --seed …`, so that the poses pair up.
+the first captured that it did not (lost), with the exact two-sided McNemar p of that split
+(the binomial test of gained against lost at one half). The files must come from the same
+`capture evaluate --scenarios … --episodes … --seed …`, so that the poses pair up.
 
     scripts/paired-episodes.py policies/bc-twist-dart/evaluation.json runs/eval-x/evaluation.json [...]
 """
 import json
+import math
 import sys
+
+
+def mcnemar_p(gained, lost):
+    """Exact two-sided McNemar p: the chance of a split at least this uneven at one half."""
+    n = gained + lost
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, k) for k in range(min(gained, lost) + 1)) / 2**n
+    return min(1.0, 2 * tail)
 
 
 def outcomes(path):
@@ -25,7 +36,7 @@ def main(first, later):
         gained = sum(1 for k, won in other.items() if won and not base[k])
         lost = sum(1 for k, won in base.items() if won and not other[k])
         print(f"{path}: captured {sum(other.values())} of {len(other)}, "
-              f"gained {gained}, lost {lost}")
+              f"gained {gained}, lost {lost} (McNemar p = {mcnemar_p(gained, lost):.2g})")
 
 
 if __name__ == "__main__":
