@@ -36,6 +36,10 @@ pub enum ActorError {
     /// A file of labelled rows (`Dagger::save_rows`) could not be written, read or used.
     #[error("labelled rows {}: {message}", path.display())]
     Rows { path: PathBuf, message: String },
+    /// An evaluation file of the watching evaluator ([`crate::evaluator`]) could not be
+    /// written.
+    #[error("cannot write {}: {message}", path.display())]
+    Evaluation { path: PathBuf, message: String },
 }
 
 impl From<ReplayError> for ActorError {

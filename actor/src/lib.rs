@@ -15,6 +15,8 @@
 //!   [`capture_sim::task::evaluate::Controller`];
 //! - the [`dagger`] module clones the scripted controller in DAgger rounds (no RL term), and
 //!   [`imitation`] runs such a run with its checks and writes its directory;
+//! - [`evaluation`] scores a weights blob on a held-out set, and [`evaluator`] follows a
+//!   learner's weights and scores every new version (`capture evaluate --watch`);
 //! - the [`hand_over`] module says where a guided roll-in hands over to the policy;
 //! - [`run`] is the actor loop.
 
@@ -22,6 +24,7 @@ pub mod config;
 pub mod dagger;
 mod error;
 pub mod evaluation;
+pub mod evaluator;
 pub mod hand_over;
 pub mod imitation;
 pub mod metrics;

@@ -108,28 +108,6 @@ pub(crate) fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .build()?)
 }
 
-/// Describes the evaluator's metrics and sets them to zero.
-pub fn describe_evaluator_metrics() {
-    let gauges = [
-        (
-            "capture_evaluator_weights_version",
-            "Weights version of the latest evaluation.",
-        ),
-        (
-            "capture_evaluator_training_step",
-            "Learner updates behind the latest evaluated weights.",
-        ),
-        (
-            "capture_evaluator_success_rate",
-            "Held-out success rate of the latest evaluation.",
-        ),
-    ];
-    for (name, help) in gauges {
-        metrics::describe_gauge!(name, help);
-        metrics::gauge!(name).set(0.0);
-    }
-}
-
 /// Serves Prometheus `/metrics` on `listen` (host:port) when given, with every metric of
 /// `roles` (their `describe` functions) present at zero from the start. Call inside the
 /// runtime.

@@ -282,7 +282,7 @@ async fn train(args: TrainArgs) -> anyhow::Result<()> {
             capture_replay::metrics::describe,
             capture_learner::metrics::describe,
             capture_actor::metrics::describe,
-            super::roles::describe_evaluator_metrics,
+            capture_actor::evaluator::describe_metrics,
         ],
     )?;
     let preset: Preset = args.preset.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
