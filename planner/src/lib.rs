@@ -8,7 +8,7 @@
 //!   into R, and [`NetworkPlanner`], the [`capture_sim::CapturePlanner`] the environment calls;
 //! - [`train`]: fitting the network with a loss invariant to the target's symmetries;
 //! - [`eval`]: position and orientation errors against the annotation, and the share of
-//!   predicted grasps inverse kinematics reaches;
+//!   predicted grasps inverse kinematics reaches, and [`eval_table`]: their text table;
 //! - [`choice`]: `planner = "network" | "analytic"` as the configs write it, and the shipped
 //!   weights.
 //!
@@ -19,6 +19,7 @@ pub mod choice;
 pub mod dataset;
 mod error;
 pub mod eval;
+pub mod eval_table;
 pub mod network;
 pub mod train;
 

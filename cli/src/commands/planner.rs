@@ -199,47 +199,10 @@ fn evaluate(args: EvalArgs) -> anyhow::Result<()> {
         "{} (seed {}), weights {}",
         report.data, report.dataset_seed, report.weights
     );
-    println!(
-        "{:<9} {:<10} {:>6} {:>8} {:>8} {:>8} {:>8}   {:>7} {:>7} {:>7} {:>7}  {:>6}",
-        "planner",
-        "target",
-        "n",
-        "mean mm",
-        "med mm",
-        "p95 mm",
-        "max mm",
-        "mean °",
-        "med °",
-        "p95 °",
-        "max °",
-        "reach"
+    print!(
+        "{}",
+        capture_planner::eval_table::text_table(&report.planners)
     );
-    for planner in &report.planners {
-        let rows = planner
-            .per_target
-            .iter()
-            .map(|t| (t.target.name(), &t.score))
-            .chain(std::iter::once(("all", &planner.overall)));
-        for (target, s) in rows {
-            println!(
-                "{:<9} {:<10} {:>6} {:>8.2} {:>8.2} {:>8.2} {:>8.2}   {:>7.3} {:>7.3} {:>7.3} {:>7.3}  {:>6}",
-                planner.planner,
-                target,
-                s.samples,
-                s.mean_position_error_mm,
-                s.median_position_error_mm,
-                s.p95_position_error_mm,
-                s.max_position_error_mm,
-                s.mean_orientation_error_deg,
-                s.median_orientation_error_deg,
-                s.p95_orientation_error_deg,
-                s.max_orientation_error_deg,
-                s.reachable_share
-                    .map(|r| format!("{:.1}%", 100.0 * r))
-                    .unwrap_or_else(|| "-".into())
-            );
-        }
-    }
     Ok(())
 }
 
