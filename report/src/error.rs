@@ -15,6 +15,12 @@ pub enum ReportError {
     /// A figure could not be drawn into its file.
     #[error("drawing {path}: {message}")]
     Draw { path: String, message: String },
+    /// A file that was read is not what it should be (an evaluation that is not one).
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    /// A command-line item that does not have the form it needs.
+    #[error("{0}")]
+    Argument(String),
     /// The font file is missing or is not a usable TrueType font.
     #[error("font {path}: {message}")]
     Font { path: String, message: String },

@@ -8,7 +8,8 @@
 //! - [`learning`] and [`learning_plot`]: the evaluation-return curves of
 //!   `capture experiment learn` runs and their plot;
 //! - [`table`]: the evaluation tables of `capture evaluate` (text and Markdown);
-//! - [`page`]: the results page of `capture report`;
+//! - [`page`]: the results page of `capture report`, [`paper_figures`]: the paper's figures it
+//!   shows, and [`run_dir`]: the checkpoint and evaluations it finds in a run directory;
 //! - [`pictures`]: the filmstrip and GIF of one capture (Fig. 14) from rendered frames.
 //!
 //! Nothing here runs a simulation or a policy: `capture report` records the episodes and
@@ -20,8 +21,10 @@ pub mod figures;
 pub mod learning;
 pub mod learning_plot;
 pub mod page;
+pub mod paper_figures;
 pub mod pictures;
 pub mod plot;
+pub mod run_dir;
 pub mod table;
 
 pub use error::ReportError;

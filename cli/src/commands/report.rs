@@ -16,13 +16,14 @@ use super::policy::{self, Chosen};
 use super::render::{self, PictureOptions};
 use anyhow::Context;
 use capture_report::page::{self, Recording, Report};
+use capture_report::paper_figures::write_paper_figures;
+use capture_report::run_dir::{find_checkpoint, labelled, read_evaluation, read_suite};
 use capture_report::{curves, figures, plot};
-use capture_sim::task::evaluate::{EvaluationReport, SuiteReport};
 use capture_sim::task::strategy::{self, CaptureStrategy};
 use capture_sim::task::trajectory::{self, Trajectory};
 use capture_sim::task::{CaptureEnv, scenario};
 use clap::Args;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// The paper's named scenarios, in the order of its figures.
 pub const PAPER_SCENARIOS: &str = "fig11,a1,a2,a3,plate,rod,irregular";
@@ -73,28 +74,6 @@ pub struct ReportArgs {
     pub config: Option<PathBuf>,
 }
 
-fn find_checkpoint(run_dir: &Path) -> Option<PathBuf> {
-    let direct = run_dir.join("checkpoints/learner/learner.safetensors");
-    if direct.is_file() {
-        return Some(direct);
-    }
-    let mut nested: Vec<PathBuf> = std::fs::read_dir(run_dir)
-        .ok()?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .flat_map(|algo| {
-            std::fs::read_dir(&algo)
-                .into_iter()
-                .flatten()
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .collect::<Vec<_>>()
-        })
-        .map(|seed| seed.join("checkpoints/learner/learner.safetensors"))
-        .filter(|p| p.is_file())
-        .collect();
-    nested.sort();
-    nested.into_iter().next()
-}
-
 fn choose_policy(args: &ReportArgs) -> anyhow::Result<(Chosen, Option<String>)> {
     if args.policy.is_some() || args.checkpoint.is_some() {
         return Ok((
@@ -112,65 +91,6 @@ fn choose_policy(args: &ReportArgs) -> anyhow::Result<(Chosen, Option<String>)> 
             )),
         )),
     }
-}
-
-fn read_evaluation(path: &Path) -> anyhow::Result<EvaluationReport> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read evaluation {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| {
-        format!(
-            "{} is not an evaluation.json of capture evaluate",
-            path.display()
-        )
-    })
-}
-
-/// The files a report tabulates: `LABEL=FILE` items of `flag`, then
-/// `RUN_DIR/evaluations/<label>/<file_name>` for labels not given, each read with `read`.
-fn labelled<T>(
-    items: &[String],
-    flag: &str,
-    run_dir: &Path,
-    file_name: &str,
-    read: impl Fn(&Path) -> anyhow::Result<T>,
-) -> anyhow::Result<Vec<(String, PathBuf, T)>> {
-    let mut out = Vec::new();
-    for item in items {
-        let (label, file) = item
-            .split_once('=')
-            .with_context(|| format!("--{flag} `{item}` is not LABEL=FILE"))?;
-        let path = PathBuf::from(file);
-        out.push((label.to_string(), path.clone(), read(&path)?));
-    }
-    if let Ok(entries) = std::fs::read_dir(run_dir.join("evaluations")) {
-        let mut found: Vec<PathBuf> = entries
-            .filter_map(|e| e.ok().map(|e| e.path().join(file_name)))
-            .filter(|p| p.is_file())
-            .collect();
-        found.sort();
-        for path in found {
-            let label = path
-                .parent()
-                .and_then(Path::file_name)
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            if !out.iter().any(|(l, _, _)| *l == label) {
-                out.push((label, path.clone(), read(&path)?));
-            }
-        }
-    }
-    Ok(out)
-}
-
-fn read_suite(path: &Path) -> anyhow::Result<SuiteReport> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read suite {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| {
-        format!(
-            "{} is not a suite.json of capture evaluate --suite",
-            path.display()
-        )
-    })
 }
 
 pub fn run(args: ReportArgs) -> anyhow::Result<()> {
@@ -288,49 +208,15 @@ pub fn run(args: ReportArgs) -> anyhow::Result<()> {
         serde_json::to_vec_pretty(&algo_curves)?,
     )?;
 
-    let mut figure_files = Vec::new();
     let plots_skipped =
         (!plot::font_ready()).then(|| format!("no plots: the font {} is missing", plot::FONT));
-    if plots_skipped.is_none() {
-        if !algo_curves.is_empty() {
-            let figure = plot::Figure {
-                title: "Fig. 8: training process".into(),
-                panels: vec![curves::panel(&algo_curves)],
-                columns: 1,
-                panel_size: (800, 480),
-            };
-            figure_files.push(("fig08".into(), plot::save(&figure, &out, "fig08")?));
+    let figure_files = match plots_skipped {
+        None => {
+            let trajectories: Vec<&Trajectory> = recordings.iter().map(|r| &r.trajectory).collect();
+            write_paper_figures(&algo_curves, &trajectories, &who, &out)?
         }
-        let by_name = |name: &str| {
-            recordings
-                .iter()
-                .map(|r| &r.trajectory)
-                .find(|t| t.scenario == name)
-        };
-        if let Some(t) = by_name("fig11") {
-            for (name, figure) in [
-                ("fig09", figures::arm_angles(t, &who)),
-                ("fig10", figures::arm_speeds(t, &who)),
-                ("fig11", figures::positions(t, &who)),
-                ("fig12", figures::finger_angles(t, &who)),
-                ("fig13", figures::finger_speeds(t, &who)),
-            ] {
-                figure_files.push((name.into(), plot::save(&figure, &out, name)?));
-            }
-        }
-        let angles: Vec<&Trajectory> = ["a1", "a2", "a3"].into_iter().filter_map(by_name).collect();
-        if !angles.is_empty() {
-            let figure = figures::multi_angle(&angles, &who);
-            figure_files.push(("fig15".into(), plot::save(&figure, &out, "fig15")?));
-        }
-        for (number, name) in [(16, "plate"), (17, "rod"), (18, "irregular")] {
-            if let Some(t) = by_name(name) {
-                let stem = format!("fig{number}");
-                let figure = figures::target_capture(t, number, &who);
-                figure_files.push((stem.clone(), plot::save(&figure, &out, &stem)?));
-            }
-        }
-    }
+        Some(_) => Vec::new(),
+    };
     let report = Report {
         command: super::invocation(),
         run_dir: args.run_dir.clone(),
