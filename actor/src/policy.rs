@@ -222,16 +222,6 @@ impl EnsemblePolicy {
         }
         Ok(Self { members })
     }
-
-    /// How many policies act.
-    pub fn len(&self) -> usize {
-        self.members.len()
-    }
-
-    /// Never true: [`EnsemblePolicy::new`] refuses an empty ensemble.
-    pub fn is_empty(&self) -> bool {
-        self.members.is_empty()
-    }
 }
 
 /// The entry-wise mean of the members' action vectors; an error where their lengths differ.

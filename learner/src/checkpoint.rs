@@ -82,10 +82,23 @@ pub fn save_engine(dir: &Path, engine: &Engine, counters: &Counters) -> Result<(
     save_engine_with(dir, engine, counters, &BTreeMap::new())
 }
 
+/// Refuses `LearnerConfig::checkpoint_metadata` that would take the keys of the checkpoint's
+/// own records (the counters and the optimiser state); checked once, when the learner starts.
+pub(crate) fn check_extra_metadata(extra: &BTreeMap<String, String>) -> Result<(), LearnerError> {
+    match [COUNTERS_KEY, AGENT_STATE_KEY]
+        .into_iter()
+        .find(|key| extra.contains_key(*key))
+    {
+        Some(key) => Err(LearnerError::Config(format!(
+            "checkpoint_metadata may not hold {key}: the checkpoint writes its own record there"
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// Writes the checkpoint of whichever learner `engine` runs, with `extra` entries in its
-/// header (`LearnerConfig::checkpoint_metadata`); they may not use the keys the checkpoint's
-/// own records take.
-pub fn save_engine_with(
+/// header (`LearnerConfig::checkpoint_metadata`, passed by [`check_extra_metadata`]).
+pub(crate) fn save_engine_with(
     dir: &Path,
     engine: &Engine,
     counters: &Counters,
@@ -109,12 +122,6 @@ fn save_with(
     bytes_of: impl FnOnce(HashMap<String, String>) -> capture_agent::Result<Vec<u8>>,
 ) -> Result<(), LearnerError> {
     std::fs::create_dir_all(dir).map_err(|e| error(dir, e))?;
-    if extra.contains_key(COUNTERS_KEY) || extra.contains_key(AGENT_STATE_KEY) {
-        return Err(error(
-            dir,
-            format!("checkpoint_metadata may not hold {COUNTERS_KEY} or {AGENT_STATE_KEY}"),
-        ));
-    }
     let json = serde_json::to_string(counters).map_err(|e| error(dir, e))?;
     let mut metadata: HashMap<String, String> = extra.clone().into_iter().collect();
     metadata.insert(COUNTERS_KEY.to_owned(), json);
@@ -239,4 +246,19 @@ fn restore_resumable(
         );
     }
     Ok(Some(saved.counters))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn extra_metadata_may_not_take_the_checkpoints_own_keys() {
+        let extra = |key: &str| BTreeMap::from([(key.to_owned(), "{}".to_owned())]);
+        assert!(check_extra_metadata(&extra("capture.run_config")).is_ok());
+        for key in [COUNTERS_KEY, AGENT_STATE_KEY] {
+            let error = check_extra_metadata(&extra(key)).expect_err("a reserved key");
+            assert!(error.to_string().contains(key), "{error}");
+        }
+    }
 }

@@ -37,6 +37,7 @@ pub async fn run(
     status: watch::Sender<LearnerStatus>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), LearnerError> {
+    checkpoint::check_extra_metadata(&config.checkpoint_metadata)?;
     let dims = Dims {
         obs_dim: config.obs_dim,
         act_dim: config.act_dim,
